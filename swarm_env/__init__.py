@@ -1,0 +1,51 @@
+"""swarm_env: a PettingZoo environment for self-optimizing drone networks.
+
+    import swarm_env
+    env = swarm_env.parallel_env(scenario="s1", physics="pybullet")
+    observations, infos = env.reset(seed=0)
+
+The world model (scenario, radio, network, flight, messages) lives in the sub-packages; it is the one
+implementation every other part of SwarmControl uses.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from swarm_env import scenarios
+from swarm_env.scenario import Bounds, FlightLimits, NetworkParams, Node, Obstacle, Scenario, Session
+
+__version__ = "0.1.0"
+
+
+def parallel_env(scenario: str | Scenario = "s1", physics: str = "pybullet", **options: Any):
+    """A PettingZoo `ParallelEnv` for a registered scenario name or a `Scenario`.
+
+    Options (see `swarm_env.env.EnvConfig`): objective, reward_split, max_periods (or max_cycles),
+    message_size, message_loss, message_delay_steps, max_neighbors, neighbor_snr_db,
+    action_out_of_bounds, render_mode, battery_autonomy_s.
+    """
+    from swarm_env.env.parallel import SwarmParallelEnv
+
+    return SwarmParallelEnv(scenario, physics=physics, **options)
+
+
+def env(scenario: str | Scenario = "s1", physics: str = "pybullet", **options: Any):
+    """The AEC version of `parallel_env` (through PettingZoo's converter)."""
+    from pettingzoo.utils.conversions import parallel_to_aec
+
+    return parallel_to_aec(parallel_env(scenario, physics=physics, **options))
+
+
+__all__ = [
+    "Bounds",
+    "FlightLimits",
+    "NetworkParams",
+    "Node",
+    "Obstacle",
+    "Scenario",
+    "Session",
+    "env",
+    "parallel_env",
+    "scenarios",
+]

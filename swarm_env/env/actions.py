@@ -1,0 +1,112 @@
+"""Checking agents' actions and gathering them into the world's command arrays.
+
+Rule for bounded boxes (documented in the README): a finite value outside a ``Box`` is clipped into
+it when ``action_out_of_bounds="clip"`` (the default, so Gaussian RL policies work), and rejected
+when it is ``"raise"``. NaN or infinite values, wrong shapes, missing or unknown keys and discrete
+values out of range are always rejected with an `ActionError` naming the agent and the field.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+from swarm_env.errors import ActionError, field_error
+
+MOTION_HOVER, MOTION_VELOCITY, MOTION_POSITION = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class Commands:
+    """All agents' actions as arrays indexed by node (N) and session (S)."""
+
+    motion_mode: np.ndarray  # (N,) int
+    velocity_mps: np.ndarray  # (N, 3)
+    position_m: np.ndarray  # (N, 3)
+    tx_power_dbm: np.ndarray  # (N,)
+    next_hop: np.ndarray  # (S, N) int, -1 = none
+    set_rate: np.ndarray  # (S,) bool: the session's source sets its rate
+    source_rate_bps: np.ndarray  # (S,)
+    messages: np.ndarray  # (N, M) float32
+
+
+def check_value(space: spaces.Space, value: Any, path: str, rule: str) -> Any:
+    """Return ``value`` as an array of the space's dtype, clipped or rejected per ``rule``."""
+    if isinstance(space, spaces.Dict):
+        if not isinstance(value, Mapping):
+            raise field_error(path, type(value).__name__, f"a mapping with keys {list(space.spaces)}", ActionError)
+        missing = [k for k in space.spaces if k not in value]
+        if missing:
+            raise field_error(f"{path}.{missing[0]}", "<missing>", f"a value; required keys: {list(space.spaces)}",
+                              ActionError)
+        unknown = [k for k in value if k not in space.spaces]
+        if unknown:
+            raise field_error(f"{path}.{unknown[0]}", value[unknown[0]], f"one of the keys {list(space.spaces)}",
+                              ActionError)
+        return {k: check_value(sub, value[k], f"{path}.{k}", rule) for k, sub in space.spaces.items()}
+    if isinstance(space, spaces.Discrete):
+        arr = np.asarray(value)
+        if arr.size != 1 or not np.all(np.isfinite(arr.astype(float))) or float(arr) != int(float(arr)):
+            raise field_error(path, value, f"an integer in [{space.start}, {space.start + space.n - 1}]", ActionError)
+        v = int(float(arr))
+        if not space.start <= v < space.start + space.n:
+            raise field_error(path, v, f"an integer in [{space.start}, {space.start + space.n - 1}]", ActionError)
+        return v
+    arr = np.asarray(value, dtype=float) if not isinstance(value, np.ndarray) else value.astype(float)
+    if arr.shape != space.shape:
+        raise field_error(path, f"array of shape {arr.shape}", f"an array of shape {space.shape}", ActionError)
+    if not np.all(np.isfinite(arr)):
+        raise field_error(path, arr.tolist(), "finite numbers (no NaN or infinity)", ActionError)
+    if isinstance(space, spaces.Box):
+        low, high = space.low.astype(float), space.high.astype(float)
+        if np.any(arr < low) or np.any(arr > high):
+            if rule == "raise":
+                raise field_error(path, arr.tolist(), f"values in [{low.tolist()}, {high.tolist()}]", ActionError)
+            arr = np.clip(arr, low, high)
+        return arr.astype(space.dtype)
+    if isinstance(space, spaces.MultiDiscrete):
+        if np.any(arr != np.round(arr)) or np.any(arr < 0) or np.any(arr >= space.nvec):
+            raise field_error(path, arr.tolist(), f"integers in [0, {(space.nvec - 1).tolist()}]", ActionError)
+        return arr.astype(np.int64)
+    if isinstance(space, spaces.MultiBinary):
+        if np.any((arr != 0) & (arr != 1)):
+            raise field_error(path, arr.tolist(), "values 0 or 1", ActionError)
+        return arr.astype(np.int8)
+    raise ActionError(f"{path}: unsupported space {space}")  # pragma: no cover - spaces are ours
+
+
+def gather_commands(
+    actions: Mapping[str, Any],
+    agents: list[str],
+    action_spaces: Mapping[str, spaces.Dict],
+    source_index: np.ndarray,
+    rule: str,
+) -> Commands:
+    """Validate every live agent's action and stack them into `Commands`."""
+    if not isinstance(actions, Mapping):
+        raise field_error("actions", type(actions).__name__, "a mapping agent -> action", ActionError)
+    unknown = [a for a in actions if a not in agents]
+    if unknown:
+        raise field_error("actions", unknown[0], f"live agents {agents}", ActionError)
+    missing = [a for a in agents if a not in actions]
+    if missing:
+        raise field_error(f"actions[{missing[0]!r}]", "<missing>", "an action for every live agent", ActionError)
+    checked = [check_value(action_spaces[a], actions[a], f"actions[{a!r}]", rule) for a in agents]
+    n = len(agents)
+    next_hop = np.stack([c["next_hop"] for c in checked], axis=1)  # (S, N)
+    next_hop = np.where(next_hop >= n, -1, next_hop)
+    sessions = np.arange(len(source_index))
+    return Commands(
+        motion_mode=np.array([c["motion_mode"] for c in checked], dtype=np.int64),
+        velocity_mps=np.stack([c["velocity_mps"] for c in checked]).astype(float),
+        position_m=np.stack([c["position_m"] for c in checked]).astype(float),
+        tx_power_dbm=np.array([c["tx_power_dbm"][0] for c in checked], dtype=float),
+        next_hop=next_hop.astype(np.int64),
+        set_rate=np.array([checked[source_index[s]]["set_rate"][s] for s in sessions], dtype=bool),
+        source_rate_bps=np.array([checked[source_index[s]]["source_rate_bps"][s] for s in sessions], dtype=float),
+        messages=np.stack([c["message"] for c in checked]).astype(np.float32),
+    )

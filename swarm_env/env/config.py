@@ -1,0 +1,69 @@
+"""Options of the environment, validated once, with errors that name the option."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import Any
+
+from swarm_env.errors import ScenarioError, field_error
+
+OBJECTIVES = ("max_log_rate", "min_power", "max_sum_rate")
+REWARD_SPLITS = ("shared", "local")
+PHYSICS = ("pybullet", "kinematic")
+OUT_OF_BOUNDS_RULES = ("clip", "raise")
+RENDER_MODES = ("rgb_array", "human")
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Everything about an episode that is not the scenario itself."""
+
+    physics: str = "pybullet"
+    objective: str = "max_log_rate"
+    reward_split: str = "shared"
+    max_periods: int | None = None  # None: the scenario's max_periods
+    message_size: int = 8
+    message_loss: float = 0.0
+    message_delay_steps: int = 1
+    max_neighbors: int = 16
+    neighbor_snr_db: float = 10.0  # radio range: SNR at the sender's maximum power
+    action_out_of_bounds: str = "clip"
+    render_mode: str | None = None
+    battery_autonomy_s: float = 1200.0  # Intel Aero: about 20 minutes of flight
+
+    def __post_init__(self) -> None:
+        if self.physics not in PHYSICS:
+            raise field_error("physics", self.physics, PHYSICS)
+        if self.objective not in OBJECTIVES:
+            raise field_error("objective", self.objective, OBJECTIVES)
+        if self.reward_split not in REWARD_SPLITS:
+            raise field_error("reward_split", self.reward_split, REWARD_SPLITS)
+        if self.max_periods is not None and (
+            not isinstance(self.max_periods, int) or isinstance(self.max_periods, bool) or self.max_periods < 1
+        ):
+            raise field_error("max_periods", self.max_periods, "null or an integer >= 1")
+        if not isinstance(self.message_size, int) or self.message_size < 0:
+            raise field_error("message_size", self.message_size, "an integer >= 0")
+        if not isinstance(self.message_loss, (int, float)) or not 0.0 <= self.message_loss <= 1.0:
+            raise field_error("message_loss", self.message_loss, "a probability in [0, 1]")
+        if not isinstance(self.message_delay_steps, int) or self.message_delay_steps < 1:
+            raise field_error("message_delay_steps", self.message_delay_steps, "an integer >= 1")
+        if not isinstance(self.max_neighbors, int) or self.max_neighbors < 1:
+            raise field_error("max_neighbors", self.max_neighbors, "an integer >= 1")
+        if not isinstance(self.neighbor_snr_db, (int, float)) or not math.isfinite(self.neighbor_snr_db):
+            raise field_error("neighbor_snr_db", self.neighbor_snr_db, "a finite number of dB")
+        if self.action_out_of_bounds not in OUT_OF_BOUNDS_RULES:
+            raise field_error("action_out_of_bounds", self.action_out_of_bounds, OUT_OF_BOUNDS_RULES)
+        if self.render_mode is not None and self.render_mode not in RENDER_MODES:
+            raise field_error("render_mode", self.render_mode, (None, *RENDER_MODES))
+        if not isinstance(self.battery_autonomy_s, (int, float)) or self.battery_autonomy_s <= 0:
+            raise field_error("battery_autonomy_s", self.battery_autonomy_s, "a number of seconds > 0")
+
+    @classmethod
+    def from_options(cls, **options: Any) -> EnvConfig:
+        known = [f.name for f in fields(cls)]
+        for key in options:
+            if key not in known:
+                raise ScenarioError(f"{key}: unknown environment option; allowed options: {', '.join(known)}")
+        return cls(**options)

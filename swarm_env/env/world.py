@@ -1,0 +1,241 @@
+"""The simulation core behind the PettingZoo API: flight, radio, network and messages, one period a step.
+
+One `step` is one control period Δt of the scenario:
+
+1. the agents' commands set tx powers, next hops, controller-set source rates and motion setpoints;
+2. the flight backend integrates Δt (physics sub-steps inside);
+3. the radio model evaluates gains, SINR and GMSK goodput at the new positions; interference
+   from node j is weighted by the fraction of the previous period j spent transmitting
+   (a mean-field model of packets colliding in time);
+4. the fluid data plane moves traffic along the routes over the goodput matrix;
+5. AIMD updates the rates of sessions no controller drives; messages are delivered.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from swarm_env.env.actions import MOTION_HOVER, MOTION_POSITION, MOTION_VELOCITY, Commands
+from swarm_env.env.config import EnvConfig
+from swarm_env.env.observations import ViewInputs
+from swarm_env.env.rewards import objective_value
+from swarm_env.env.snapshot import Snapshot
+from swarm_env.flight import FlightConfig, FlightSetpoints, make_flight_backend
+from swarm_env.messages import MessageChannel
+from swarm_env.network import (
+    AimdController,
+    hop_indices,
+    min_hop_next_hops,
+    step_flow,
+    trace_path,
+)
+from swarm_env.radio import RadioModel
+from swarm_env.radio.noise import effective_noise_w
+from swarm_env.scenario import Scenario
+from swarm_env.units import dbm_to_w
+
+
+class SwarmWorld:
+    """The true state of the swarm and the rules that advance it (no Gym/PettingZoo API here)."""
+
+    def __init__(self, scenario: Scenario, config: EnvConfig) -> None:
+        self.scenario = scenario
+        self.config = config
+        sc = scenario
+        self.n = sc.num_nodes
+        self.num_sessions = len(sc.sessions)
+        self.sources, self.destinations = sc.session_endpoints()
+        self.p_min_dbm, self.p_max_dbm = sc.power_limits_dbm()
+        self.p_max_w = dbm_to_w(self.p_max_dbm)
+        self.roles = tuple(nd.role for nd in sc.nodes)
+        self.fixed = np.array([not nd.movable for nd in sc.nodes], dtype=bool)
+        self.static = np.array([nd.static for nd in sc.nodes], dtype=bool)
+        self.min_rate_bps = np.array([s.min_rate_bps for s in sc.sessions], dtype=float)
+        self.max_rate_bps = np.array([s.max_rate_bps for s in sc.sessions], dtype=float)
+        self.noise_w = float(effective_noise_w(sc.channel))
+        self.flight = make_flight_backend(config.physics, FlightConfig(
+            bounds_min_m=np.asarray(sc.bounds.min_m, dtype=float),
+            bounds_max_m=np.asarray(sc.bounds.max_m, dtype=float),
+            hold=np.array([nd.hold for nd in sc.nodes], dtype=bool),
+            static=self.static,
+            max_speed_mps=sc.flight.max_speed_mps,
+            max_accel_mps2=sc.flight.max_accel_mps2,
+            min_separation_m=sc.flight.min_separation_m,
+        ))
+        mins, maxs, loss = sc.obstacle_arrays()
+        self.radio = RadioModel(sc.channel, mins, maxs, loss)
+        self.messages = MessageChannel(self.n, config.message_size, config.message_loss, config.message_delay_steps)
+        self.aimd = AimdController(
+            min_rate_bps=self.min_rate_bps, max_rate_bps=self.max_rate_bps,
+            increase_bps=sc.network.aimd_increase_bps, decrease_factor=sc.network.aimd_decrease_factor,
+        )
+
+    # --- episode control ------------------------------------------------------------------
+    def reset(self, seed: int | None) -> None:
+        seq = np.random.SeedSequence(seed)
+        flight_seq, radio_seq, fading_seq, message_seq = seq.spawn(4)
+        self.step_count = 0
+        self.time_s = 0.0
+        self.fading_rng = np.random.default_rng(fading_seq)
+        state = self.flight.reset(self.scenario.initial_positions_m(), np.random.default_rng(flight_seq))
+        self.radio.reset(self.n, np.random.default_rng(radio_seq))
+        self.messages.reset(np.random.default_rng(message_seq))
+        self.positions_m = state.positions_m.copy()
+        self.velocities_mps = state.velocities_mps.copy()
+        self.hover_target_m = self.positions_m.copy()
+        self.motion_mode = np.full(self.n, MOTION_HOVER)
+        self.tx_power_dbm = (self.p_min_dbm + self.p_max_dbm) / 2.0
+        self.session_active = self._active_sessions(0.0)
+        gain = self.radio.gain(self.positions_m)
+        self.in_range = self._reachable(gain)
+        self.next_hop = min_hop_next_hops(self.in_range, self.sources, self.destinations)
+        self.source_rate_bps = np.clip(np.full(self.num_sessions, self.scenario.network.initial_rate_bps),
+                                       self.min_rate_bps, self.max_rate_bps)
+        self.aimd.reset(self.source_rate_bps)
+        self.queues_bits = np.zeros((self.num_sessions, self.n))
+        self.throughput_bps = np.zeros(self.num_sessions)
+        self.forwarded_bps = np.zeros((self.num_sessions, self.n))
+        self.dropped_bps = np.zeros((self.num_sessions, self.n))
+        # before any traffic has flowed, count every node on an active route as transmitting
+        self.airtime = self._route_members_transmitting()
+        self.inbox = self.messages.inbox()
+        self._evaluate_radio()
+
+    def step(self, commands: Commands) -> None:
+        sc = self.scenario
+        dt = sc.control_period_s
+        self.session_active = self._active_sessions(self.time_s)
+        self.tx_power_dbm = np.clip(commands.tx_power_dbm, self.p_min_dbm, self.p_max_dbm)
+        next_hop = commands.next_hop.copy()
+        next_hop[np.arange(self.num_sessions), self.destinations] = -1
+        self.next_hop = next_hop
+        controller_rates = np.clip(commands.source_rate_bps, self.min_rate_bps, self.max_rate_bps)
+        self.source_rate_bps = np.where(commands.set_rate, controller_rates, self.aimd.rates_bps)
+        self.flight.apply(self._setpoints(commands))
+        state = self.flight.advance(dt)
+        self.positions_m = state.positions_m.copy()
+        self.velocities_mps = state.velocities_mps.copy()
+        self._evaluate_radio()
+        offered = np.where(self.session_active, self.source_rate_bps, 0.0)
+        flow = step_flow(
+            queues_bits=self.queues_bits, next_hop=self.next_hop, link_rate_bps=self.radio_state.goodput_bps,
+            offered_bps=offered, sources=self.sources, destinations=self.destinations,
+            session_active=self.session_active, buffer_bits=sc.network.buffer_bits, dt_s=dt,
+        )
+        self.queues_bits = flow.queues_bits
+        self.throughput_bps = flow.delivered_bits / dt
+        self.forwarded_bps = flow.forwarded_bits / dt
+        self.dropped_bps = flow.dropped_bits / dt
+        self.airtime = flow.airtime
+        loss = flow.dropped_bits.sum(axis=1) > 0
+        self.aimd.update(loss=loss, controlled=commands.set_rate, current_rates_bps=self.source_rate_bps)
+        self.in_range = self._reachable(self.radio_state.gain)
+        self.messages.send(commands.messages, self.in_range)
+        self.inbox = self.messages.advance()
+        self.step_count += 1
+        self.time_s = self.step_count * dt
+
+    def close(self) -> None:
+        self.flight.close()
+        self.radio.close()
+
+    # --- pieces ---------------------------------------------------------------------------
+    def _active_sessions(self, time_s: float) -> np.ndarray:
+        return np.array([s.active_at(time_s) for s in self.scenario.sessions], dtype=bool)
+
+    def _reachable(self, gain: np.ndarray) -> np.ndarray:
+        """Radio range: [i, k] when k decodes i at i's maximum power above `neighbor_snr_db`."""
+        snr = gain * self.p_max_w[:, None] / self.noise_w
+        reach = snr >= 10.0 ** (self.config.neighbor_snr_db / 10.0)
+        np.fill_diagonal(reach, False)
+        return reach
+
+    def _route_members_transmitting(self) -> np.ndarray:
+        airtime = np.zeros(self.n)
+        for s in range(self.num_sessions):
+            if not self.session_active[s]:
+                continue
+            path = trace_path(self.next_hop[s], self.sources[s], self.destinations[s])
+            if path:
+                airtime[list(path[:-1])] = 1.0
+        return airtime
+
+    def _channels(self) -> np.ndarray:
+        """Each transmitter's sub-channel: its hop index mod K on the first session it forwards."""
+        k = self.scenario.channel.num_channels
+        self.hop_index = hop_indices(self.next_hop, self.sources, self.destinations)
+        channel = np.zeros(self.n, dtype=np.int64)
+        if k == 1:
+            return channel
+        assigned = np.zeros(self.n, dtype=bool)
+        for s in range(self.num_sessions):
+            on = (self.hop_index[s] >= 0) & ~assigned
+            channel[on] = self.hop_index[s][on] % k
+            assigned |= on
+        return channel
+
+    def _evaluate_radio(self) -> None:
+        self.channel = self._channels()
+        self.tx_power_w = dbm_to_w(self.tx_power_dbm)
+        self.radio_state = self.radio.evaluate(
+            self.positions_m, self.tx_power_w, self.airtime, self.channel, rng=self.fading_rng,
+        )
+        active_power = self.tx_power_w * self.airtime
+        self.received_interference_w = active_power @ self.radio_state.gain
+
+    def _setpoints(self, commands: Commands) -> FlightSetpoints:
+        mode = commands.motion_mode.copy()
+        mode[self.fixed] = MOTION_HOVER
+        starts_hover = (mode == MOTION_HOVER) & (self.motion_mode != MOTION_HOVER)
+        self.hover_target_m[starts_hover] = self.positions_m[starts_hover]
+        self.motion_mode = mode
+        value = self.hover_target_m.copy()
+        value[mode == MOTION_POSITION] = commands.position_m[mode == MOTION_POSITION]
+        value[mode == MOTION_VELOCITY] = commands.velocity_mps[mode == MOTION_VELOCITY]
+        flight_mode = np.where(mode == MOTION_VELOCITY, 0, 1).astype(np.int8)
+        return FlightSetpoints(mode=flight_mode, value=value)
+
+    # --- read-outs ------------------------------------------------------------------------
+    def paths(self) -> tuple[tuple[int, ...] | None, ...]:
+        out = []
+        for s in range(self.num_sessions):
+            path = trace_path(self.next_hop[s], self.sources[s], self.destinations[s])
+            out.append(tuple(int(i) for i in path) if path else None)
+        return tuple(out)
+
+    def battery_fraction(self) -> np.ndarray:
+        drained = self.time_s / self.config.battery_autonomy_s
+        return np.where(self.static, 1.0, np.clip(1.0 - drained, 0.0, 1.0))
+
+    def objective_value(self) -> float:
+        return objective_value(self.config.objective, self.throughput_bps, self.session_active,
+                               self.min_rate_bps, self.tx_power_w, self.airtime > 0, self.p_max_w)
+
+    def view_inputs(self) -> ViewInputs:
+        rs = self.radio_state
+        return ViewInputs(
+            positions_m=self.positions_m, velocities_mps=self.velocities_mps,
+            battery_fraction=self.battery_fraction(), fixed=self.fixed, tx_power_dbm=self.tx_power_dbm,
+            noise_w=rs.noise_w, received_interference_w=self.received_interference_w, gain=rs.gain,
+            sinr=rs.sinr, in_range=self.in_range, next_hop=self.next_hop, hop_index=self.hop_index,
+            roles=self.roles, sources=self.sources, destinations=self.destinations,
+            session_active=self.session_active, source_rate_bps=self.source_rate_bps,
+            queues_bits=self.queues_bits, throughput_bps=self.throughput_bps,
+            forwarded_bps=self.forwarded_bps, dropped_bps=self.dropped_bps, inbox=self.inbox,
+        )
+
+    def snapshot(self) -> Snapshot:
+        rs = self.radio_state
+        return Snapshot(
+            time_s=self.time_s, step=self.step_count, node_ids=self.scenario.node_ids,
+            session_ids=tuple(s.id for s in self.scenario.sessions),
+            positions_m=self.positions_m.copy(), velocities_mps=self.velocities_mps.copy(),
+            tx_power_w=self.tx_power_w.copy(), airtime=self.airtime.copy(), channel=self.channel.copy(),
+            gain=rs.gain.copy(), noise_w=rs.noise_w, interference_w=rs.interference_w.copy(),
+            sinr=rs.sinr.copy(), goodput_bps=rs.goodput_bps.copy(), capacity_bps=rs.capacity_bps.copy(),
+            routes=self.next_hop.copy(), paths=self.paths(), queues_bits=self.queues_bits.copy(),
+            source_rate_bps=self.source_rate_bps.copy(), session_active=self.session_active.copy(),
+            session_throughput_bps=self.throughput_bps.copy(), forwarded_bps=self.forwarded_bps.copy(),
+            dropped_bps=self.dropped_bps.copy(), objective=self.config.objective,
+            objective_value=self.objective_value(),
+        ).freeze()
