@@ -10,7 +10,8 @@ from __future__ import annotations
 
 from swarm_env.scenarios.registry import describe, get, names, register, unregister
 
-# importing the module registers the paper's scenarios
+# importing the modules registers the paper's scenarios and the generated swarms
 from swarm_env.scenarios import paper as _paper  # noqa: F401  isort: skip
+from swarm_env.scenarios.generated import swarm  # isort: skip
 
-__all__ = ["describe", "get", "names", "register", "unregister"]
+__all__ = ["describe", "get", "names", "register", "swarm", "unregister"]
