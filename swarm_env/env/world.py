@@ -23,16 +23,20 @@ from swarm_env.env.snapshot import Snapshot
 from swarm_env.flight import FlightConfig, FlightSetpoints, make_flight_backend
 from swarm_env.messages import MessageChannel
 from swarm_env.network import (
-    AimdController,
+    AimdParams,
+    advance_flow,
     hop_indices,
-    min_hop_next_hops,
-    step_flow,
+    min_hop_routes,
+    next_source_rates,
     trace_path,
 )
 from swarm_env.radio import RadioModel
 from swarm_env.radio.noise import effective_noise_w
 from swarm_env.scenario import Scenario
 from swarm_env.units import dbm_to_w
+
+
+FLOW_SUBSTEPS = 10
 
 
 class SwarmWorld:
@@ -65,9 +69,9 @@ class SwarmWorld:
         mins, maxs, loss = sc.obstacle_arrays()
         self.radio = RadioModel(sc.channel, mins, maxs, loss)
         self.messages = MessageChannel(self.n, config.message_size, config.message_loss, config.message_delay_steps)
-        self.aimd = AimdController(
-            min_rate_bps=self.min_rate_bps, max_rate_bps=self.max_rate_bps,
+        self.aimd = AimdParams(
             increase_bps=sc.network.aimd_increase_bps, decrease_factor=sc.network.aimd_decrease_factor,
+            min_rate_bps=tuple(self.min_rate_bps), max_rate_bps=tuple(self.max_rate_bps),
         )
 
     # --- episode control ------------------------------------------------------------------
@@ -88,10 +92,11 @@ class SwarmWorld:
         self.session_active = self._active_sessions(0.0)
         gain = self.radio.gain(self.positions_m)
         self.in_range = self._reachable(gain)
-        self.next_hop = min_hop_next_hops(self.in_range, self.sources, self.destinations)
-        self.source_rate_bps = np.clip(np.full(self.num_sessions, self.scenario.network.initial_rate_bps),
-                                       self.min_rate_bps, self.max_rate_bps)
-        self.aimd.reset(self.source_rate_bps)
+        self.next_hop = min_hop_routes(self.in_range, self.destinations)
+        # the rate each source would send at next period if no controller sets one (AIMD's state)
+        self.aimd_rate_bps = np.clip(np.full(self.num_sessions, self.scenario.network.initial_rate_bps),
+                                     self.min_rate_bps, self.max_rate_bps)
+        self.source_rate_bps = self.aimd_rate_bps.copy()
         self.queues_bits = np.zeros((self.num_sessions, self.n))
         self.throughput_bps = np.zeros(self.num_sessions)
         self.forwarded_bps = np.zeros((self.num_sessions, self.n))
@@ -110,25 +115,25 @@ class SwarmWorld:
         next_hop[np.arange(self.num_sessions), self.destinations] = -1
         self.next_hop = next_hop
         controller_rates = np.clip(commands.source_rate_bps, self.min_rate_bps, self.max_rate_bps)
-        self.source_rate_bps = np.where(commands.set_rate, controller_rates, self.aimd.rates_bps)
+        self.source_rate_bps = np.where(commands.set_rate, controller_rates, self.aimd_rate_bps)
         self.flight.apply(self._setpoints(commands))
         state = self.flight.advance(dt)
         self.positions_m = state.positions_m.copy()
         self.velocities_mps = state.velocities_mps.copy()
         self._evaluate_radio()
         offered = np.where(self.session_active, self.source_rate_bps, 0.0)
-        flow = step_flow(
-            queues_bits=self.queues_bits, next_hop=self.next_hop, link_rate_bps=self.radio_state.goodput_bps,
-            offered_bps=offered, sources=self.sources, destinations=self.destinations,
-            session_active=self.session_active, buffer_bits=sc.network.buffer_bits, dt_s=dt,
+        longest = max((len(p) - 1 for p in self.paths() if p), default=1)
+        flow = advance_flow(
+            self.queues_bits, self.next_hop, self.radio_state.goodput_bps, offered, self.sources,
+            self.destinations, self.session_active, sc.network.buffer_bits, dt,
+            n_substeps=max(FLOW_SUBSTEPS, longest + 1),
         )
-        self.queues_bits = flow.queues_bits
-        self.throughput_bps = flow.delivered_bits / dt
-        self.forwarded_bps = flow.forwarded_bits / dt
+        self.queues_bits = np.array(flow.queues_bits)
+        self.throughput_bps = np.array(flow.throughput_bps)
+        self.forwarded_bps = flow.transmitted_bits / dt
         self.dropped_bps = flow.dropped_bits / dt
-        self.airtime = flow.airtime
-        loss = flow.dropped_bits.sum(axis=1) > 0
-        self.aimd.update(loss=loss, controlled=commands.set_rate, current_rates_bps=self.source_rate_bps)
+        self.airtime = np.array(flow.airtime)
+        self.aimd_rate_bps = next_source_rates(self.source_rate_bps, flow, self.sources, self.aimd)
         self.in_range = self._reachable(self.radio_state.gain)
         self.messages.send(commands.messages, self.in_range)
         self.inbox = self.messages.advance()
