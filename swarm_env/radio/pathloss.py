@@ -1,0 +1,102 @@
+"""Log-distance path loss and its gradient (MATH.md §1).
+
+    PL(d) = PL0 + 10·n·log10(max(d, d0)/d0) + A_att,   PL0 = 20·log10(4π·d0·f/c)
+
+The model computes gains from *squared* distances, so the common open-sky case n = 2 needs no
+logarithm at all: G = 10^(−(PL0 + A_att)/10) · d0² / max(d², d0²). Every path-loss number in the
+project goes through :func:`distance_gain`; :func:`path_loss_db` is its dB view.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike, DTypeLike
+
+from swarm_env.radio.params import ChannelParams
+from swarm_env.units import SPEED_OF_LIGHT_MPS
+
+
+def reference_path_loss_db(params: ChannelParams) -> float:
+    """Free-space loss at the reference distance d0 (≈ 40.05 dB at 1 m, 2.4 GHz)."""
+    wavelength_m = SPEED_OF_LIGHT_MPS / params.carrier_hz
+    return 20.0 * math.log10(4.0 * math.pi * params.reference_distance_m / wavelength_m)
+
+
+def distance_independent_loss_db(params: ChannelParams) -> float:
+    """The part of PL that does not depend on geometry: PL0 + A_att."""
+    return reference_path_loss_db(params) + params.extra_attenuation_db
+
+
+def squared_distance_m2(from_m: ArrayLike, to_m: ArrayLike, dtype: DTypeLike = np.float32) -> np.ndarray:
+    """(R, N) squared distances between two point sets, per axis (no (R, N, 3) temporary).
+
+    float32 is harmless here: positions within a few km keep ~1e-7 relative accuracy, far below
+    any radio-model uncertainty, and it halves the memory traffic of the N² pipeline.
+    """
+    a = np.asarray(from_m, dtype=dtype)
+    b = np.asarray(to_m, dtype=dtype)
+    if a.ndim != 2 or a.shape[1] != 3 or b.ndim != 2 or b.shape[1] != 3:
+        raise ValueError(f"positions must have shape (N, 3); got {a.shape} and {b.shape}")
+    d2 = np.subtract.outer(a[:, 0], b[:, 0])
+    d2 *= d2
+    for axis in (1, 2):
+        diff = np.subtract.outer(a[:, axis], b[:, axis])
+        diff *= diff
+        d2 += diff
+    return d2
+
+
+def pairwise_squared_distance_m2(positions_m: ArrayLike, dtype: DTypeLike = np.float32) -> np.ndarray:
+    """(N, N) squared distances between all nodes."""
+    return squared_distance_m2(positions_m, positions_m, dtype)
+
+
+def distance_gain(squared_distance_m2: ArrayLike, params: ChannelParams) -> np.ndarray:
+    """Linear gain factor (max(d, d0)/d0)^(−n) from squared distances, in the input's float dtype.
+
+    This is the only place the distance law is evaluated. n = 2 and n = 4 avoid transcendental
+    functions (a reciprocal, squared); other exponents use a power.
+    """
+    d2 = np.asarray(squared_distance_m2)
+    if not np.issubdtype(d2.dtype, np.floating):
+        d2 = d2.astype(np.float64)
+    d0_sq = params.reference_distance_m**2
+    ratio = np.maximum(d2, d2.dtype.type(d0_sq))
+    if d0_sq != 1.0:
+        ratio /= d2.dtype.type(d0_sq)
+    n = params.path_loss_exponent
+    if n == 2.0:
+        return np.reciprocal(ratio, out=ratio)
+    if n == 4.0:
+        np.reciprocal(ratio, out=ratio)
+        return np.multiply(ratio, ratio, out=ratio)
+    if n == 0.0:
+        return np.ones_like(ratio)
+    return np.power(ratio, ratio.dtype.type(-0.5 * n), out=ratio)
+
+
+def path_loss_db(distance_m: ArrayLike, params: ChannelParams) -> np.ndarray:
+    """Line-of-sight path loss in dB for distances of any shape (no obstacles, no shadowing)."""
+    d = np.asarray(distance_m, dtype=np.float64)
+    return distance_independent_loss_db(params) - 10.0 * np.log10(distance_gain(d * d, params))
+
+
+def log_gain_gradient(positions_m: ArrayLike, params: ChannelParams) -> np.ndarray:
+    """∇_{π_a} ln G(π_a, π_b) as an (N, N, 3) array: −n·(π_a − π_b)/d² for d > d0, else 0.
+
+    Obstacles, shadowing and fading are piecewise constant in the positions, so they add nothing.
+    The gradient with respect to the *receiver* position π_b is ``-out[a, b]`` (ln G depends on
+    π_a − π_b only), i.e. ``out[b, a]``.
+    """
+    pos = np.asarray(positions_m, dtype=np.float64)
+    if pos.ndim != 2 or pos.shape[1] != 3:
+        raise ValueError(f"positions_m must have shape (N, 3); got {pos.shape}")
+    diff = pos[:, None, :] - pos[None, :, :]
+    d2 = np.einsum("abk,abk->ab", diff, diff)
+    outside = d2 > params.reference_distance_m**2
+    scale = np.zeros_like(d2)
+    np.divide(-params.path_loss_exponent, d2, out=scale, where=outside)
+    diff *= scale[:, :, None]
+    return diff
