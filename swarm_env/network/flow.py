@@ -181,8 +181,9 @@ def advance_flow(
         offered_bits += injected_bits
         need = np.where(can_send, queues / safe_capacity_bits, 0.0)
         share = weighted_max_min_share(need.T, weight.T).T
-        # a queue whose whole need was granted empties exactly (no floating-point dust is left over)
-        send = np.where(can_send & (share >= need), queues, share * capacity_bits)
+        # A queue granted its whole need empties exactly, so no floating-point dust is left over.
+        # Nothing moves without airtime, even a subnormal backlog whose need rounds to 0.
+        send = np.where(can_send & (share > 0) & (share >= need), queues, share * capacity_bits)
         queues -= send
         arrivals = np.bincount(arrival_index, weights=send.ravel(), minlength=s_count * n).reshape(s_count, n)
         delivered += arrivals[s_idx, dst]
