@@ -63,7 +63,7 @@ def distance_gain(squared_distance_m2: ArrayLike, params: ChannelParams) -> np.n
     if not np.issubdtype(d2.dtype, np.floating):
         d2 = d2.astype(np.float64)
     d0_sq = params.reference_distance_m**2
-    ratio = np.maximum(d2, d2.dtype.type(d0_sq))
+    ratio = np.asarray(np.maximum(d2, d2.dtype.type(d0_sq)))  # 0-d stays an array for out=
     if d0_sq != 1.0:
         ratio /= d2.dtype.type(d0_sq)
     n = params.path_loss_exponent
