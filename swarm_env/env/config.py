@@ -27,7 +27,7 @@ class EnvConfig:
     message_loss: float = 0.0
     message_delay_steps: int = 1
     max_neighbors: int = 16
-    neighbor_snr_db: float = 10.0  # radio range: SNR at the sender's maximum power
+    neighbor_snr_db: float = 12.0  # radio range: SNR at the sender's maximum power (GMSK PER < 1 %)
     action_out_of_bounds: str = "clip"
     render_mode: str | None = None
     battery_autonomy_s: float = 1200.0  # Intel Aero: about 20 minutes of flight

@@ -23,8 +23,10 @@ class Snapshot:
     gain: np.ndarray  # (N, N) linear, gain[i, k] from i to k
     noise_w: float
     interference_w: np.ndarray  # (N, N) interference seen by link i -> k
-    sinr: np.ndarray  # (N, N) linear
-    goodput_bps: np.ndarray  # (N, N) GMSK goodput of link i -> k
+    sinr: np.ndarray  # (N, N) linear, every node that transmitted last period counted as on the air
+    # (N, N) GMSK goodput of link i -> k: on links of active routes the expectation over the
+    # interferers' on/off states (what the data plane used); elsewhere with every interferer on
+    goodput_bps: np.ndarray
     capacity_bps: np.ndarray  # (N, N) the optimizers' smooth capacity model
     routes: np.ndarray  # (S, N) next hop per session per node, -1 = none
     paths: tuple[tuple[int, ...] | None, ...]  # per session, source..destination, None when broken

@@ -4,9 +4,10 @@ One `step` is one control period Δt of the scenario:
 
 1. the agents' commands set tx powers, next hops, controller-set source rates and motion setpoints;
 2. the flight backend integrates Δt (physics sub-steps inside);
-3. the radio model evaluates gains, SINR and GMSK goodput at the new positions; interference
-   from node j is weighted by the fraction of the previous period j spent transmitting
-   (a mean-field model of packets colliding in time);
+3. the radio model evaluates gains, SINR and GMSK goodput at the new positions. The SINR matrix
+   counts every node that transmitted last period as on the air; on the links that carry traffic
+   the goodput is the expectation over which interferers are on the air, each for the fraction of
+   the previous period it spent transmitting (`swarm_env.radio.collisions`);
 4. the fluid data plane moves traffic along the routes over the goodput matrix;
 5. AIMD updates the rates of sessions no controller drives; messages are delivered.
 """
@@ -30,8 +31,9 @@ from swarm_env.network import (
     next_source_rates,
     trace_path,
 )
-from swarm_env.radio import RadioModel
-from swarm_env.radio.noise import effective_noise_w
+from swarm_env.radio.collisions import expected_link_goodput_bps
+from swarm_env.radio.model import RadioModel
+from swarm_env.radio.noise import noise_w as effective_noise_w
 from swarm_env.scenario import Scenario
 from swarm_env.units import dbm_to_w
 
@@ -88,7 +90,7 @@ class SwarmWorld:
         self.velocities_mps = state.velocities_mps.copy()
         self.hover_target_m = self.positions_m.copy()
         self.motion_mode = np.full(self.n, MOTION_HOVER)
-        self.tx_power_dbm = (self.p_min_dbm + self.p_max_dbm) / 2.0
+        self.tx_power_dbm = self.p_max_dbm.copy()  # radios start at full power, as WNOS and most SDR set-ups
         self.session_active = self._active_sessions(0.0)
         gain = self.radio.gain(self.positions_m)
         self.in_range = self._reachable(gain)
@@ -124,7 +126,7 @@ class SwarmWorld:
         offered = np.where(self.session_active, self.source_rate_bps, 0.0)
         longest = max((len(p) - 1 for p in self.paths() if p), default=1)
         flow = advance_flow(
-            self.queues_bits, self.next_hop, self.radio_state.goodput_bps, offered, self.sources,
+            self.queues_bits, self.next_hop, self.link_goodput_bps, offered, self.sources,
             self.destinations, self.session_active, sc.network.buffer_bits, dt,
             n_substeps=max(FLOW_SUBSTEPS, longest + 1),
         )
@@ -187,6 +189,23 @@ class SwarmWorld:
         )
         active_power = self.tx_power_w * self.airtime
         self.received_interference_w = active_power @ self.radio_state.gain
+        self.link_goodput_bps = self._link_goodput()
+
+    def _link_goodput(self) -> np.ndarray:
+        """The goodput matrix the data plane uses: collision-averaged on the links of active routes."""
+        goodput = np.array(self.radio_state.goodput_bps, dtype=float)
+        links = sorted({
+            (int(path[h]), int(path[h + 1]))
+            for s, path in enumerate(self.paths()) if path and self.session_active[s]
+            for h in range(len(path) - 1)
+        })
+        if links:
+            arr = np.array(links, dtype=np.int64)
+            rs = self.radio_state
+            goodput[arr[:, 0], arr[:, 1]] = expected_link_goodput_bps(
+                rs.gain, self.tx_power_w, self.airtime, self.channel, arr, rs.noise_w, self.scenario.channel,
+            )
+        return goodput
 
     def _setpoints(self, commands: Commands) -> FlightSetpoints:
         mode = commands.motion_mode.copy()
@@ -237,7 +256,7 @@ class SwarmWorld:
             positions_m=self.positions_m.copy(), velocities_mps=self.velocities_mps.copy(),
             tx_power_w=self.tx_power_w.copy(), airtime=self.airtime.copy(), channel=self.channel.copy(),
             gain=rs.gain.copy(), noise_w=rs.noise_w, interference_w=rs.interference_w.copy(),
-            sinr=rs.sinr.copy(), goodput_bps=rs.goodput_bps.copy(), capacity_bps=rs.capacity_bps.copy(),
+            sinr=rs.sinr.copy(), goodput_bps=self.link_goodput_bps.copy(), capacity_bps=rs.capacity_bps.copy(),
             routes=self.next_hop.copy(), paths=self.paths(), queues_bits=self.queues_bits.copy(),
             source_rate_bps=self.source_rate_bps.copy(), session_active=self.session_active.copy(),
             session_throughput_bps=self.throughput_bps.copy(), forwarded_bps=self.forwarded_bps.copy(),

@@ -28,7 +28,7 @@ def toy() -> Scenario:
     at full power while the 6–7 m hops through C or D are well above it, so each source must pick
     a relay — the x_AC/x_AD choice of the paper's example. One shared band (K = 1), as in eq. (1).
     """
-    channel = ChannelParams(path_loss_exponent=2.0, extra_attenuation_db=47.0)
+    channel = ChannelParams(path_loss_exponent=2.0, extra_attenuation_db=50.0)
     nodes = (
         Node("A", "source", (0.0, 0.0, 3.0), hold=True),
         Node("B", "source", (0.0, 6.0, 3.0), hold=True),
@@ -81,7 +81,7 @@ def s1() -> Scenario:
     """
     channel = ChannelParams(
         path_loss_exponent=3.0, shadowing_sigma_db=6.0, background_interference_dbm=-95.0,
-        extra_attenuation_db=14.0, **_FDM2,
+        extra_attenuation_db=20.0, **_FDM2,
     )
     return Scenario(
         name="s1", nodes=_office_nodes(), sessions=_office_sessions(),
@@ -116,7 +116,7 @@ def s3() -> Scenario:
     """
     channel = ChannelParams(
         path_loss_exponent=2.2, shadowing_sigma_db=2.0, background_interference_dbm=-105.0,
-        extra_attenuation_db=38.0, **_FDM3,
+        extra_attenuation_db=33.0, **_FDM3,
     )
     nodes = (
         Node("S1", "source", (0.0, 8.0, 2.0), hold=True),
@@ -147,7 +147,7 @@ def s4() -> Scenario:
     """
     channel = ChannelParams(
         path_loss_exponent=2.2, shadowing_sigma_db=4.0, background_interference_dbm=-100.0,
-        extra_attenuation_db=36.0, **_FDM3,
+        extra_attenuation_db=31.0, **_FDM3,
     )
     nodes = (
         Node("GS", "ground", (0.0, 0.0, 0.5)),
@@ -161,17 +161,18 @@ def s4() -> Scenario:
     )
     sessions = (Session("chain_south", "GS", "GD"), Session("chain_north", "GS", "GD"))
     rubble = Obstacle("collapsed_building", (15.0, -2.0, 0.0), (30.0, 2.0, 4.0), loss_db=30.0)
+    debris = Obstacle("debris", (36.0, -2.0, 0.0), (39.0, 2.0, 4.0), loss_db=20.0)
     return Scenario(
         name="s4", nodes=nodes, sessions=sessions,
         bounds=Bounds((-5.0, -15.0, 0.0), (50.0, 15.0, 12.0), kind="open_sky"),
-        obstacles=(rubble,), channel=channel,
+        obstacles=(rubble, debris), channel=channel,
         description="Paper Scenario 4: mixed ground/aerial relay network after an infrastructure collapse.",
     )
 
 
-def _chamber(name: str, nodes: tuple[Node, ...], description: str) -> Scenario:
+def _chamber(name: str, nodes: tuple[Node, ...], description: str, attenuation_db: float) -> Scenario:
     # Anechoic chamber: free space (n = 2), no shadowing, > 100 dB isolation (no background).
-    channel = ChannelParams(path_loss_exponent=2.0, extra_attenuation_db=46.0, **_FDM2)
+    channel = ChannelParams(path_loss_exponent=2.0, extra_attenuation_db=attenuation_db, **_FDM2)
     return Scenario(
         name=name, nodes=nodes, sessions=_office_sessions(),
         bounds=Bounds((0.0, 0.0, 0.0), (15.0, 15.0, 7.0)), channel=channel,
@@ -198,7 +199,7 @@ def s5() -> Scenario:
         Node("D1", "destination", (13.0, 13.0, 2.0), hold=True),
         Node("D2", "destination", (13.0, 2.0, 2.0), hold=True),
     )
-    return _chamber("s5", nodes, "Paper Scenario 5: chamber flight, crossing sessions, clustered relays.")
+    return _chamber("s5", nodes, "Paper Scenario 5: chamber flight, crossing sessions, clustered relays.", 48.0)
 
 
 def s6() -> Scenario:
@@ -218,7 +219,7 @@ def s6() -> Scenario:
         Node("D1", "destination", (13.0, 6.0, 2.0), hold=True),
         Node("D2", "destination", (13.0, 9.0, 2.0), hold=True),
     )
-    return _chamber("s6", nodes, "Paper Scenario 6: chamber flight, parallel sessions, swapped relays.")
+    return _chamber("s6", nodes, "Paper Scenario 6: chamber flight, parallel sessions, interleaved relays.", 51.0)
 
 
 for _factory in (toy, s1, s2, s3, s4, s5, s6):
