@@ -53,6 +53,7 @@ from swarm_env.radio.sinr import (
     link_coupling_matrix,
     link_interference_w,
     received_power_per_channel_w,
+    signal_power_w,
     sinr_from_interference,
     sinr_matrix,
 )
@@ -96,6 +97,7 @@ __all__ = [
     "resolve_obstacle_losses_db",
     "segment_box_crossings_slab",
     "shannon_capacity_bps",
+    "signal_power_w",
     "sinr_for_bit_error_probability",
     "sinr_for_packet_error_rate",
     "sinr_from_interference",

@@ -45,6 +45,7 @@ from swarm_env.radio.sinr import (
     interferer_mask,
     link_interference_w,
     received_power_per_channel_w,
+    signal_power_w,
     sinr_from_interference,
 )
 
@@ -113,6 +114,7 @@ class RadioModel:
         self._pair_factor_stale = True
         self._gain_positions_m: np.ndarray | None = None
         self._gain_cache: np.ndarray | None = None
+        self._scratch: np.ndarray | None = None
 
     # ------------------------------------------------------------------ lifecycle
     def reset(self, num_nodes: int, rng: np.random.Generator) -> None:
@@ -205,12 +207,13 @@ class RadioModel:
         n = pos.shape[0]
         gain = np.empty((n, n), dtype=np.float32)
         pos32 = pos.astype(np.float32)
-        base = np.float32(self._base_gain)
+        base = self._base_gain
         factor = self._pair_factor
 
         def rows(block: slice) -> None:
-            g = distance_gain(squared_distance_m2(pos32[block], pos32), self.params)
-            g *= base
+            g = distance_gain(
+                squared_distance_m2(pos32[block], pos32), self.params, base, overwrite_input=True
+            )
             if factor is not None:
                 g *= factor[block]
             local = np.arange(g.shape[0])
@@ -252,25 +255,30 @@ class RadioModel:
         interferers = interferer_mask(active, self.params)
         n = pos.shape[0]
         blocks = self._blocks(n)
-        partials = self._map(
-            lambda b: received_power_per_channel_w(gain[b], power[b], interferers[b], chan[b], self.params),
-            blocks,
-        )
-        per_channel = np.sum(partials, axis=0) if len(partials) > 1 else partials[0]
+        sinr = np.empty((n, n))  # holds the received powers R = G·p until step 3
         interference = np.empty((n, n))
-        sinr = np.empty((n, n))
         goodput = np.empty((n, n))
         capacity = np.empty((n, n), dtype=np.float32)
+        if self._scratch is None or self._scratch.shape != (n, n):
+            self._scratch = np.empty((n, n))  # reused: fresh pages cost ~1 ms per 8 MB
+        scratch = self._scratch
+
+        def received(block: slice) -> np.ndarray:
+            signal_power_w(gain[block], power[block], out=sinr[block])
+            return received_power_per_channel_w(sinr[block], interferers[block], chan[block], self.params)
+
+        partials = self._map(received, blocks)
+        per_channel = partials[0] if len(partials) == 1 else np.sum(partials, axis=0)
 
         def rows(block: slice) -> None:
-            g = gain[block]
-            local = np.arange(g.shape[0])
+            local = np.arange(block.stop - block.start)
             diagonal = (local, local + block.start)
+            signal = sinr[block]
             i_rows = link_interference_w(
-                per_channel, g, power[block], interferers[block], chan[block], out=interference[block]
+                per_channel, signal, interferers[block], chan[block], out=interference[block]
             )
             i_rows[diagonal] = 0.0
-            s_rows = sinr_from_interference(g, power[block], i_rows, self.noise_w, out=sinr[block])
+            s_rows = sinr_from_interference(signal, i_rows, self.noise_w, out=signal, scratch=scratch[block])
             s_rows[diagonal] = 0.0
             gmsk_goodput_bps(s_rows, self.params, out=goodput[block])
             shannon_capacity_bps(s_rows, self.gap_linear, self.params, dtype=np.float32, out=capacity[block])

@@ -40,10 +40,11 @@ def squared_distance_m2(from_m: ArrayLike, to_m: ArrayLike, dtype: DTypeLike = n
     if a.ndim != 2 or a.shape[1] != 3 or b.ndim != 2 or b.shape[1] != 3:
         raise ValueError(f"positions must have shape (N, 3); got {a.shape} and {b.shape}")
     d2 = np.subtract.outer(a[:, 0], b[:, 0])
-    d2 *= d2
+    np.multiply(d2, d2, out=d2)
+    diff = np.empty_like(d2)
     for axis in (1, 2):
-        diff = np.subtract.outer(a[:, axis], b[:, axis])
-        diff *= diff
+        np.subtract.outer(a[:, axis], b[:, axis], out=diff)
+        np.multiply(diff, diff, out=diff)
         d2 += diff
     return d2
 
@@ -53,28 +54,39 @@ def pairwise_squared_distance_m2(positions_m: ArrayLike, dtype: DTypeLike = np.f
     return squared_distance_m2(positions_m, positions_m, dtype)
 
 
-def distance_gain(squared_distance_m2: ArrayLike, params: ChannelParams) -> np.ndarray:
-    """Linear gain factor (max(d, d0)/d0)^(−n) from squared distances, in the input's float dtype.
+def distance_gain(
+    squared_distance_m2: ArrayLike, params: ChannelParams, scale: float = 1.0, overwrite_input: bool = False
+) -> np.ndarray:
+    """scale·(max(d, d0)/d0)^(−n) from squared distances d², in the input's float dtype.
 
-    This is the only place the distance law is evaluated. n = 2 and n = 4 avoid transcendental
-    functions (a reciprocal, squared); other exponents use a power.
+    This is the only place the distance law is evaluated. n = 2 costs a max and a division, n = 4
+    one multiplication more; other exponents use a power. ``overwrite_input`` reuses the d² buffer.
     """
     d2 = np.asarray(squared_distance_m2)
     if not np.issubdtype(d2.dtype, np.floating):
         d2 = d2.astype(np.float64)
+        overwrite_input = True
+    ftype = d2.dtype.type
     d0_sq = params.reference_distance_m**2
-    ratio = np.asarray(np.maximum(d2, d2.dtype.type(d0_sq)))  # 0-d stays an array for out=
-    if d0_sq != 1.0:
-        ratio /= d2.dtype.type(d0_sq)
+    if overwrite_input and d2.ndim:
+        ratio = np.maximum(d2, ftype(d0_sq), out=d2)
+    else:
+        ratio = np.asarray(np.maximum(d2, ftype(d0_sq)))  # 0-d stays an array for out=
     n = params.path_loss_exponent
     if n == 2.0:
-        return np.reciprocal(ratio, out=ratio)
+        return np.divide(ftype(scale * d0_sq), ratio, out=ratio)
     if n == 4.0:
-        np.reciprocal(ratio, out=ratio)
-        return np.multiply(ratio, ratio, out=ratio)
-    if n == 0.0:
-        return np.ones_like(ratio)
-    return np.power(ratio, ratio.dtype.type(-0.5 * n), out=ratio)
+        np.divide(ftype(d0_sq), ratio, out=ratio)
+        np.multiply(ratio, ratio, out=ratio)
+    elif n == 0.0:
+        ratio.fill(1.0)
+    else:
+        if d0_sq != 1.0:
+            ratio /= ftype(d0_sq)
+        np.power(ratio, ftype(-0.5 * n), out=ratio)
+    if scale != 1.0:
+        ratio *= ftype(scale)
+    return ratio
 
 
 def path_loss_db(distance_m: ArrayLike, params: ChannelParams) -> np.ndarray:

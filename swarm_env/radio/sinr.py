@@ -7,11 +7,15 @@ same channel, the adjacent-channel leakage for |c_j − c_i| = 1 and 0 otherwise
 interferers (the nodes transmitting this period, or every node in the paper-faithful mode). The
 value is what link i→k *would* see, so it is defined for every pair whether or not i transmits.
 
-Cost O(K·N²): per channel c, the total power arriving at each receiver, I_c[k] = Σ_j ζ(c_j, c)·
-G[j,k]·p_j over j ∈ T, is one matrix-vector product; link i→k then removes its own transmitter,
-I[i,k] = I_{c_i}[k] − [i ∈ T]·G[i,k]·p_i (the j = k term vanishes because G[k,k] = 0). The sums and
-the subtraction run in float64 on the same values, so the cancellation is exact to ~1e-16 of the
-total even when the link's own signal dominates.
+Cost O(K·N²), in three steps that each work on a block of transmitter rows (so callers can split
+the N² work across threads): the received powers R[j,k] = G[j,k]·p_j (:func:`signal_power_w`); per
+channel c, the total arriving at each receiver, I_c[k] = Σ_{j∈T} ζ(c_j, c)·R[j,k], as column sums
+(:func:`received_power_per_channel_w`, partial sums over blocks add up); and per link the removal
+of its own transmitter, I[i,k] = I_{c_i}[k] − [i ∈ T]·R[i,k] (the j = k term vanishes because
+G[k,k] = 0; :func:`link_interference_w`). The sums and the subtraction run in float64 on the very
+same R values, so the cancellation is exact to ~1e-16 of the total even when the link's own signal
+dominates. No BLAS call is involved: a matrix-vector product through a threaded BLAS was the
+slowest and least predictable step on a shared 2-core machine.
 """
 
 from __future__ import annotations
@@ -65,40 +69,62 @@ def check_radio_inputs(
     return power, active, chan.astype(np.intp)
 
 
-def received_power_per_channel_w(
-    gain_rows: np.ndarray,
-    tx_power_rows_w: np.ndarray,
-    interferer_rows: np.ndarray,
-    channel_rows: np.ndarray,
-    params: ChannelParams,
+def signal_power_w(
+    gain_rows: np.ndarray, tx_power_rows_w: np.ndarray, out: np.ndarray | None = None
 ) -> np.ndarray:
-    """(K, N) float64: I_c[k] = Σ_j ζ(c_j, c)·G[j,k]·p_j over the interferers j among the rows given.
+    """R[i, k] = G[i,k]·p_i, the power (W, float64) receiver k gets from transmitter i."""
+    return np.multiply(gain_rows, tx_power_rows_w[:, None], out=out, dtype=np.float64)
+
+
+def received_power_per_channel_w(
+    signal_rows_w: np.ndarray, interferer_rows: np.ndarray, channel_rows: np.ndarray, params: ChannelParams
+) -> np.ndarray:
+    """(K, N) float64: I_c[k] = Σ_j ζ(c_j, c)·R[j,k] over the interferers j among the rows given.
 
     Linear in the rows, so the totals over all transmitters are the sum over any row blocks.
     """
-    zeta = channel_leakage_matrix(params.num_channels, params.adjacent_channel_leakage)
-    weight = zeta[channel_rows, :] * (tx_power_rows_w * interferer_rows)[:, None]  # (R, K)
-    return weight.T @ np.asarray(gain_rows, dtype=np.float64)
+    num_channels = params.num_channels
+    per_source = np.zeros((num_channels, signal_rows_w.shape[1]))
+    for c in range(num_channels):
+        rows = interferer_rows if num_channels == 1 else interferer_rows & (channel_rows == c)
+        if rows.all():
+            np.sum(signal_rows_w, axis=0, out=per_source[c])
+        elif rows.any():
+            np.add.reduce(signal_rows_w, axis=0, where=rows[:, None], out=per_source[c])
+    if num_channels == 1:
+        return per_source
+    zeta = channel_leakage_matrix(num_channels, params.adjacent_channel_leakage)
+    return zeta.T @ per_source
 
 
 def link_interference_w(
     per_channel_w: np.ndarray,
-    gain_rows: np.ndarray,
-    tx_power_rows_w: np.ndarray,
+    signal_rows_w: np.ndarray,
     interferer_rows: np.ndarray,
     channel_rows: np.ndarray,
     out: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Interference I[i, k] for the transmitter rows i given, from the per-channel totals.
-
-    Works on a block of rows so that callers can split the N² work; ``out`` (float64, the block's
-    shape) avoids temporaries.
-    """
-    own = np.multiply(gain_rows, (tx_power_rows_w * interferer_rows)[:, None], out=out, dtype=np.float64)
+    """I[i, k] = I_{c_i}[k] − [i ∈ T]·R[i,k] for the transmitter rows given (float64, W)."""
     total = per_channel_w[0][None, :] if per_channel_w.shape[0] == 1 else per_channel_w[channel_rows]
-    np.subtract(total, own, out=own)
+    if interferer_rows.all():
+        result = np.subtract(total, signal_rows_w, out=out)
+    else:
+        result = np.multiply(signal_rows_w, interferer_rows[:, None], out=out)
+        np.subtract(total, result, out=result)
     # rounding can leave −1e-16 of the total where the own term dominated
-    return np.maximum(own, 0.0, out=own)
+    return np.maximum(result, 0.0, out=result)
+
+
+def sinr_from_interference(
+    signal_rows_w: np.ndarray,
+    interference_rows_w: np.ndarray,
+    noise_w: float,
+    out: np.ndarray | None = None,
+    scratch: np.ndarray | None = None,
+) -> np.ndarray:
+    """SINR = R / (N + I), linear float64; ``out`` may be ``signal_rows_w`` itself, ``scratch`` (a
+    float64 array of the same shape) holds the denominator instead of a fresh temporary."""
+    return np.divide(signal_rows_w, np.add(interference_rows_w, noise_w, out=scratch), out=out)
 
 
 def interference_matrix_w(
@@ -109,25 +135,7 @@ def interference_matrix_w(
     params: ChannelParams,
 ) -> np.ndarray:
     """(N, N) float64 interference seen by link i→k, in W (diagonal 0)."""
-    gain = _check_gain(gain)
-    power, active, chan = check_radio_inputs(gain.shape[0], tx_power_w, transmitting, channel, params)
-    interferers = interferer_mask(active, params)
-    per_channel = received_power_per_channel_w(gain, power, interferers, chan, params)
-    out = link_interference_w(per_channel, gain, power, interferers, chan)
-    np.fill_diagonal(out, 0.0)
-    return out
-
-
-def sinr_from_interference(
-    gain_rows: np.ndarray,
-    tx_power_rows_w: np.ndarray,
-    interference_rows_w: np.ndarray,
-    noise_w: float,
-    out: np.ndarray | None = None,
-) -> np.ndarray:
-    """SINR = G·p / (N + I) for a block of transmitter rows (linear, float64)."""
-    signal = np.multiply(gain_rows, tx_power_rows_w[:, None], out=out, dtype=np.float64)
-    return np.divide(signal, interference_rows_w + noise_w, out=signal)
+    return sinr_matrix(gain, tx_power_w, transmitting, channel, 1.0, params)[1]
 
 
 def sinr_matrix(
@@ -138,11 +146,15 @@ def sinr_matrix(
     noise_w: float,
     params: ChannelParams,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(sinr, interference_w), both (N, N) float64 with zero diagonals."""
+    """(sinr, interference_w), both (N, N) float64 with zero diagonals, for any gain matrix."""
     gain = _check_gain(gain)
-    power = np.asarray(tx_power_w, dtype=np.float64)
-    interference = interference_matrix_w(gain, power, transmitting, channel, params)
-    sinr = sinr_from_interference(gain, power, interference, noise_w)
+    power, active, chan = check_radio_inputs(gain.shape[0], tx_power_w, transmitting, channel, params)
+    interferers = interferer_mask(active, params)
+    signal = signal_power_w(gain, power)
+    per_channel = received_power_per_channel_w(signal, interferers, chan, params)
+    interference = link_interference_w(per_channel, signal, interferers, chan)
+    np.fill_diagonal(interference, 0.0)
+    sinr = sinr_from_interference(signal, interference, noise_w, out=signal)
     np.fill_diagonal(sinr, 0.0)
     return sinr, interference
 
