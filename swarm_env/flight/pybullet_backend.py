@@ -1,0 +1,235 @@
+"""PyBullet flight backend: quadrotor rigid bodies driven by rotor thrusts at ``physics_hz``.
+
+Per physics sub-step (1/240 s by default), for all flying nodes at once:
+
+1. velocity command from the setpoints: the shared position P loop
+   (:func:`~swarm_env.flight.guidance.position_to_velocity`) for position setpoints and hold nodes,
+   the (speed-clipped) velocity setpoint otherwise;
+2. the shared :class:`~swarm_env.flight.safety.SafetyFilter` (geofence, separation);
+3. :class:`~swarm_env.flight.pid.CascadedController`: velocity PID -> thrust vector and attitude ->
+   attitude P -> rate PID -> mixer -> four rotor thrusts (k_f w^2, motor lag, clipped) -> the net
+   body force and torque of those thrusts (plus rotor drag);
+4. per drone: one ``applyExternalForce`` (net thrust + drag, LINK_FRAME at the centre of mass) and
+   one ``applyExternalTorque`` (LINK_FRAME), then one ``stepSimulation`` for the whole world;
+5. per drone: ``getBasePositionAndOrientation`` and ``getBaseVelocity``, batched into one array.
+
+Those four PyBullet calls per drone per step are the only per-drone Python work; everything else is
+numpy on (M, k) arrays. Engine settings: a private ``p.DIRECT`` client, gravity -9.81 z, fixed step
+1/physics_hz with no internal sub-steps, zero PyBullet linear/angular damping (drag is modelled in
+the mixer output instead, so the damping is not counted twice), URDF inertia used as written
+(``URDF_USE_INERTIA_FROM_FILE``; PyBullet would otherwise derive it from the collision box), and
+deterministic overlapping pairs so contact order cannot depend on memory layout. Contacts stay on
+(drone-drone and drone-ground-node collisions are physical); the safety layer keeps bodies apart,
+so the contact solver normally has nothing to do and its iteration count does not cost time.
+
+Static (ground) nodes are fixed-base bodies: they collide but are never integrated or read back.
+There is no floor body: the geofence keeps drones ``wall_margin_m`` above the box's floor, and
+leaving the floor out lets a node start at any height without a contact transient.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+
+import numpy as np
+import pybullet as p
+
+from swarm_env.flight.base import (
+    GRAVITY_MPS2,
+    FlightConfig,
+    FlightSetpoints,
+    FlightState,
+    SubstepClock,
+    make_state,
+    quaternion_to_rpy,
+)
+from swarm_env.flight.guidance import BRAKING_FRACTION, DEFAULT_POSITION_GAIN_PER_S, PositionLoop
+from swarm_env.flight.pid import CascadedController, ControllerGains
+from swarm_env.flight.quadrotor_params import QuadrotorParams, default_urdf_path
+from swarm_env.flight.safety import DEFAULT_WALL_MARGIN_M, SafetyFilter
+
+# the rigid body lags its velocity setpoint by a fraction of a second; keep this much extra
+# distance in the separation barrier so that the *measured* separation holds, not just the command
+DEFAULT_SEPARATION_BUFFER_M = 0.1
+_ZERO3 = (0.0, 0.0, 0.0)
+
+
+class PyBulletBackend:
+    """Quadrotors in PyBullet under a PX4-like cascade; see the module docstring."""
+
+    def __init__(
+        self,
+        config: FlightConfig,
+        gains: ControllerGains | None = None,
+        position_gain_per_s: float = DEFAULT_POSITION_GAIN_PER_S,
+        wall_margin_m: float = DEFAULT_WALL_MARGIN_M,
+        separation_buffer_m: float = DEFAULT_SEPARATION_BUFFER_M,
+        urdf_path: str | None = None,
+    ) -> None:
+        self.config = config
+        self.urdf_path = str(urdf_path or default_urdf_path())
+        self.params = QuadrotorParams.from_urdf(self.urdf_path)
+        max_tilt = (gains or ControllerGains()).max_tilt_rad
+        self._check_feasible(config, max_tilt)
+        self.gains = gains
+        self.position_gain_per_s = float(position_gain_per_s)
+        self.safety = SafetyFilter(
+            config, wall_margin_m=wall_margin_m, separation_buffer_m=separation_buffer_m
+        )
+        self._clock = SubstepClock(config.physics_hz)
+        n = config.num_nodes
+        self._fly_index = np.flatnonzero(config.flying)
+        self._all_fly = self._fly_index.size == n
+        self._num_fly = int(self._fly_index.size)
+        self.controller = CascadedController(
+            self.params, self._num_fly, config.physics_dt_s, config.max_accel_mps2, gains
+        )
+        self._client = -1
+        self._body_ids: list[int] = []
+        self._static_ids: list[int] = []
+        self.position_loop = PositionLoop(
+            n, self.position_gain_per_s, config.max_speed_mps, BRAKING_FRACTION * config.max_accel_mps2
+        )
+        self._home = np.zeros((n, 3))
+        self._positions = np.zeros((n, 3))  # every node; static rows fixed at home
+        self._rows = np.zeros((self._num_fly, 13))
+        self._ready = False
+
+    @staticmethod
+    def _check_feasible(config: FlightConfig, max_tilt_rad: float) -> None:
+        """The airframe must be able to produce the configured acceleration."""
+        from swarm_env.errors import field_error
+
+        limit = GRAVITY_MPS2 * math.tan(max_tilt_rad)
+        if config.max_accel_mps2 > limit:
+            raise field_error(
+                "FlightConfig.max_accel_mps2",
+                config.max_accel_mps2,
+                f"at most {limit:.2f} m/s^2 for the pybullet quadrotor (g tan(max tilt))",
+            )
+
+    # -- protocol --------------------------------------------------------------------------------
+    def reset(self, initial_positions_m: np.ndarray, rng: np.random.Generator) -> FlightState:
+        """Rebuild the world from scratch (bitwise repeatable); ``rng`` is unused: nothing is random."""
+        positions = self.config.validate_initial_positions(initial_positions_m)
+        if self._client < 0 or not p.isConnected(self._client):
+            self._client = p.connect(p.DIRECT)
+        c = self._client
+        p.resetSimulation(physicsClientId=c)
+        p.setGravity(0.0, 0.0, -GRAVITY_MPS2, physicsClientId=c)
+        p.setPhysicsEngineParameter(
+            fixedTimeStep=self.config.physics_dt_s,
+            numSubSteps=0,
+            deterministicOverlappingPairs=1,
+            physicsClientId=c,
+        )
+        flags = p.URDF_USE_INERTIA_FROM_FILE
+        self._body_ids = []
+        for k in self._fly_index:
+            body = p.loadURDF(self.urdf_path, positions[k].tolist(), (0.0, 0.0, 0.0, 1.0), flags=flags,
+                              physicsClientId=c)
+            p.changeDynamics(body, -1, linearDamping=0.0, angularDamping=0.0, physicsClientId=c)
+            self._body_ids.append(body)
+        self._static_ids = [
+            p.loadURDF(self.urdf_path, positions[k].tolist(), useFixedBase=True, physicsClientId=c)
+            for k in np.flatnonzero(self.config.static)
+        ]
+        self._home[:] = positions
+        self._positions[:] = positions
+        self.position_loop.set_targets(np.ones(len(positions), dtype=bool), positions)
+        self._clock.reset()
+        self.safety.reset()
+        self.controller.reset()
+        self._read_state()
+        self._ready = True
+        return self.state()
+
+    def apply(self, setpoints: FlightSetpoints) -> None:
+        self._require_reset()
+        setpoints.check_num_nodes(self.config.num_nodes)
+        is_position, value = self.safety.sanitize(setpoints)
+        # hold (and static) nodes keep their initial position whatever was asked
+        fixed = ~self.config.free
+        is_position[fixed] = True
+        value[fixed] = self._home[fixed]
+        self.position_loop.set_targets(is_position, value)
+
+    def advance(self, dt_s: float) -> FlightState:
+        self._require_reset()
+        for _ in range(self._clock.steps_for(dt_s)):
+            self._substep()
+        return self.state()
+
+    def state(self) -> FlightState:
+        self._require_reset()
+        n = self.config.num_nodes
+        velocities = np.zeros((n, 3))
+        rpy = np.zeros((n, 3))
+        rows = self._rows
+        velocities[self._fly_index] = rows[:, 7:10]
+        rpy[self._fly_index] = quaternion_to_rpy(rows[:, 3:7])
+        return make_state(self._positions, velocities, rpy, self._clock.time_s)
+
+    def close(self) -> None:
+        if self._client >= 0 and p.isConnected(self._client):
+            p.disconnect(self._client)
+        self._client = -1
+        self._ready = False
+
+    def __del__(self) -> None:  # a forgotten close() must not leak a physics server
+        # at interpreter shutdown pybullet may already be gone
+        with contextlib.suppress(Exception):
+            self.close()
+
+    # -- diagnostics -----------------------------------------------------------------------------
+    def rotor_thrusts_n(self) -> np.ndarray:
+        """(M, 4) achieved rotor thrusts of the flying nodes after the last step."""
+        return self.controller.mixer.rotor_thrusts_n()
+
+    @property
+    def body_ids(self) -> tuple[int, ...]:
+        return tuple(self._body_ids)
+
+    @property
+    def client_id(self) -> int:
+        return self._client
+
+    # -- internals -------------------------------------------------------------------------------
+    def _require_reset(self) -> None:
+        if not self._ready:
+            raise RuntimeError("PyBulletBackend: call reset() first (or the backend was closed)")
+
+    def _read_state(self) -> None:
+        c = self._client
+        get_pose = p.getBasePositionAndOrientation
+        get_vel = p.getBaseVelocity
+        rows = []
+        append = rows.append
+        for body in self._body_ids:
+            pos, orn = get_pose(body, c)
+            lin, ang = get_vel(body, c)
+            append(pos + orn + lin + ang)
+        self._rows = np.array(rows, dtype=np.float64).reshape(self._num_fly, 13)
+        if self._all_fly:
+            self._positions = self._rows[:, 0:3]  # a view: no copy
+        else:
+            self._positions[self._fly_index] = self._rows[:, 0:3]
+
+    def _substep(self) -> None:
+        positions = self._positions
+        command = self.position_loop.velocity_command(positions)
+        self.safety.filter_velocity(positions, command)
+        if not self._all_fly:
+            command = command[self._fly_index]
+        wrench = self.controller.update(self._rows, command)
+
+        c = self._client
+        apply_force = p.applyExternalForce
+        apply_torque = p.applyExternalTorque
+        frame = p.LINK_FRAME
+        for body, row in zip(self._body_ids, wrench.tolist(), strict=True):
+            apply_force(body, -1, row[0:3], _ZERO3, frame, c)
+            apply_torque(body, -1, row[3:6], frame, c)
+        p.stepSimulation(c)
+        self._read_state()
