@@ -21,11 +21,11 @@ __version__ = "0.1.0"
 def parallel_env(scenario: str | Scenario = "s1", physics: str = "pybullet", **options: Any):
     """A PettingZoo `ParallelEnv` for a registered scenario name or a `Scenario`.
 
-    Options (see `swarm_env.env.EnvConfig`): objective, reward_split, max_periods (or max_cycles),
+    Options (see `swarm_env.environment.EnvConfig`): objective, reward_split, max_periods (or max_cycles),
     message_size, message_loss, message_delay_steps, max_neighbors, neighbor_snr_db,
     action_out_of_bounds, render_mode, battery_autonomy_s.
     """
-    from swarm_env.env.parallel import SwarmParallelEnv
+    from swarm_env.environment.parallel import SwarmParallelEnv
 
     return SwarmParallelEnv(scenario, physics=physics, **options)
 

@@ -17,7 +17,7 @@ import numpy as np
 from tqdm import tqdm
 
 import swarm_env
-from swarm_env.env.config import OBJECTIVES, PHYSICS
+from swarm_env.environment.config import OBJECTIVES, PHYSICS
 from swarm_env.errors import SwarmEnvError
 
 

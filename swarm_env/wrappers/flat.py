@@ -24,7 +24,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from swarm_env.env.parallel import SwarmParallelEnv
+from swarm_env.environment.parallel import SwarmParallelEnv
 
 
 class FlatParallelEnv(ParallelEnv):

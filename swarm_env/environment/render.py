@@ -16,7 +16,7 @@ from matplotlib.collections import LineCollection  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 
-from swarm_env.env.snapshot import Snapshot  # noqa: E402
+from swarm_env.environment.snapshot import Snapshot  # noqa: E402
 from swarm_env.scenario import Scenario  # noqa: E402
 
 ROLE_COLOURS = {"source": "tab:green", "relay": "tab:blue", "destination": "tab:red", "ground": "tab:brown"}

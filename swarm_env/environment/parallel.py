@@ -8,14 +8,14 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from swarm_env.env.actions import MOTION_HOVER, gather_commands
-from swarm_env.env.config import EnvConfig
-from swarm_env.env.observations import build_views
-from swarm_env.env.render import draw, render_rgb
-from swarm_env.env.rewards import split_rewards
-from swarm_env.env.snapshot import Snapshot
-from swarm_env.env.spaces import POSITION_MARGIN_M, Layout, action_space, observation_space
-from swarm_env.env.world import SwarmWorld
+from swarm_env.environment.actions import MOTION_HOVER, gather_commands
+from swarm_env.environment.config import EnvConfig
+from swarm_env.environment.observations import build_views
+from swarm_env.environment.render import draw, render_rgb
+from swarm_env.environment.rewards import split_rewards
+from swarm_env.environment.snapshot import Snapshot
+from swarm_env.environment.spaces import POSITION_MARGIN_M, Layout, action_space, observation_space
+from swarm_env.environment.world import SwarmWorld
 from swarm_env.scenario import Scenario
 from swarm_env.scenarios import get as get_scenario
 
@@ -24,8 +24,8 @@ class SwarmParallelEnv(ParallelEnv):
     """A drone network: PyBullet (or point-mass) flight, SDR interference, multi-hop routing, TCP.
 
     Observations are each node's register-plane view plus received messages, actions set its
-    motion, tx power, next hops, source rate and outgoing message (see `swarm_env.env.spaces`).
-    Rewards follow the chosen objective (`swarm_env.env.rewards`). Episodes never terminate;
+    motion, tx power, next hops, source rate and outgoing message (see `swarm_env.environment.spaces`).
+    Rewards follow the chosen objective (`swarm_env.environment.rewards`). Episodes never terminate;
     they truncate after ``max_periods`` control periods.
     """
 

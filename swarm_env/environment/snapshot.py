@@ -24,7 +24,7 @@ class Snapshot:
     noise_w: float
     interference_w: np.ndarray  # (N, N) interference seen by link i -> k
     sinr: np.ndarray  # (N, N) linear, every node that transmitted last period counted as on the air
-    # (N, N) GMSK goodput of link i -> k: on links of active routes the expectation over the
+    # (N, N) GMSK goodput of link i -> k: on links of current routes the expectation over the
     # interferers' on/off states (what the data plane used); elsewhere with every interferer on
     goodput_bps: np.ndarray
     capacity_bps: np.ndarray  # (N, N) the optimizers' smooth capacity model

@@ -98,7 +98,8 @@ def gather_commands(
     checked = [check_value(action_spaces[a], actions[a], f"actions[{a!r}]", rule) for a in agents]
     n = len(agents)
     next_hop = np.stack([c["next_hop"] for c in checked], axis=1)  # (S, N)
-    next_hop = np.where(next_hop >= n, -1, next_hop)
+    # N means "none"; naming oneself is in the space too and means the same
+    next_hop = np.where((next_hop >= n) | (next_hop == np.arange(n)[None, :]), -1, next_hop)
     sessions = np.arange(len(source_index))
     return Commands(
         motion_mode=np.array([c["motion_mode"] for c in checked], dtype=np.int64),

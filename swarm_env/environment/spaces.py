@@ -29,8 +29,8 @@ Action:
 * ``velocity_mps`` (3), ``position_m`` (3, world frame, z up): the setpoints, like MAVLink's
   ``SET_POSITION_TARGET_LOCAL_NED``.
 * ``tx_power_dbm`` (1) within the node's power limits.
-* ``next_hop`` (S): node index of the next hop for each session, N = none (a destination's entry
-  is ignored).
+* ``next_hop`` (S): node index of the next hop for each session; N, or the node's own index,
+  means none (a destination's entry is ignored).
 * ``set_rate`` (S) and ``source_rate_bps`` (S): where ``set_rate`` is 1 and this node is the
   session's source, the controller sets the rate; elsewhere AIMD (TCP-like) sets it.
 * ``message`` (M): the float vector broadcast to the neighbors this step.
@@ -43,7 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 from gymnasium import spaces
 
-from swarm_env.env.config import EnvConfig
+from swarm_env.environment.config import EnvConfig
 from swarm_env.scenario import Scenario
 
 DB_FLOOR = -200.0

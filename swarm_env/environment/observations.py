@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from swarm_env.env.spaces import DB_FLOOR, MAX_SPEED_OBS_MPS, SINR_DB_RANGE, Layout
+from swarm_env.environment.spaces import DB_FLOOR, MAX_SPEED_OBS_MPS, SINR_DB_RANGE, Layout
 from swarm_env.messages import Inbox
 
 ROLE_ORDER = ("source", "relay", "destination", "ground")

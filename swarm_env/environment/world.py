@@ -16,11 +16,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from swarm_env.env.actions import MOTION_HOVER, MOTION_POSITION, MOTION_VELOCITY, Commands
-from swarm_env.env.config import EnvConfig
-from swarm_env.env.observations import ViewInputs
-from swarm_env.env.rewards import objective_value
-from swarm_env.env.snapshot import Snapshot
+from swarm_env.environment.actions import MOTION_HOVER, MOTION_POSITION, MOTION_VELOCITY, Commands
+from swarm_env.environment.config import EnvConfig
+from swarm_env.environment.observations import ViewInputs
+from swarm_env.environment.rewards import objective_value
+from swarm_env.environment.snapshot import Snapshot
 from swarm_env.flight import FlightConfig, FlightSetpoints, make_flight_backend
 from swarm_env.messages import MessageChannel
 from swarm_env.network import (
@@ -192,11 +192,12 @@ class SwarmWorld:
         self.link_goodput_bps = self._link_goodput()
 
     def _link_goodput(self) -> np.ndarray:
-        """The goodput matrix the data plane uses: collision-averaged on the links of active routes."""
+        """The goodput matrix the data plane uses: collision-averaged on the links of every route
+        (a stopped session's route still drains its queued bits)."""
         goodput = np.array(self.radio_state.goodput_bps, dtype=float)
         links = sorted({
             (int(path[h]), int(path[h + 1]))
-            for s, path in enumerate(self.paths()) if path and self.session_active[s]
+            for path in self.paths() if path
             for h in range(len(path) - 1)
         })
         if links:
