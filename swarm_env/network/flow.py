@@ -274,22 +274,26 @@ def fluid_delivered_rate_bps(
 def _water_fill(need: np.ndarray, weight: np.ndarray, capacity: np.ndarray) -> np.ndarray:
     """min(need, θ·weight) per entry, with θ per row chosen so that the row uses min(capacity, Σ need).
 
-    Rows are independent. Entries with weight 0 get nothing.
+    Rows are independent. Entries with weight 0 get nothing. Weights are scaled to a row maximum of 1,
+    and the fit test is written without division, so tiny or subnormal weights cannot overflow θ.
     """
+    wmax = weight.max(axis=-1, keepdims=True) if weight.shape[-1] else np.zeros((*weight.shape[:-1], 1))
+    w = np.divide(weight, wmax, out=np.zeros_like(weight), where=wmax > 0)
     share = np.zeros_like(need)
-    open_ = (weight > 0) & (need > 0)
+    open_ = (w > 0) & (need > 0)
     remaining = np.array(capacity, dtype=float, copy=True)
-    level = np.zeros_like(remaining)
     for _ in range(need.shape[-1] + 1):
-        wsum = np.where(open_, weight, 0.0).sum(axis=-1)
-        level = np.divide(remaining, wsum, out=np.zeros_like(remaining), where=wsum > 0)
-        fits = open_ & (need <= level[..., None] * weight)
+        wsum = np.where(open_, w, 0.0).sum(axis=-1, keepdims=True)
+        # need <= θ·w with θ = remaining / wsum, multiplied out
+        fits = open_ & (need * wsum <= remaining[..., None] * w)
         if not fits.any():
             break
         share = np.where(fits, need, share)
         remaining = np.maximum(remaining - np.where(fits, need, 0.0).sum(axis=-1), 0.0)
         open_ &= ~fits
-    return np.where(open_, level[..., None] * weight, share)
+    wsum = np.where(open_, w, 0.0).sum(axis=-1, keepdims=True)
+    fraction = np.divide(w, wsum, out=np.zeros_like(w), where=open_ & (wsum > 0))
+    return np.where(open_, remaining[..., None] * fraction, share)
 
 
 def _per_session(arr: np.ndarray, s_count: int, field: str) -> np.ndarray:

@@ -25,8 +25,10 @@ def network_case(draw):
     table = np.array([[draw(c) for c in hop_choices] for _ in range(s_count)])
     rate_values = st.one_of(st.just(0.0), st.floats(1.0, 1e6, allow_nan=False))
     link_rate = np.array(draw(st.lists(rate_values, min_size=n * n, max_size=n * n))).reshape(n, n)
-    offered = np.array(draw(st.lists(st.floats(0.0, 1e6), min_size=s_count, max_size=s_count)))
-    queues = np.array(draw(st.lists(st.floats(0.0, 1e6), min_size=s_count * n, max_size=s_count * n)))
+    # bits and bit/s: 0, or from a milli-bit up (subnormal floats would only test float underflow)
+    amount = st.one_of(st.just(0.0), st.floats(1e-3, 1e6))
+    offered = np.array(draw(st.lists(amount, min_size=s_count, max_size=s_count)))
+    queues = np.array(draw(st.lists(amount, min_size=s_count * n, max_size=s_count * n)))
     queues = queues.reshape(s_count, n)
     queues[np.arange(s_count), dst] = 0.0
     buffer_values = st.one_of(st.just(np.inf), st.just(0.0), st.floats(1.0, 1e6))
