@@ -55,7 +55,7 @@ def draw(scenario: Scenario, snap: Snapshot, fig: Figure | None = None) -> Figur
     for ax, (a, b), label in ((top, (0, 1), "y [m]"), (side, (0, 2), "z [m]")):
         ax.set_xlim(lo[a], hi[a])
         ax.set_ylim(lo[b], hi[b])
-        ax.set_aspect("equal", adjustable="box")
+        ax.set_aspect("equal" if ax is top else "auto", adjustable="box")
         ax.set_xlabel("x [m]")
         ax.set_ylabel(label)
         for ob in scenario.obstacles:
@@ -64,7 +64,7 @@ def draw(scenario: Scenario, snap: Snapshot, fig: Figure | None = None) -> Figur
         for s, path in enumerate(snap.paths):
             if path:
                 pts = snap.positions_m[list(path)]
-                ax.plot(pts[:, a], pts[:, b], color=SESSION_COLOURS[s % len(SESSION_COLOURS)], lw=5, alpha=0.25,
+                ax.plot(pts[:, a], pts[:, b], color=SESSION_COLOURS[s % len(SESSION_COLOURS)], lw=6, alpha=0.35,
                         label=f"route {snap.session_ids[s]}" if ax is top else None)
         if len(links):
             segs = np.stack([snap.positions_m[links[:, 0]][:, [a, b]], snap.positions_m[links[:, 1]][:, [a, b]]], 1)
@@ -76,8 +76,10 @@ def draw(scenario: Scenario, snap: Snapshot, fig: Figure | None = None) -> Figur
                 ax.annotate(nid, snap.positions_m[i, [a, b]], fontsize=7, xytext=(3, 3), textcoords="offset points")
     top.set_title(f"{scenario.name} — top view, t = {snap.time_s:.1f} s")
     side.set_title(f"side view — throughput {snap.total_throughput_bps / 1e3:.1f} kbit/s")
-    if any(snap.paths):
-        top.legend(loc="upper right", fontsize=7)
+    for role, colour in ROLE_COLOURS.items():
+        if any(n.role == role for n in scenario.nodes):
+            top.scatter([], [], c=colour, s=30, edgecolors="k", label=role)
+    top.legend(loc="upper right", fontsize=7, framealpha=0.7)
     mappable = matplotlib.cm.ScalarMappable(norm=norm, cmap=cmap)
     fig.colorbar(mappable, ax=side, label="link SINR [dB]", fraction=0.05)
     fig.tight_layout()
