@@ -150,13 +150,7 @@ def widest_path_routes(capacity: ArrayLike, destinations: ArrayLike) -> np.ndarr
     dst = node_indices(destinations, n, "destinations")
     s_idx = np.arange(dst.size)
 
-    width = np.zeros((dst.size, n))
-    width[s_idx, dst] = np.inf
-    for _ in range(n):  # Bellman–Ford on the (max, min) semiring: at most N-1 rounds change anything
-        new = np.maximum(width, np.minimum(cap[None, :, :], width[:, None, :]).max(axis=2))
-        if np.array_equal(new, width):
-            break
-        width = new
+    width = _widest_widths(cap, dst)
 
     via_width = np.minimum(cap[None, :, :], width[:, None, :])  # via_width[s, i, k]: width of i -> k -> ...
     keeps_width = (cap[None, :, :] > 0) & (via_width == width[:, :, None])
@@ -293,6 +287,31 @@ def _hop_distances(adj: np.ndarray, dst: np.ndarray) -> np.ndarray:
         return np.zeros((0, n))
     reversed_graph = csr_matrix(adj.T.astype(float))
     return np.atleast_2d(dijkstra(reversed_graph, directed=True, indices=dst, unweighted=True))
+
+
+def _widest_widths(cap: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """(S, N) bottleneck width from every node to each destination (0 where unreachable).
+
+    This is a dense Dijkstra on the reversed graph, run for all sessions at once. Each round settles
+    the widest node u that is not settled yet, then relaxes every i with a link i → u:
+    W[i] ← max(W[i], min(cap[i, u], W[u])). It costs O(N²) per session. Only min and max are used,
+    so the widths are exact.
+    """
+    s_count, n = dst.size, cap.shape[0]
+    s_idx = np.arange(s_count)
+    width = np.zeros((s_count, n))
+    width[s_idx, dst] = np.inf
+    settled = np.zeros((s_count, n), dtype=bool)
+    for _ in range(n):
+        candidate = np.where(settled, -1.0, width)
+        u = candidate.argmax(axis=1)
+        live = candidate[s_idx, u] > 0  # sessions that still have a reachable, unsettled node
+        if not live.any():
+            break
+        settled[s_idx[live], u[live]] = True
+        through_u = np.minimum(cap[:, u].T, width[s_idx, u][:, None])  # (S, N): width of i -> u -> ...
+        width = np.where(settled | ~live[:, None], width, np.maximum(width, through_u))
+    return width
 
 
 def _lowest_index_choice(candidates: np.ndarray, dst: np.ndarray) -> np.ndarray:
