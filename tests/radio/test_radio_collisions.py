@@ -1,0 +1,77 @@
+"""Collision-averaged goodput of links that carry traffic, against hand cases and Monte Carlo."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from swarm_env.radio.collisions import expected_link_goodput_bps
+from swarm_env.radio.gmsk import gmsk_goodput_bps
+from swarm_env.radio.params import ChannelParams
+
+PARAMS = ChannelParams()
+RAW = PARAMS.raw_bit_rate_bps
+NOISE = 1e-14
+
+
+def _gain(n: int, pairs: dict[tuple[int, int], float]) -> np.ndarray:
+    g = np.zeros((n, n))
+    for (i, k), v in pairs.items():
+        g[i, k] = v
+    return g
+
+
+def test_a_strong_interferer_on_30_percent_of_the_time_costs_30_percent_of_the_packets():
+    # link 0 -> 1 at SNR 30 dB; node 2 puts as much power on node 1 as the signal, so the link dies while 2 is on
+    g = _gain(3, {(0, 1): 1e3 * NOISE / 1e-3, (2, 1): 1e3 * NOISE / 1e-3})
+    power = np.array([1e-3, 0.0, 1e-3])
+    out = expected_link_goodput_bps(g, power, np.array([1.0, 0.0, 0.3]), np.zeros(3, int), np.array([[0, 1]]),
+                                    NOISE, PARAMS)
+    # off (70 %): SNR 30 dB -> full rate; on (30 %): SINR ~0 dB -> nothing
+    assert out[0] == pytest.approx(0.7 * RAW, rel=1e-9)
+
+
+def test_interferers_on_other_channels_do_not_hit_the_link():
+    params = ChannelParams(num_channels=3, adjacent_channel_leakage=1e-3)
+    g = _gain(3, {(0, 1): 1e3 * NOISE / 1e-3, (2, 1): 1e3 * NOISE / 1e-3})
+    power = np.array([1e-3, 0.0, 1e-3])
+    out = expected_link_goodput_bps(g, power, np.array([1.0, 0.0, 1.0]), np.array([0, 0, 2]), np.array([[0, 1]]),
+                                    NOISE, params)
+    assert out[0] == pytest.approx(RAW)
+
+
+def test_enumeration_matches_monte_carlo_over_on_off_states():
+    rng = np.random.default_rng(3)
+    n = 7
+    # interferers from 10 dB below to 10 dB above the threshold-crossing level, links at 20-25 dB SNR
+    g = 10.0 ** rng.uniform(-13.0, -10.5, (n, n))
+    np.fill_diagonal(g, 0.0)
+    links = np.array([[0, 1], [2, 3], [4, 5]])
+    g[links[:, 0], links[:, 1]] = 10.0 ** rng.uniform(-10.0, -9.5, 3)
+    power = np.full(n, 1e-3)
+    act = rng.uniform(0.1, 0.9, n)
+    noise = 1e-14
+    exact = expected_link_goodput_bps(g, power, act, np.zeros(n, int), links, noise, PARAMS)
+    samples = 40_000
+    on = rng.random((samples, n)) < act
+    mc = []
+    for i, k in links:
+        others = [j for j in range(n) if j not in (i, k)]
+        interference = (on[:, others] * (g[others, k] * power[others])).sum(axis=1)
+        mc.append(gmsk_goodput_bps(g[i, k] * power[i] / (noise + interference), PARAMS).mean())
+    assert np.all(np.abs(exact - np.array(mc)) < 0.01 * RAW)
+    assert np.ptp(exact) > 0.05 * RAW  # the links differ, so the comparison means something
+
+
+def test_with_nothing_enumerated_it_is_goodput_at_the_mean_interference():
+    rng = np.random.default_rng(5)
+    n = 5
+    g = rng.uniform(0.2, 1.0, (n, n)) * 1e-9
+    np.fill_diagonal(g, 0.0)
+    power = np.full(n, 1e-3)
+    act = rng.uniform(0.0, 1.0, n)
+    noise = 1e-12
+    out = expected_link_goodput_bps(g, power, act, np.zeros(n, int), np.array([[0, 1]]), noise, PARAMS,
+                                    max_enumerated=0)
+    mean_i = sum(act[j] * g[j, 1] * power[j] for j in (2, 3, 4))
+    assert out[0] == pytest.approx(float(gmsk_goodput_bps(np.array(g[0, 1] * power[0] / (noise + mean_i)), PARAMS)))
