@@ -132,13 +132,16 @@ def advance_flow(
     same = np.flatnonzero(src == dst)
     if same.size:
         s = int(same[0])
-        raise field_error(f"destinations[{s}]", int(dst[s]), f"a node other than the source {int(src[s])}")
+        allowed = f"a node other than the source {int(src[s])}"
+        raise field_error(f"destinations[{s}]", int(dst[s]), allowed, SwarmEnvError)
     offered = nonnegative_array(offered_bps, (s_count,), "offered_bps")
     active = np.asarray(session_active)
     if active.shape != (s_count,) or active.dtype != bool:
         raise field_error("session_active", active, f"a bool array of shape ({s_count},)", SwarmEnvError)
     buffer = nonnegative_array(buffer_bits, (s_count, n), "buffer_bits", allow_inf=True)
-    if not (isinstance(dt_s, (int, float)) and np.isfinite(dt_s) and dt_s > 0):
+    if isinstance(dt_s, bool) or not isinstance(dt_s, (int, float, np.integer, np.floating)) or not (
+        np.isfinite(dt_s) and dt_s > 0
+    ):
         raise field_error("dt_s", dt_s, "a finite number > 0", SwarmEnvError)
     if isinstance(n_substeps, bool) or not isinstance(n_substeps, (int, np.integer)) or n_substeps < 1:
         raise field_error("n_substeps", n_substeps, "an integer >= 1", SwarmEnvError)
@@ -164,9 +167,11 @@ def advance_flow(
     tau_s = dt_s / n_substeps
     capacity_bits = rate * tau_s  # per sub-step at full airtime
     safe_capacity_bits = np.where(can_send, capacity_bits, 1.0)
-    injected_bits = np.where(active, offered, 0.0) * tau_s  # (S,) per sub-step
+    offered_now_bps = np.where(active, offered, 0.0)
+    injected_bits = offered_now_bps * tau_s  # (S,) per sub-step
     if airtime_rule == "proportional":
-        weight = np.where(can_send, (injected_bits / tau_s)[:, None] / np.where(can_send, rate, 1.0), 0.0)
+        # the airtime each session would need at its offered rate
+        weight = np.where(can_send, offered_now_bps[:, None] / np.where(can_send, rate, 1.0), 0.0)
     else:
         weight = can_send.astype(float)
     arrival_index = (s_idx[:, None] * n + hop).ravel()
