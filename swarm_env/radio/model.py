@@ -211,14 +211,12 @@ class RadioModel:
         factor = self._pair_factor
 
         def rows(block: slice) -> None:
-            g = distance_gain(
-                squared_distance_m2(pos32[block], pos32), self.params, base, overwrite_input=True
-            )
+            g = squared_distance_m2(pos32[block], pos32, out=gain[block])
+            distance_gain(g, self.params, base, overwrite_input=True)
             if factor is not None:
                 g *= factor[block]
             local = np.arange(g.shape[0])
             g[local, local + block.start] = 0.0
-            gain[block] = g
 
         self._map(rows, self._blocks(n))
         self._gain_positions_m = pos.copy()

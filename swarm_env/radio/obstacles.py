@@ -260,36 +260,47 @@ def _disconnect(client: int) -> None:
 class PairLossCache:
     """(N, N) NLOS loss in dB between node pairs, re-cast only for pairs whose endpoints moved.
 
-    Nodes in hold mode keep their exact position, so after the first update only the rows and
-    columns of moving nodes cost ray casts. Without boxes nothing is ever cast.
+    Nodes in hold mode keep their position, so after the first update only the rows and columns of
+    moving nodes cost ray casts; without boxes nothing is ever cast. A node counts as moved when it
+    is more than ``tolerance_m`` (per axis) from where its pairs were last cast — by default 1 mm,
+    the resolution of pybullet's collision margin, so that hover jitter of a flight simulation does
+    not force re-casts; 0 re-casts on any change.
     """
 
-    def __init__(self, scene: PyBulletObstacleScene, box_loss_db: np.ndarray) -> None:
+    def __init__(
+        self, scene: PyBulletObstacleScene, box_loss_db: np.ndarray, tolerance_m: float = 1e-3
+    ) -> None:
+        if not tolerance_m >= 0.0:
+            raise ValueError(f"tolerance_m must be >= 0; got {tolerance_m}")
         self.scene = scene
         self.box_loss_db = np.asarray(box_loss_db, dtype=np.float64)
+        self.tolerance_m = float(tolerance_m)
         self._positions_m: np.ndarray | None = None
         self._loss_db: np.ndarray | None = None
         self._pairs: tuple[np.ndarray, np.ndarray] | None = None
 
     def update(self, positions_m: np.ndarray) -> tuple[np.ndarray, bool]:
-        """Return (loss matrix in dB, whether it changed since the last call)."""
+        """Return (loss matrix in dB, whether any value changed since the last call)."""
         pos = np.asarray(positions_m, dtype=np.float64)
         n = pos.shape[0]
         if self._positions_m is None or self._positions_m.shape != pos.shape:
             self._loss_db = np.zeros((n, n))
             self._pairs = np.triu_indices(n, k=1)
+            self._positions_m = pos.copy()
             moved = np.ones(n, dtype=bool)
         else:
-            moved = np.any(pos != self._positions_m, axis=1)
+            moved = np.any(np.abs(pos - self._positions_m) > self.tolerance_m, axis=1)
             if not moved.any():
                 return self._loss_db, False
+            self._positions_m[moved] = pos[moved]
         rows, cols = self._pairs
-        redo = moved[rows] | moved[cols] if not moved.all() else slice(None)
-        rows, cols = rows[redo], cols[redo]
+        if not moved.all():
+            redo = moved[rows] | moved[cols]
+            rows, cols = rows[redo], cols[redo]
         seg, box = self.scene.crossings(pos[rows], pos[cols])
         pair_loss = np.bincount(seg, weights=self.box_loss_db[box], minlength=rows.shape[0])
         loss = self._loss_db
+        changed = not np.array_equal(loss[rows, cols], pair_loss)
         loss[rows, cols] = pair_loss
         loss[cols, rows] = pair_loss
-        self._positions_m = pos.copy()
-        return loss, True
+        return loss, changed or moved.all()

@@ -29,17 +29,20 @@ def distance_independent_loss_db(params: ChannelParams) -> float:
     return reference_path_loss_db(params) + params.extra_attenuation_db
 
 
-def squared_distance_m2(from_m: ArrayLike, to_m: ArrayLike, dtype: DTypeLike = np.float32) -> np.ndarray:
+def squared_distance_m2(
+    from_m: ArrayLike, to_m: ArrayLike, dtype: DTypeLike = np.float32, out: np.ndarray | None = None
+) -> np.ndarray:
     """(R, N) squared distances between two point sets, per axis (no (R, N, 3) temporary).
 
     float32 is harmless here: positions within a few km keep ~1e-7 relative accuracy, far below
-    any radio-model uncertainty, and it halves the memory traffic of the N² pipeline.
+    any radio-model uncertainty, and it halves the memory traffic of the N² pipeline. ``out``: an
+    optional (R, N) array of that dtype to write into.
     """
     a = np.asarray(from_m, dtype=dtype)
     b = np.asarray(to_m, dtype=dtype)
     if a.ndim != 2 or a.shape[1] != 3 or b.ndim != 2 or b.shape[1] != 3:
         raise ValueError(f"positions must have shape (N, 3); got {a.shape} and {b.shape}")
-    d2 = np.subtract.outer(a[:, 0], b[:, 0])
+    d2 = np.subtract.outer(a[:, 0], b[:, 0], out=out)
     np.multiply(d2, d2, out=d2)
     diff = np.empty_like(d2)
     for axis in (1, 2):

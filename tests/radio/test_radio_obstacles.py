@@ -183,6 +183,9 @@ def test_static_pairs_are_not_recast() -> None:
         assert cast_first > 0
         model.evaluate(positions, 2 * power, on, chan)
         assert model.rays_cast == cast_first  # nothing moved: nothing cast
+        jitter = positions + rng.uniform(-1e-4, 1e-4, positions.shape)
+        model.evaluate(jitter, power, on, chan)
+        assert model.rays_cast == cast_first  # hover jitter below the 1 mm tolerance: nothing cast
         moved = positions.copy()
         moved[4] += [0.5, 0.0, 0.0]
         second = model.evaluate(moved, power, on, chan)
