@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from swarm_env.errors import ScenarioError, field_error
+from swarm_env.errors import field_error
 from swarm_env.radio.params import ChannelParams
 
 ROLES = ("source", "relay", "destination", "ground")

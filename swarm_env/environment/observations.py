@@ -67,7 +67,7 @@ def neighbor_slots(gain: np.ndarray, num_slots: int) -> np.ndarray:
 
 def build_views(v: ViewInputs, lay: Layout, bounds_low: np.ndarray, bounds_high: np.ndarray) -> list[dict]:
     """One observation dict per node (float32 arrays, inside the observation spaces)."""
-    n, s, k = lay.num_nodes, lay.num_sessions, lay.num_slots
+    n, _s, k = lay.num_nodes, lay.num_sessions, lay.num_slots
     f32 = np.float32
     slots = neighbor_slots(v.gain, k)  # (N, K)
     rows = np.arange(n)[:, None]

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from gymnasium import spaces
@@ -29,8 +29,9 @@ class SwarmParallelEnv(ParallelEnv):
     they truncate after ``max_periods`` control periods.
     """
 
-    metadata = {"render_modes": ["rgb_array", "human"], "name": "swarmcontrol_v0", "is_parallelizable": True,
-                "render_fps": 2}
+    metadata: ClassVar[dict[str, Any]] = {
+        "render_modes": ["rgb_array", "human"], "name": "swarmcontrol_v0", "is_parallelizable": True, "render_fps": 2,
+    }
 
     def __init__(self, scenario: str | Scenario = "s1", **options: Any) -> None:
         if "max_cycles" in options:  # PettingZoo's conventional name
@@ -46,7 +47,9 @@ class SwarmParallelEnv(ParallelEnv):
         self._observation_spaces = {
             a: observation_space(self.scenario, self.config, i) for i, a in enumerate(self.possible_agents)
         }
-        self._action_spaces = {a: action_space(self.scenario, self.config, i) for i, a in enumerate(self.possible_agents)}
+        self._action_spaces = {
+            a: action_space(self.scenario, self.config, i) for i, a in enumerate(self.possible_agents)
+        }
         self._world = SwarmWorld(self.scenario, self.config)
         lo = np.minimum(np.asarray(self.scenario.bounds.min_m) - POSITION_MARGIN_M, 0.0)
         hi = np.asarray(self.scenario.bounds.max_m) + POSITION_MARGIN_M

@@ -9,15 +9,15 @@ from __future__ import annotations
 import matplotlib
 
 matplotlib.use("Agg", force=False)
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
-from matplotlib.collections import LineCollection  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
-from matplotlib.patches import Rectangle  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import LineCollection
+from matplotlib.figure import Figure
+from matplotlib.patches import Rectangle
 
-from swarm_env.environment.snapshot import Snapshot  # noqa: E402
-from swarm_env.scenario import Scenario  # noqa: E402
+from swarm_env.environment.snapshot import Snapshot
+from swarm_env.scenario import Scenario
 
 ROLE_COLOURS = {"source": "tab:green", "relay": "tab:blue", "destination": "tab:red", "ground": "tab:brown"}
 SESSION_COLOURS = ("tab:orange", "tab:purple", "tab:cyan", "tab:olive", "tab:pink", "tab:gray")

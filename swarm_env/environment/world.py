@@ -37,7 +37,6 @@ from swarm_env.radio.noise import noise_w as effective_noise_w
 from swarm_env.scenario import Scenario
 from swarm_env.units import dbm_to_w
 
-
 FLOW_SUBSTEPS = 10
 
 

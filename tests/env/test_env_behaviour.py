@@ -23,7 +23,7 @@ def _run(physics: str, seed: int, steps: int, scenario: str = "s1"):
         env.action_space(a).seed(seed * 1000 + i)
     trace = []
     while env.agents:
-        obs, rewards, *_ = env.step(_sampled_actions(env, len(trace)))
+        _obs, rewards, *_ = env.step(_sampled_actions(env, len(trace)))
         snap = env.snapshot()
         trace.append((snap.positions_m, snap.sinr, snap.queues_bits, snap.session_throughput_bps,
                       np.array([rewards[a] for a in env.possible_agents])))
@@ -88,11 +88,11 @@ def test_out_of_bounds_boxes_are_clipped_by_default_and_rejected_on_request():
 def test_unknown_option_and_bad_option_values_name_the_option():
     with pytest.raises(ScenarioError, match="colour: unknown environment option"):
         swarm_env.parallel_env("toy", colour="red")
-    with pytest.raises(ScenarioError, match="objective.*max_log_rate"):
+    with pytest.raises(ScenarioError, match=r"objective.*max_log_rate"):
         swarm_env.parallel_env("toy", objective="max_fun")
-    with pytest.raises(ScenarioError, match="physics.*pybullet"):
+    with pytest.raises(ScenarioError, match=r"physics.*pybullet"):
         swarm_env.parallel_env("toy", physics="unity")
-    with pytest.raises(ScenarioError, match="scenario.*s1"):
+    with pytest.raises(ScenarioError, match=r"scenario.*s1"):
         swarm_env.parallel_env("nowhere")
 
 

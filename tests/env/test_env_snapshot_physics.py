@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -23,7 +25,7 @@ def snapshots():
 
 def test_sinr_is_signal_over_noise_plus_cochannel_interference(snapshots):
     sc = swarm_env.scenarios.get("s1")
-    for prev, snap in zip(snapshots, snapshots[1:], strict=False):
+    for prev, snap in itertools.pairwise(snapshots):
         g, p, n = snap.gain.astype(float), snap.tx_power_w, len(snap.node_ids)
         on = prev.airtime > 0  # who transmitted in the period before this one
         chan = snap.channel
@@ -50,7 +52,7 @@ def test_delivered_rate_never_exceeds_offered_or_any_hop_of_the_route(snapshots)
             thr = snap.session_throughput_bps[s]
             if path is None:
                 continue
-            bottleneck = min(snap.goodput_bps[a, b] for a, b in zip(path, path[1:], strict=False))
+            bottleneck = min(snap.goodput_bps[a, b] for a, b in itertools.pairwise(path))
             assert thr <= bottleneck + 1e-6
             assert thr <= 250e3
 

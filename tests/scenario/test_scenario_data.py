@@ -118,7 +118,7 @@ def test_views_are_consistent():
     sc = scenarios.get("s4")
     src, dst = sc.session_endpoints()
     assert list(src) == [0, 0] and list(dst) == [7, 7]
-    mins, maxs, loss = sc.obstacle_arrays()
+    mins, _maxs, loss = sc.obstacle_arrays()
     assert mins.shape == (1, 3) and loss.tolist() == [30.0]
     assert np.allclose(sc.initial_positions_m()[0], [0.0, 0.0, 0.5])
     assert sc.nodes[0].static and not sc.nodes[0].movable
