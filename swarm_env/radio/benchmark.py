@@ -53,9 +53,7 @@ def time_radio_update(
     def powers_w() -> np.ndarray:
         return 10.0 ** ((rng.uniform(-20.0, 10.0, num_nodes) - 30.0) / 10.0)
 
-    with RadioModel(
-        params, box_min, box_max, np.full(num_obstacles, np.nan), num_threads=num_threads
-    ) as model:
+    with RadioModel(params, box_min, box_max, np.full(num_obstacles, np.nan), num_threads=num_threads) as model:
         model.reset(num_nodes, rng)
         model.evaluate(positions, powers_w(), transmitting, channel)  # warm caches and threads
         times_s = []

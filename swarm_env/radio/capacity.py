@@ -63,9 +63,7 @@ class GapFit:
     step_db: float
 
 
-def _capacity_error_bps(
-    gap_db: float, sinr: np.ndarray, goodput: np.ndarray, params: ChannelParams
-) -> np.ndarray:
+def _capacity_error_bps(gap_db: float, sinr: np.ndarray, goodput: np.ndarray, params: ChannelParams) -> np.ndarray:
     return shannon_capacity_bps(sinr, 10.0 ** (gap_db / 10.0), params) - goodput
 
 
@@ -90,9 +88,7 @@ def fit_gap(
 
     scan_db = np.arange(-20.0, 40.0, 0.05)
     best = scan_db[int(np.argmin([sse(g) for g in scan_db]))]
-    result = minimize_scalar(
-        sse, bounds=(best - 0.05, best + 0.05), method="bounded", options={"xatol": 1e-6}
-    )
+    result = minimize_scalar(sse, bounds=(best - 0.05, best + 0.05), method="bounded", options={"xatol": 1e-6})
     gap_db = float(result.x) if result.fun <= sse(best) else float(best)
     err = _capacity_error_bps(gap_db, sinr, goodput, params)
     return GapFit(

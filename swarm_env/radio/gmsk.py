@@ -101,15 +101,19 @@ def goodput_band(params: ChannelParams) -> tuple[float, float]:
     return float(lo), float(hi)
 
 
-def gmsk_goodput_bps(sinr: ArrayLike, params: ChannelParams, out: np.ndarray | None = None) -> np.ndarray:
+def gmsk_goodput_bps(
+    sinr: ArrayLike, params: ChannelParams, out: np.ndarray | None = None, out_is_zero: bool = False
+) -> np.ndarray:
     """Goodput R_b·(1 − PER) in bit/s, float64, the same shape as ``sinr``.
 
     Evaluates erfc/log1p/exp only inside :func:`goodput_band`; elsewhere assigns the value the
-    formula gives there anyway (0 or R_b). ``out``: an optional C-contiguous float64 array.
+    formula gives there anyway (0 or R_b). ``out``: an optional C-contiguous float64 array; say
+    ``out_is_zero`` when it is already zeroed (``np.zeros``: its untouched pages then stay free).
     """
     s = np.asarray(sinr, dtype=np.float64)
     if out is None:
-        out = np.empty(s.shape)
+        out = np.zeros(s.shape)
+        out_is_zero = True
     elif out.shape != s.shape or out.dtype != np.float64 or not out.flags.c_contiguous:
         raise ValueError("out must be a C-contiguous float64 array of the shape of sinr")
     flat_s = s.reshape(-1)
@@ -119,7 +123,8 @@ def gmsk_goodput_bps(sinr: ArrayLike, params: ChannelParams, out: np.ndarray | N
     above_lo = np.flatnonzero(flat_s > lo)
     if 4 * above_lo.size <= flat_s.size:
         # typical of a dense swarm: most pairs are far below the cliff; touch only the others
-        flat_out.fill(0.0)
+        if not out_is_zero:
+            flat_out.fill(0.0)
         values = flat_s[above_lo]
         band = values < hi
         values[~band] = rate

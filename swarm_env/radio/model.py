@@ -255,7 +255,7 @@ class RadioModel:
         blocks = self._blocks(n)
         sinr = np.empty((n, n))  # holds the received powers R = G·p until step 3
         interference = np.empty((n, n))
-        goodput = np.empty((n, n))
+        goodput = np.zeros((n, n))  # mostly stays 0: its pages are never touched
         capacity = np.empty((n, n), dtype=np.float32)
         if self._scratch is None or self._scratch.shape != (n, n):
             self._scratch = np.empty((n, n))  # reused: fresh pages cost ~1 ms per 8 MB
@@ -272,13 +272,11 @@ class RadioModel:
             local = np.arange(block.stop - block.start)
             diagonal = (local, local + block.start)
             signal = sinr[block]
-            i_rows = link_interference_w(
-                per_channel, signal, interferers[block], chan[block], out=interference[block]
-            )
+            i_rows = link_interference_w(per_channel, signal, interferers[block], chan[block], out=interference[block])
             i_rows[diagonal] = 0.0
             s_rows = sinr_from_interference(signal, i_rows, self.noise_w, out=signal, scratch=scratch[block])
             s_rows[diagonal] = 0.0
-            gmsk_goodput_bps(s_rows, self.params, out=goodput[block])
+            gmsk_goodput_bps(s_rows, self.params, out=goodput[block], out_is_zero=True)
             shannon_capacity_bps(s_rows, self.gap_linear, self.params, dtype=np.float32, out=capacity[block])
 
         self._map(rows, blocks)

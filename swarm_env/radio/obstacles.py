@@ -267,9 +267,7 @@ class PairLossCache:
     not force re-casts; 0 re-casts on any change.
     """
 
-    def __init__(
-        self, scene: PyBulletObstacleScene, box_loss_db: np.ndarray, tolerance_m: float = 1e-3
-    ) -> None:
+    def __init__(self, scene: PyBulletObstacleScene, box_loss_db: np.ndarray, tolerance_m: float = 1e-3) -> None:
         if not tolerance_m >= 0.0:
             raise ValueError(f"tolerance_m must be >= 0; got {tolerance_m}")
         self.scene = scene

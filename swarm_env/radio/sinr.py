@@ -63,15 +63,11 @@ def check_radio_inputs(
         )
     if chan.size and (chan.min() < 0 or chan.max() >= params.num_channels):
         bad = int(np.flatnonzero((chan < 0) | (chan >= params.num_channels))[0])
-        raise field_error(
-            f"channel[{bad}]", int(chan[bad]), f"0 .. {params.num_channels - 1}", cls=ActionError
-        )
+        raise field_error(f"channel[{bad}]", int(chan[bad]), f"0 .. {params.num_channels - 1}", cls=ActionError)
     return power, active, chan.astype(np.intp)
 
 
-def signal_power_w(
-    gain_rows: np.ndarray, tx_power_rows_w: np.ndarray, out: np.ndarray | None = None
-) -> np.ndarray:
+def signal_power_w(gain_rows: np.ndarray, tx_power_rows_w: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
     """R[i, k] = G[i,k]·p_i, the power (W, float64) receiver k gets from transmitter i."""
     return np.multiply(gain_rows, tx_power_rows_w[:, None], out=out, dtype=np.float64)
 
