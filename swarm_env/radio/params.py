@@ -102,7 +102,9 @@ class ChannelParams:
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(data) - known)
         if unknown:
-            raise field_error(f"{prefix}.{unknown[0]}", data[unknown[0]], f"one of the fields {sorted(known)}")
+            raise field_error(
+                f"{prefix}.{unknown[0]}", data[unknown[0]], f"one of the fields {sorted(known)}"
+            )
         try:
             params = cls(**data)
         except TypeError as exc:  # pragma: no cover - guarded by the field check above
