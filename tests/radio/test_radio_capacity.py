@@ -34,9 +34,7 @@ def test_capacity_by_hand() -> None:
 def test_capacity_derivative_by_hand() -> None:
     params = ChannelParams()
     # d/ds W·log2(1 + s/Γ) = W/(ln 2·(Γ + s)): at s = 5, Γ = 10: 250e3/(0.693147·15) = 24 044.9
-    np.testing.assert_allclose(
-        capacity_sinr_derivative([5.0, 20.0], 10.0, params), [24044.917, 0.0], rtol=1e-6
-    )
+    np.testing.assert_allclose(capacity_sinr_derivative([5.0, 20.0], 10.0, params), [24044.917, 0.0], rtol=1e-6)
 
 
 def _gmsk_goodput_by_hand(sinr: float) -> float:

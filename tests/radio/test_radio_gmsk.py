@@ -55,9 +55,7 @@ def test_thresholds_match_math_md() -> None:
         assert _db(float(sinr_for_packet_error_rate(per, lossy))) == pytest.approx(lossy_db, abs=0.05)
         assert _db(float(sinr_for_packet_error_rate(per, coherent))) == pytest.approx(coherent_db, abs=0.05)
         # and the inverse really inverts the forward formula
-        assert packet_error_rate(sinr_for_packet_error_rate(per, lossy), lossy) == pytest.approx(
-            per, rel=1e-9
-        )
+        assert packet_error_rate(sinr_for_packet_error_rate(per, lossy), lossy) == pytest.approx(per, rel=1e-9)
 
 
 def test_goodput_is_monotone_with_the_cliff_where_expected() -> None:

@@ -55,9 +55,7 @@ def test_single_box_hand_counts_both_implementations(one_box_scene: PyBulletObst
     starts = np.array([c[0] for c in SINGLE_BOX_CASES], dtype=float)
     ends = np.array([c[1] for c in SINGLE_BOX_CASES], dtype=float)
     expected = np.array([c[2] for c in SINGLE_BOX_CASES])
-    np.testing.assert_array_equal(
-        _counts(segment_box_crossings_slab(starts, ends, BOX_MIN, BOX_MAX), 16), expected
-    )
+    np.testing.assert_array_equal(_counts(segment_box_crossings_slab(starts, ends, BOX_MIN, BOX_MAX), 16), expected)
     np.testing.assert_array_equal(_counts(one_box_scene.crossings(starts, ends), 16), expected)
 
 
