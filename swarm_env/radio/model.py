@@ -6,7 +6,7 @@ shadowing/fading, noise, SINR, GMSK, capacity) and adds what only a stateful obj
 
 * frozen shadowing drawn at :meth:`reset`;
 * a private pybullet client with the static boxes, and a per-pair NLOS cache so that pairs whose
-  endpoints did not move are not re-cast;
+  endpoints did not move (by more than 1 mm, see :class:`PairLossCache`) are not re-cast;
 * a cache of the deterministic gain matrix, reused while no node moves (hold mode).
 
 dtypes: ``gain`` is float32 (distance law and shadowing have no meaning beyond 7 digits);
