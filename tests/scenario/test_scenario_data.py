@@ -119,6 +119,6 @@ def test_views_are_consistent():
     src, dst = sc.session_endpoints()
     assert list(src) == [0, 0] and list(dst) == [7, 7]
     mins, _maxs, loss = sc.obstacle_arrays()
-    assert mins.shape == (1, 3) and loss.tolist() == [30.0]
+    assert mins.shape == (2, 3) and loss.tolist() == [30.0, 20.0]
     assert np.allclose(sc.initial_positions_m()[0], [0.0, 0.0, 0.5])
     assert sc.nodes[0].static and not sc.nodes[0].movable
