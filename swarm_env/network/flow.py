@@ -55,6 +55,9 @@ from swarm_env.network._checks import node_indices, nonnegative_array, square_ma
 from swarm_env.network.routing import routable_mask, trace_session_paths, validate_next_hop
 
 AIRTIME_RULES = ("proportional", "max_min")
+# A link slower than this carries less than a thousandth of a bit per period: treat it as no link, so
+# the GMSK cliff's astronomically small goodputs (1e-300 bit/s) never reach a division.
+MIN_LINK_RATE_BPS = 1e-3
 
 
 @dataclass(frozen=True)
@@ -163,7 +166,8 @@ def advance_flow(
     forwards[s_idx, dst] = False
     hop = np.where(forwards, table, 0)
     rate = np.where(forwards, link_rate[np.arange(n)[None, :], hop], 0.0)  # (S, N) bit/s
-    can_send = rate > 0
+    can_send = rate >= MIN_LINK_RATE_BPS
+    rate = np.where(can_send, rate, 0.0)
     tau_s = dt_s / n_substeps
     capacity_bits = rate * tau_s  # per sub-step at full airtime
     safe_capacity_bits = np.where(can_send, capacity_bits, 1.0)
