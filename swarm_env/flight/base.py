@@ -89,9 +89,7 @@ class FlightConfig:
         lo = _float_matrix("FlightConfig.bounds_min_m", self.bounds_min_m, (3,))
         hi = _float_matrix("FlightConfig.bounds_max_m", self.bounds_max_m, (3,))
         if not (hi > lo).all():
-            raise field_error(
-                "FlightConfig.bounds_max_m", hi.tolist(), f"> bounds_min_m {lo.tolist()} on every axis"
-            )
+            raise field_error("FlightConfig.bounds_max_m", hi.tolist(), f"> bounds_min_m {lo.tolist()} on every axis")
         hold = _bool_vector("FlightConfig.hold", self.hold)
         static = _bool_vector("FlightConfig.static", self.static)
         if hold.shape != static.shape:
@@ -158,16 +156,14 @@ class FlightSetpoints:
         mode = np.asarray(self.mode)
         if mode.ndim != 1:
             raise field_error(
-                "FlightSetpoints.mode", f"array of shape {mode.shape}", "a 1-D array, one entry per node",
+                "FlightSetpoints.mode",
+                f"array of shape {mode.shape}",
+                "a 1-D array, one entry per node",
                 ActionError,
             )
-        if not (np.issubdtype(mode.dtype, np.integer) or mode.dtype == bool) or not np.isin(
-            mode, SETPOINT_MODES
-        ).all():
+        if not (np.issubdtype(mode.dtype, np.integer) or mode.dtype == bool) or not np.isin(mode, SETPOINT_MODES).all():
             shown = mode.tolist() if mode.size <= 8 else f"array with values {np.unique(mode)[:8].tolist()}"
-            raise field_error(
-                "FlightSetpoints.mode", shown, "integers 0 (velocity) or 1 (position)", ActionError
-            )
+            raise field_error("FlightSetpoints.mode", shown, "integers 0 (velocity) or 1 (position)", ActionError)
         value = _float_matrix("FlightSetpoints.value", self.value, (mode.shape[0], 3), ActionError)
         object.__setattr__(self, "mode", _readonly(mode.astype(np.int8, copy=True)))
         object.__setattr__(self, "value", _readonly(value))
@@ -191,7 +187,9 @@ class FlightSetpoints:
     def check_num_nodes(self, num_nodes: int) -> None:
         if self.num_nodes != num_nodes:
             raise field_error(
-                "FlightSetpoints.mode", f"{self.num_nodes} entries", f"{num_nodes} entries, one per node",
+                "FlightSetpoints.mode",
+                f"{self.num_nodes} entries",
+                f"{num_nodes} entries, one per node",
                 ActionError,
             )
 
@@ -222,11 +220,9 @@ class FlightBackend(Protocol):
         """Integrate ``dt_s`` of simulated time at ``physics_hz`` and return the new state."""
         ...
 
-    def state(self) -> FlightState:
-        ...
+    def state(self) -> FlightState: ...
 
-    def close(self) -> None:
-        ...
+    def close(self) -> None: ...
 
 
 class SubstepClock:

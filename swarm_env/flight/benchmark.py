@@ -29,9 +29,7 @@ def benchmark_scenario(num_drones: int) -> tuple[FlightConfig, np.ndarray]:
     """The grid swarm used by :func:`time_flight`: (config, initial positions)."""
     side = math.ceil(math.sqrt(num_drones))
     idx = np.arange(num_drones)
-    home = np.stack(
-        ((idx % side) * GRID_SPACING_M, (idx // side) * GRID_SPACING_M, np.full(num_drones, 2.0)), axis=1
-    )
+    home = np.stack(((idx % side) * GRID_SPACING_M, (idx // side) * GRID_SPACING_M, np.full(num_drones, 2.0)), axis=1)
     margin = 3.0
     config = FlightConfig(
         bounds_min_m=np.array([-margin, -margin, 0.0]),

@@ -9,22 +9,28 @@ physics step (240 Hz):
    Anti-windup as in PX4's position controller: the integrator is fed
    ``e - (2 / Kp) (a_unlimited - a_limited)`` (tracking anti-windup), and it is also clamped.
 2. limits: horizontal ``|a_xy| <= max_accel``, vertical ``-min(max_accel, 0.8 g) <= a_z <= max_accel``,
-   tilt ``<= max_tilt`` -> thrust vector ``F = m (a + g z)``.
-3. desired attitude: body z along F, heading held at yaw 0 (body x toward world x); collective
-   thrust = F projected on the *current* body z (as PX4 does).
-4. attitude P on the SO(3) error ``e_R = vee(R_d^T R - R^T R_d) / 2`` -> body-rate setpoint, limited.
+   tilt ``<= max_tilt`` (checked only when the other two limits allow more tilt) -> thrust vector
+   ``F = m (a + g z)``.
+3. attitude setpoint = body z along F, heading held at yaw 0; collective thrust = F projected on
+   the *current* body z, as PX4 does.
+4. attitude P, PX4-style reduced attitude plus yaw: with ``b = R^T F / |F|`` (desired thrust axis in
+   the body frame) the tilt error is ``z x b = (-b_y, b_x, 0)`` (axis times sine of the tilt
+   error, exact at any tilt), and the yaw error is ``(R_10 - R_01) / 2`` (sine of the heading error
+   for a level body) -> body-rate setpoint, limited.
 5. body-rate PID (D on measurement, integrator clamped) -> angular acceleration -> torque ``J alpha``.
 6. mixer (:mod:`swarm_env.flight.mixer`): wrench -> four rotor thrusts, clipped to [0, T_max],
    rotor speeds ``w = sqrt(T / k_f)`` through a first-order motor lag, achieved thrusts ``k_f w^2``
-   -> achieved net force (along body z) and torque, plus linear rotor drag.
+   -> achieved net force (along body z) and torque on the body.
 
-Why it looks the way it does: at 8 drones one 240 Hz step must cost well under 100 us, and a numpy
-call on a tiny array costs about 1 us whatever its size, so the number of calls is what counts.
-The loops' linear parts are therefore folded into constant matrices applied to one stacked buffer
-(the velocity PID is one matrix product, the rate PID together with the mixer's inverse allocation
-is another, rotation from quaternion is one product of the quaternion outer product), every array
-is preallocated and written with ``out=``, and no call allocates on the step path. The maths is
-the plain cascade above; ``tests/flight`` check it against a straightforward reading.
+Why the code looks the way it does: at 8 drones a whole 240 Hz step must stay near 100 us, and a
+numpy call on a tiny array costs about a microsecond whatever its size, so the number of calls is
+what counts. The loops' linear parts are folded into constant matrices applied to one stacked
+buffer: the velocity PID (with gravity through a constant column) is one matrix product, the rate
+PID together with the mixer's inverse allocation and the motor-lag factor is another, the attitude P
+a third, rotation from quaternion one product of the quaternion outer product. Every array is
+preallocated and written with ``out=``; the buffers that hold the previous step for the D terms
+are swapped, not copied. ``tests/flight/test_flight_pid.py`` checks the folded arithmetic against a
+plain step-by-step reading of the cascade.
 """
 
 from __future__ import annotations
@@ -83,19 +89,19 @@ class ControllerGains:
     max_descent_accel_fraction_of_g: float = 0.8  # never ask for less than 20 % of hover thrust
 
 
-# column layout of the stacked loop buffer
+# columns of the stacked loop buffer (M, 23)
 _E_VEL = slice(0, 3)  # velocity error, world
-_E_VEL_AW = slice(3, 6)  # velocity error after anti-windup (what the integrator integrates)
+_E_VEL_AW = slice(3, 6)  # velocity error after anti-windup (what the velocity integrator sums)
 _E_RATE = slice(6, 9)  # body-rate error
 _ERRORS_INTEGRATED = slice(3, 9)
-_I_VEL = slice(9, 12)
+_I_VEL = slice(9, 12)  # sums of errors (dt is folded into the I gains)
 _I_RATE = slice(12, 15)
 _INTEGRALS = slice(9, 15)
-_D_VEL = slice(15, 18)  # v - v_prev (1/dt folded into the gains)
+_D_VEL = slice(15, 18)  # v - v_prev (1/dt folded into the D gains)
 _D_RATE = slice(18, 21)  # w - w_prev
-_DIFFERENCES = slice(15, 21)
-_THRUST = 21
-_LOOP_COLUMNS = 22
+_THRUST = 21  # collective thrust command
+_ONE = 22  # constant 1: carries m g into the velocity loop's product
+_LOOP_COLUMNS = 23
 
 
 class CascadedController:
@@ -112,12 +118,13 @@ class CascadedController:
         g = gains or ControllerGains()
         self.params = params
         self.gains = g
-        self.dt_s = float(dt_s)
+        self.dt_s = dt = float(dt_s)
         m = num_drones
         mass = params.mass_kg
         inertia = np.asarray(params.inertia_kgm2, dtype=float)
-        self.mixer = RotorMixer(params, m, dt_s)
+        self.mixer = RotorMixer(params, m, dt)
         k_f = params.thrust_coeff_n_per_radps2
+        lag = self.mixer.motor_lag
 
         vel_p = np.asarray(g.velocity_p_per_s, dtype=float)
         vel_i = np.asarray(g.velocity_i_per_s2, dtype=float)
@@ -126,99 +133,126 @@ class CascadedController:
         rate_i = np.asarray(g.rate_i_per_s2, dtype=float)
         rate_d = np.asarray(g.rate_d, dtype=float)
 
-        # mass-scaled acceleration (= force) from the stacked buffer: m (Kp e + Ki I - Kd dv/dt)
+        # force setpoint m (a + g z), unlimited: m (Kp e + Ki dt sum(e) - Kd (v - v_prev) / dt) + m g z
         gv = np.zeros((_LOOP_COLUMNS, 3))
         gv[_E_VEL] = np.diag(mass * vel_p)
-        gv[_I_VEL] = np.diag(mass * vel_i)
-        gv[_D_VEL] = np.diag(-mass * vel_d / dt_s)
+        gv[_I_VEL] = np.diag(mass * vel_i * dt)
+        gv[_D_VEL] = np.diag(-mass * vel_d / dt)
+        gv[_ONE, 2] = mass * GRAVITY_MPS2
         self._velocity_gain = gv
-        # squared rotor-speed command: inv(A) [T, J (Kp e + Ki I - Kd dw/dt)] / k_f
+        # lag^2 x squared rotor-speed command: inv(A) [T, J (Kp e + Ki dt sum(e) - Kd dw / dt)] / k_f
         inv_alloc_t = np.linalg.inv(self.mixer.allocation).T  # rows: T, tau_x, tau_y, tau_z
+        scale = lag * lag / k_f
         gw = np.zeros((_LOOP_COLUMNS, 4))
-        gw[_THRUST] = inv_alloc_t[0] / k_f
-        gw[_E_RATE] = np.diag(inertia * rate_p) @ inv_alloc_t[1:4] / k_f
-        gw[_I_RATE] = np.diag(inertia * rate_i) @ inv_alloc_t[1:4] / k_f
-        gw[_D_RATE] = np.diag(-inertia * rate_d / dt_s) @ inv_alloc_t[1:4] / k_f
+        gw[_THRUST] = scale * inv_alloc_t[0]
+        gw[_E_RATE] = scale * np.diag(inertia * rate_p) @ inv_alloc_t[1:4]
+        gw[_I_RATE] = scale * np.diag(inertia * rate_i * dt) @ inv_alloc_t[1:4]
+        gw[_D_RATE] = scale * np.diag(-inertia * rate_d / dt) @ inv_alloc_t[1:4]
         self._rotor_gain = gw
-        # attitude P: rate_sp = -Kp_att vee(E - E^T) / 2 read off the flattened E = R_d^T R
-        katt = np.asarray(g.attitude_p_per_s, dtype=float)
-        vk = np.zeros((9, 3))
-        for axis, (plus, minus) in enumerate(((7, 5), (2, 6), (3, 1))):
-            vk[plus, axis] = -0.5 * katt[axis]
-            vk[minus, axis] = 0.5 * katt[axis]
-        self._attitude_gain = vk
-        # achieved wrench from [w^2 (4), v_body (3)]: [F_body (3), tau_body (3)]
+        # attitude P on [R (9, row-major), b (3)]: rate = (-K b_y, K b_x, -K_yaw (R_10 - R_01) / 2)
+        k_att = np.asarray(g.attitude_p_per_s, dtype=float)
+        ga = np.zeros((12, 3))
+        ga[10, 0] = -k_att[0]
+        ga[9, 1] = k_att[1]
+        ga[3, 2] = -0.5 * k_att[2]
+        ga[1, 2] = 0.5 * k_att[2]
+        self._attitude_gain = ga
+        # achieved wrench in the body frame from squared rotor speeds: [0, 0, T, tau_x, tau_y, tau_z]
         alloc = self.mixer.allocation
-        out = np.zeros((7, 6))
-        out[0:4, 2] = k_f * alloc[0]
-        out[0:4, 3:6] = k_f * alloc[1:4].T
-        out[4:7, 0:3] = -params.linear_drag_n_per_mps * np.eye(3)
+        out = np.zeros((4, 6))
+        out[:, 2] = k_f * alloc[0]
+        out[:, 3:6] = k_f * alloc[1:4].T
         self._output_map = out
 
         self.max_accel_mps2 = float(max_accel_mps2)
         max_descent = min(self.max_accel_mps2, g.max_descent_accel_fraction_of_g * GRAVITY_MPS2)
-        self._m_amax = mass * self.max_accel_mps2
-        self._m_descent = -mass * max_descent
-        self._mg = mass * GRAVITY_MPS2
-        self._mg_vec = np.array([0.0, 0.0, self._mg])
+        self._m_amax_sq = (mass * self.max_accel_mps2) ** 2
+        self._fz_min = mass * (GRAVITY_MPS2 - max_descent)
+        self._fz_max = mass * (GRAVITY_MPS2 + self.max_accel_mps2)
         self._tan_tilt = math.tan(g.max_tilt_rad)
         # the tilt limit can only bind if the largest horizontal force beats the smallest vertical
         self.tilt_limit_can_bind = self.max_accel_mps2 > (GRAVITY_MPS2 - max_descent) * self._tan_tilt
         self._aw_coef = (2.0 / vel_p) / mass
         self._integral_limit = np.concatenate(
             (
-                g.velocity_integrator_limit_mps2 / np.maximum(vel_i, 1e-12),
-                g.rate_integrator_limit_radps2 / np.maximum(rate_i, 1e-12),
+                g.velocity_integrator_limit_mps2 / np.maximum(vel_i * dt, 1e-12),
+                g.rate_integrator_limit_radps2 / np.maximum(rate_i * dt, 1e-12),
             )
         )
+        self._neg_integral_limit = -self._integral_limit
         self._max_rate = np.asarray(g.max_rate_radps, dtype=float)
         self._neg_max_rate = -self._max_rate
-        self._max_rotor_speed_sq = params.max_rotor_speed_radps**2
-        self._motor_lag = self.mixer.motor_lag
+        self._rotor_cmd_max = lag * lag * params.max_rotor_speed_radps**2
+        self._keep = 1.0 - lag
 
         # state and scratch, all preallocated
         self._loop = np.zeros((m, _LOOP_COLUMNS))
-        self._y_cur = np.zeros((m, 6))
-        self._y_prev = np.zeros((m, 6))
+        self._loop[:, _ONE] = 1.0
+        self._views = [self._make_views(m) for _ in range(2)]  # double buffers: now / previous step
+        self._parity = 0
         self._qq = np.zeros((m, 4, 4))
         self._qq16 = self._qq.reshape(m, 16)
-        self._r9 = np.zeros((m, 9))
-        self._r3 = self._r9.reshape(m, 3, 3)
-        self._body = np.zeros((m, 2, 3))
+        self._att_in = np.zeros((m, 12))  # [R (9), b (3)]
+        self._rot9 = self._att_in[:, 0:9]
+        self._rot = self._rot9.reshape(m, 3, 3)
+        self._b = self._att_in[:, 9:12]
         self._acc = np.zeros((m, 3))
+        self._acc_h = self._acc[:, 0:2]
+        self._acc_z = self._acc[:, 2]
         self._h = np.zeros(m)
-        self._force = np.zeros((m, 3))
+        self._h_col = self._h[:, None]
+        self._inv_r = np.zeros(m)
+        self._inv_r_col = self._inv_r[:, None]
         self._aw = np.zeros((m, 3))
-        self._sq = np.zeros((m, 3))
-        self._s = np.zeros((m, 2))
-        self._inv = np.zeros((m, 2))
-        self._c = np.zeros(m)
-        self._rd3 = np.zeros((m, 3, 3))
-        self._rd3_t = self._rd3.transpose(0, 2, 1)
-        self._e3 = np.zeros((m, 3, 3))
-        self._e9 = self._e3.reshape(m, 9)
         self._rate_sp = np.zeros((m, 3))
-        self._tmp6 = np.zeros((m, 6))
         self._rotor_cmd = np.zeros((m, 4))
-        self._out_in = np.zeros((m, 7))
+        self._rotor_sq = np.zeros((m, 4))
         self._wrench = np.zeros((m, 6))
+        loop = self._loop
+        self._l_e_vel = loop[:, _E_VEL]
+        self._l_e_aw = loop[:, _E_VEL_AW]
+        self._l_e_rate = loop[:, _E_RATE]
+        self._l_errors = loop[:, _ERRORS_INTEGRATED]
+        self._l_integrals = loop[:, _INTEGRALS]
+        self._l_d_vel = loop[:, _D_VEL]
+        self._l_d_rate = loop[:, _D_RATE]
+        self._l_thrust = loop[:, _THRUST]
 
-    def reset(self, velocities_mps: np.ndarray | None = None) -> None:
+    @staticmethod
+    def _make_views(m: int) -> tuple[np.ndarray, ...]:
+        # world rows [F, v, w] and their body-frame images [F_b, v_b, w_b]
+        world = np.zeros((m, 3, 3))
+        body = np.zeros((m, 3, 3))
+        return (
+            world,
+            body,
+            world[:, 1:3].reshape(m, 6),  # [v, w] (filled from PyBullet's state)
+            world[:, 0],  # F
+            world[:, 0, 0:2],  # F_xy
+            world[:, 0, 2],  # F_z
+            world[:, 1],  # v
+            body[:, 0],  # F_b
+            body[:, 0, 2],  # F_b,z = collective thrust
+            body[:, 2],  # w_b
+        )
+
+    def reset(self) -> None:
         """Zero the loop state, motors at hover speed (drones placed at rest)."""
         self._loop[:] = 0.0
-        self._y_cur[:] = 0.0
-        self._y_prev[:] = 0.0
-        if velocities_mps is not None:
-            self._y_prev[:, 0:3] = velocities_mps
+        self._loop[:, _ONE] = 1.0
+        for views in self._views:
+            views[0][:] = 0.0
+            views[1][:] = 0.0
         self.mixer.reset_to_hover()
 
     @property
     def velocity_integral(self) -> np.ndarray:
-        return self._loop[:, _I_VEL]
+        """Integral of the (anti-windup) velocity error, m (dt folded back in)."""
+        return self._loop[:, _I_VEL] * self.dt_s
 
     @property
     def rate_integral(self) -> np.ndarray:
-        return self._loop[:, _I_RATE]
+        return self._loop[:, _I_RATE] * self.dt_s
 
     @property
     def rate_setpoint_radps(self) -> np.ndarray:
@@ -227,7 +261,7 @@ class CascadedController:
     @property
     def thrust_vector_n(self) -> np.ndarray:
         """Desired thrust vector F (world) of the last step, after the limits."""
-        return self._force
+        return self._views[1 - self._parity][3]
 
     def update(self, state_rows: np.ndarray, velocity_sp: np.ndarray) -> np.ndarray:
         """One control step for the physics step that follows.
@@ -237,92 +271,67 @@ class CascadedController:
         achieved wrench (M, 6) = [force (3), torque (3)] in the body frame (a buffer reused on the
         next call).
         """
+        now = self._views[self._parity]
+        before = self._views[1 - self._parity]
+        self._parity = 1 - self._parity
+        world, body, world_vw, force, force_h, force_z, vel, force_b, thrust_b, rate_b = now
         loop = self._loop
-        m = state_rows.shape[0]
+
+        # rotation matrix from the quaternion, straight into the attitude input
         q = state_rows[:, 3:7]
         np.multiply(q[:, :, None], q[:, None, :], out=self._qq)
-        np.dot(self._qq16, _QUAT_TO_ROT, out=self._r9)
-        rot = self._r3
-        # body-frame [v, w] in one product: row x @ R = (R^T x)^T
-        body = np.matmul(state_rows[:, 7:13].reshape(m, 2, 3), rot, out=self._body)
-        velocity = state_rows[:, 7:10]
-        rate_body = body[:, 1]
+        np.matmul(self._qq16, _QUAT_TO_ROT, out=self._rot9)
+        np.copyto(world_vw, state_rows[:, 7:13])
+        np.subtract(vel, before[6], out=self._l_d_vel)
 
-        # differences for the D terms (world velocity, body rate); swap instead of copy
-        y = self._y_cur
-        y[:, 0:3] = velocity
-        y[:, 3:6] = rate_body
-        np.subtract(y, self._y_prev, out=loop[:, _DIFFERENCES])
-        self._y_cur, self._y_prev = self._y_prev, y
-
-        # 1. velocity PID: mass-scaled acceleration setpoint, unlimited
-        np.subtract(velocity_sp, velocity, out=loop[:, _E_VEL])
+        # 1. velocity PID -> unlimited force setpoint (gravity included)
+        np.subtract(velocity_sp, vel, out=self._l_e_vel)
         acc = np.dot(loop, self._velocity_gain, out=self._acc)
 
-        # 2. limits -> thrust vector F
-        force = self._force
+        # 2. limits -> thrust vector F, written into the world rows
         h = self._h
-        row_dot(acc[:, 0:2], acc[:, 0:2], out=h)
-        np.sqrt(h, out=h)
-        np.maximum(h, self._m_amax, out=h)
-        np.divide(self._m_amax, h, out=h)  # horizontal scale <= 1
-        np.multiply(acc[:, 0:2], h[:, None], out=force[:, 0:2])
-        fz = force[:, 2]
-        np.maximum(acc[:, 2], self._m_descent, out=fz)
-        np.minimum(fz, self._m_amax, out=fz)
-        fz += self._mg
+        row_dot(self._acc_h, self._acc_h, out=h)
+        np.maximum(h, self._m_amax_sq, out=h)
+        np.divide(self._m_amax_sq, h, out=h)
+        np.sqrt(h, out=h)  # horizontal scale = min(1, m a_max / |F_xy|)
+        np.multiply(self._acc_h, self._h_col, out=force_h)
+        np.maximum(self._acc_z, self._fz_min, out=force_z)
+        np.minimum(force_z, self._fz_max, out=force_z)
         if self.tilt_limit_can_bind:
-            h_norm = np.sqrt(row_dot(force[:, 0:2], force[:, 0:2]))
-            tilt_scale = np.minimum(1.0, fz * self._tan_tilt / np.maximum(h_norm, 1e-12))
-            force[:, 0:2] *= tilt_scale[:, None]
-        # tracking anti-windup: integrate e - (2/Kp) (a_unlimited - a_limited)
+            h_norm = np.sqrt(row_dot(force_h, force_h))
+            force_h *= np.minimum(1.0, force_z * self._tan_tilt / np.maximum(h_norm, 1e-12))[:, None]
+        # tracking anti-windup: the integrator sums e - (2/Kp) (a_unlimited - a_limited)
         aw = np.subtract(acc, force, out=self._aw)
-        aw += self._mg_vec
         aw *= self._aw_coef
-        np.subtract(loop[:, _E_VEL], aw, out=loop[:, _E_VEL_AW])
+        np.subtract(self._l_e_vel, aw, out=self._l_e_aw)
 
-        # 3. desired attitude R_d = [b1 b2 b3], b3 = F/|F|, b2 = b3 x x_world / |.|, b1 = b2 x b3;
-        # with s = |(F_y, F_z)| and r = |F| its entries are closed-form in F
-        sq = np.multiply(force, force, out=self._sq)
-        s = self._s
-        np.add(sq[:, 1], sq[:, 2], out=s[:, 0])
-        np.add(s[:, 0], sq[:, 0], out=s[:, 1])
-        np.sqrt(s, out=s)  # [s, r]
-        inv = np.divide(1.0, s, out=self._inv)  # [1/s, 1/r]
-        rd = self._rd3
-        np.multiply(force, inv[:, 1:2], out=rd[:, :, 2])  # b3 = F / r
-        np.multiply(s[:, 0], inv[:, 1], out=rd[:, 0, 0])  # b1_x = s / r   (b2_x = 0 stays 0)
-        np.multiply(force[:, 2:0:-1], inv[:, 0:1], out=rd[:, 1:3, 1])  # b2 = (0, F_z, F_y) / s ...
-        np.negative(rd[:, 2, 1], out=rd[:, 2, 1])  # ... = (0, F_z, -F_y) / s
-        c = np.multiply(rd[:, 0, 2], inv[:, 0], out=self._c)  # F_x / (r s)
-        np.multiply(force[:, 1:3], c[:, None], out=rd[:, 1:3, 0])
-        np.negative(rd[:, 1:3, 0], out=rd[:, 1:3, 0])  # b1_yz = -F_x (F_y, F_z) / (r s)
-        row_dot(force, rot[:, :, 2], out=loop[:, _THRUST])  # collective thrust on current body z
-
-        # 4. attitude P -> body-rate setpoint
-        np.matmul(self._rd3_t, rot, out=self._e3)
-        rate_sp = np.dot(self._e9, self._attitude_gain, out=self._rate_sp)
+        # 3.-4. F, v and w in the body frame in one product: row x @ R = (R^T x)^T
+        np.matmul(world, self._rot, out=body)
+        np.copyto(self._l_thrust, thrust_b)
+        inv_r = self._inv_r
+        row_dot(force, force, out=inv_r)
+        np.sqrt(inv_r, out=inv_r)
+        np.divide(1.0, inv_r, out=inv_r)
+        np.multiply(force_b, self._inv_r_col, out=self._b)
+        rate_sp = np.dot(self._att_in, self._attitude_gain, out=self._rate_sp)
         np.minimum(rate_sp, self._max_rate, out=rate_sp)
         np.maximum(rate_sp, self._neg_max_rate, out=rate_sp)
-        np.subtract(rate_sp, rate_body, out=loop[:, _E_RATE])
 
-        # integrators of both loops, clamped (the velocity loop used last step's value: I_k = I_{k-1} + e dt)
-        integrals = loop[:, _INTEGRALS]
-        np.multiply(loop[:, _ERRORS_INTEGRATED], self.dt_s, out=self._tmp6)
-        integrals += self._tmp6
+        # 5. body-rate errors; integrators of both loops (the velocity loop used last step's sum)
+        np.subtract(rate_sp, rate_b, out=self._l_e_rate)
+        np.subtract(rate_b, before[9], out=self._l_d_rate)
+        integrals = self._l_integrals
+        integrals += self._l_errors
         np.minimum(integrals, self._integral_limit, out=integrals)
-        np.maximum(integrals, -self._integral_limit, out=integrals)
+        np.maximum(integrals, self._neg_integral_limit, out=integrals)
 
-        # 5.-6. rate PID and inverse allocation in one product -> squared rotor speeds
-        w_cmd = np.dot(loop, self._rotor_gain, out=self._rotor_cmd)
-        np.maximum(w_cmd, 0.0, out=w_cmd)
-        np.minimum(w_cmd, self._max_rotor_speed_sq, out=w_cmd)  # = clip thrust to [0, T_max]
-        np.sqrt(w_cmd, out=w_cmd)
+        # 6. rate PID, inverse allocation and motor lag in one product: lag * commanded rotor speed
+        cmd = np.dot(loop, self._rotor_gain, out=self._rotor_cmd)
+        np.maximum(cmd, 0.0, out=cmd)
+        np.minimum(cmd, self._rotor_cmd_max, out=cmd)  # = each rotor's thrust clipped to [0, T_max]
+        np.sqrt(cmd, out=cmd)
         speed = self.mixer.rotor_speed_radps
-        np.subtract(w_cmd, speed, out=w_cmd)  # first-order motor lag, exact for a held command
-        w_cmd *= self._motor_lag
-        speed += w_cmd
-        out_in = self._out_in
-        np.multiply(speed, speed, out=out_in[:, 0:4])
-        out_in[:, 4:7] = body[:, 0]
-        return np.dot(out_in, self._output_map, out=self._wrench)
+        speed *= self._keep  # w <- (1 - lag) w + lag w_cmd: exact for a command held over dt
+        speed += cmd
+        np.multiply(speed, speed, out=self._rotor_sq)
+        return np.dot(self._rotor_sq, self._output_map, out=self._wrench)

@@ -70,13 +70,13 @@ class PyBulletBackend:
         self.config = config
         self.urdf_path = str(urdf_path or default_urdf_path())
         self.params = QuadrotorParams.from_urdf(self.urdf_path)
+        # Bullet's multibody damping force is m d (1 + |v|) v: our drag law with d = c / m
+        self._linear_damping = self.params.drag_coeff_n_s_per_m / self.params.mass_kg
         max_tilt = (gains or ControllerGains()).max_tilt_rad
         self._check_feasible(config, max_tilt)
         self.gains = gains
         self.position_gain_per_s = float(position_gain_per_s)
-        self.safety = SafetyFilter(
-            config, wall_margin_m=wall_margin_m, separation_buffer_m=separation_buffer_m
-        )
+        self.safety = SafetyFilter(config, wall_margin_m=wall_margin_m, separation_buffer_m=separation_buffer_m)
         self._clock = SubstepClock(config.physics_hz)
         n = config.num_nodes
         self._fly_index = np.flatnonzero(config.flying)
@@ -127,9 +127,10 @@ class PyBulletBackend:
         flags = p.URDF_USE_INERTIA_FROM_FILE
         self._body_ids = []
         for k in self._fly_index:
-            body = p.loadURDF(self.urdf_path, positions[k].tolist(), (0.0, 0.0, 0.0, 1.0), flags=flags,
-                              physicsClientId=c)
-            p.changeDynamics(body, -1, linearDamping=0.0, angularDamping=0.0, physicsClientId=c)
+            body = p.loadURDF(
+                self.urdf_path, positions[k].tolist(), (0.0, 0.0, 0.0, 1.0), flags=flags, physicsClientId=c
+            )
+            p.changeDynamics(body, -1, linearDamping=self._linear_damping, angularDamping=0.0, physicsClientId=c)
             self._body_ids.append(body)
         self._static_ids = [
             p.loadURDF(self.urdf_path, positions[k].tolist(), useFixedBase=True, physicsClientId=c)

@@ -33,7 +33,7 @@ class QuadrotorParams:
     torque_coeff_nm_per_radps2: float  # k_m: yaw reaction = k_m w^2
     max_rotor_speed_radps: float
     motor_time_constant_s: float
-    linear_drag_n_per_mps: float
+    drag_coeff_n_s_per_m: float  # airframe drag F = -c (1 + |v|) v (PyBullet's damping law)
     spin_directions: tuple[int, int, int, int]  # +1 = counter-clockwise seen from above
 
     @property
@@ -72,6 +72,6 @@ class QuadrotorParams:
             torque_coeff_nm_per_radps2=float(rotor.attrib["torque_coeff_nm_per_radps2"]),
             max_rotor_speed_radps=float(rotor.attrib["max_rotor_speed_radps"]),
             motor_time_constant_s=float(rotor.attrib["motor_time_constant_s"]),
-            linear_drag_n_per_mps=float(rotor.attrib["linear_drag_n_per_mps"]),
+            drag_coeff_n_s_per_m=float(rotor.attrib["drag_coeff_n_s_per_m"]),
             spin_directions=spins,  # type: ignore[arg-type]
         )

@@ -92,9 +92,16 @@ class SafetyFilter:
         self.free_index = np.flatnonzero(self.free)
         # gap below which a constraint can bind (its allowed speed drops under max speed)
         k, a_b, v_max = self.gain_per_s, self.braking_accel_mps2, self.max_speed_mps
-        self._pair_reach_m = self.separation_m + max(2.0 * v_max / k, v_max * v_max / a_b)
+        self._pair_bind_gap_m = max(2.0 * v_max / k, v_max * v_max / a_b)
+        self._pair_reach_m = self.separation_m + self._pair_bind_gap_m
+        self._pair_reach_sq = self._pair_reach_m**2
         self._wall_reach_m = max(v_max / k, v_max * v_max / (2.0 * a_b))
         self._rebuild_threshold_m = 0.5 * self.skin_m / math.sqrt(3.0)
+        # smallest pair gap and wall gap at the last rebuild: with every node within d of where it
+        # was, no pair gap has shrunk by more than 2 d and no wall gap by more than d, so whole
+        # stages can be skipped exactly while nothing is close
+        self._pair_gap0_m = math.inf
+        self._wall_gap0_m = math.inf
         self._ref_positions: np.ndarray | None = None
         if config.num_nodes > DENSE_PAIR_SEARCH_MAX_NODES:
             from scipy.spatial import cKDTree  # imported here: only large swarms pay for scipy.spatial
@@ -103,7 +110,20 @@ class SafetyFilter:
         empty_index = np.empty(0, dtype=np.intp)
         self._src = self._oth = self._touched = self._src_local = self._src_local_xyz = empty_index
         self._linear_coef = self._sqrt_coef = np.empty(0)
-        self._wall_nodes = self._touched_wall_local = empty_index
+        # wall limits are computed for all rows at once; hold and static rows get infinitely far
+        # faces so that their limits never bind
+        n = config.num_nodes
+        fixed = ~self.free[:, None]
+        self._face_max = np.where(fixed, np.inf, self.safe_max_m)
+        self._face_min = np.where(fixed, -np.inf, self.safe_min_m)
+        # with k v_max <= 2 a_b the braking branch of B is never below v_max where the linear one
+        # is, so B(gap) = min(k gap, v_max) and the limits are affine in the position
+        self._walls_linear = k * v_max <= 2.0 * a_b
+        self._k_face_max = k * self._face_max
+        self._k_face_min = k * self._face_min
+        self._wall_upper = np.zeros((n, 3))
+        self._wall_lower = np.zeros((n, 3))
+        self._k_pos = np.zeros((n, 3))
 
     # -- barrier ---------------------------------------------------------------------------------
     def barrier(self, gap_m: np.ndarray) -> np.ndarray:
@@ -111,9 +131,7 @@ class SafetyFilter:
 
         Equal to k gap (negative: move away) when the gap is negative.
         """
-        return np.minimum(
-            self.gain_per_s * gap_m, np.sqrt((2.0 * self.braking_accel_mps2) * np.maximum(gap_m, 0.0))
-        )
+        return np.minimum(self.gain_per_s * gap_m, np.sqrt((2.0 * self.braking_accel_mps2) * np.maximum(gap_m, 0.0)))
 
     # -- stage 1: on apply -----------------------------------------------------------------------
     def clamp_positions(self, positions_m: np.ndarray) -> np.ndarray:
@@ -132,10 +150,14 @@ class SafetyFilter:
     def reset(self) -> None:
         """Forget the pair list (positions jumped)."""
         self._ref_positions = None
+        self._pair_gap0_m = self._wall_gap0_m = math.inf
 
     def _rebuild(self, positions_m: np.ndarray) -> None:
         self._ref_positions = positions_m.copy()
         self._moved = np.empty_like(positions_m)
+        free_pos = positions_m[self.free_index]
+        wall_gaps = np.concatenate((free_pos - self.safe_min_m, self.safe_max_m - free_pos), axis=1)
+        self._wall_gap0_m = float(wall_gaps.min()) if wall_gaps.size else math.inf
         radius = self._pair_reach_m + self.skin_m
         n = positions_m.shape[0]
         if n <= DENSE_PAIR_SEARCH_MAX_NODES:
@@ -160,30 +182,38 @@ class SafetyFilter:
         self._src = src
         self._touched, self._src_local = np.unique(src, return_inverse=True)
         self._src_local_xyz = (3 * self._src_local[:, None] + np.arange(3)).ravel()
-        reach = self._wall_reach_m + self.skin_m
-        p_free = positions_m[self.free_index]
-        near = ((p_free < self.safe_min_m + reach) | (p_free > self.safe_max_m - reach)).any(axis=1)
-        self._wall_nodes = self.free_index[near]
-        # constrained nodes that are also near a wall, as local indices into _touched
-        self._touched_wall_local = np.flatnonzero(np.isin(self._touched, self._wall_nodes))
+        if src.size:
+            d = positions_m[src] - positions_m[self._oth]
+            self._pair_gap0_m = float(np.sqrt(row_dot(d, d)).min()) - self.separation_m
+        else:
+            self._pair_gap0_m = math.inf
 
-    def _needs_rebuild(self, positions_m: np.ndarray) -> bool:
+    def _displacement_bound(self, positions_m: np.ndarray) -> float:
+        """Upper bound on how far any node moved since the last rebuild (rebuilding if too far)."""
         ref = self._ref_positions
-        if ref is None or ref.shape != positions_m.shape:
-            return True
-        # max-abs per coordinate is a cheap bound: |d| <= sqrt(3) * max|d_k|
-        moved = np.subtract(positions_m, ref, out=self._moved)
-        np.abs(moved, out=moved)
-        return bool(moved.max() > self._rebuild_threshold_m)
+        if ref is not None and ref.shape == positions_m.shape:
+            moved = np.subtract(positions_m, ref, out=self._moved)
+            np.abs(moved, out=moved)
+            largest = float(moved.max())
+            if largest <= self._rebuild_threshold_m:
+                return largest * math.sqrt(3.0)  # |d| <= sqrt(3) max|d_k|
+        self._rebuild(positions_m)
+        return 0.0
 
-    def _wall_limits(self, positions_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Per-axis velocity interval (lower, upper) allowed by the safe box at these positions."""
-        upper = self.barrier(self.safe_max_m - positions_m)
-        lower = self.barrier(positions_m - self.safe_min_m)
-        np.minimum(upper, self.max_speed_mps, out=upper)
-        np.minimum(lower, self.max_speed_mps, out=lower)
-        np.negative(lower, out=lower)
-        return lower, upper
+    def _update_wall_limits(self, positions_m: np.ndarray) -> None:
+        """Per-axis velocity interval [lower, upper] allowed by the safe box, for every row."""
+        upper, lower = self._wall_upper, self._wall_lower
+        if self._walls_linear:
+            # upper = k (face_max - p), lower = -k (p - face_min) = k face_min - k p
+            k_pos = np.multiply(positions_m, self.gain_per_s, out=self._k_pos)
+            np.subtract(self._k_face_max, k_pos, out=upper)
+            np.subtract(self._k_face_min, k_pos, out=lower)
+        else:
+            np.subtract(self._face_max, positions_m, out=upper)
+            np.minimum(self.barrier(upper), self.max_speed_mps, out=upper)
+            np.subtract(positions_m, self._face_min, out=lower)
+            np.minimum(self.barrier(lower), self.max_speed_mps, out=lower)
+            np.negative(lower, out=lower)
 
     @staticmethod
     def _clip(values: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
@@ -199,33 +229,39 @@ class SafetyFilter:
         """
         if self.free_index.size == 0:
             return velocity_mps
-        if self._needs_rebuild(positions_m):
-            self._rebuild(positions_m)
-        walls = self._wall_nodes
-        if walls.size:
-            lower, upper = self._wall_limits(positions_m[walls])
-            velocity_mps[walls] = self._clip(velocity_mps[walls], lower, upper)
+        moved = self._displacement_bound(positions_m)
+        near_wall = self._wall_gap0_m - moved < self._wall_reach_m
+        if near_wall:
+            self._update_wall_limits(positions_m)
+            outside = self._wall_gap0_m - moved < 0.0
+            if outside:
+                # a node beyond a face is pushed back at k gap, but never faster than max speed
+                np.maximum(self._wall_upper, -self.max_speed_mps, out=self._wall_upper)
+                np.minimum(self._wall_lower, self.max_speed_mps, out=self._wall_lower)
+            self._clip(velocity_mps, self._wall_lower, self._wall_upper)
+            if outside:
+                free = self.free_index
+                velocity_mps[free] = limit_norm(velocity_mps[free], self.max_speed_mps)
         src = self._src
-        if src.size == 0:
+        if self._pair_gap0_m - 2.0 * moved >= self._pair_bind_gap_m:
             return velocity_mps
 
         diff = positions_m.take(src, axis=0) - positions_m.take(self._oth, axis=0)
-        dist = np.sqrt(row_dot(diff, diff))
+        dist_sq = row_dot(diff, diff)
+        # a constraint allows at least max speed (and so cannot bind: |v| <= max speed) beyond reach
+        if not (dist_sq < self._pair_reach_sq).any():
+            return velocity_mps
+        dist = np.sqrt(dist_sq)
         normal = diff / np.maximum(dist, 1e-9)[:, None]
         gap = dist - self.separation_m
-        allowed = np.minimum(
-            self._linear_coef * gap, np.sqrt(self._sqrt_coef * np.maximum(gap, 0.0))
-        )
-        # |v| <= max speed, so a constraint allowing max speed cannot bind this step
-        if not (allowed < self.max_speed_mps).any():
-            return velocity_mps
+        allowed = np.minimum(self._linear_coef * gap, np.sqrt(self._sqrt_coef * np.maximum(gap, 0.0)))
         touched = self._touched
         local = self._src_local
         v = velocity_mps.take(touched, axis=0)
         flat_size = v.size
-        wall_local = self._touched_wall_local
-        if wall_local.size:
-            w_lower, w_upper = self._wall_limits(positions_m[touched[wall_local]])
+        if near_wall:
+            w_lower = self._wall_lower.take(touched, axis=0)
+            w_upper = self._wall_upper.take(touched, axis=0)
         for _ in range(self.iterations):
             slack = row_dot(v.take(local, axis=0), normal) + allowed
             deficit = np.maximum(-slack, 0.0)
@@ -233,11 +269,9 @@ class SafetyFilter:
                 velocity_mps[touched] = v
                 return velocity_mps
             # Jacobi step: every violated constraint removes its own deficit along its normal
-            v.reshape(-1)[:] += np.bincount(
-                self._src_local_xyz, (normal * deficit[:, None]).reshape(-1), flat_size
-            )
-            if wall_local.size:
-                v[wall_local] = self._clip(v[wall_local], w_lower, w_upper)
+            v.reshape(-1)[:] += np.bincount(self._src_local_xyz, (normal * deficit[:, None]).reshape(-1), flat_size)
+            if near_wall:
+                self._clip(v, w_lower, w_upper)
             limit_norm(v, self.max_speed_mps)
         # still infeasible: shrink each such node's velocity toward zero until all of its
         # constraints with a non-negative gap hold (zero satisfies them, and the box contains zero

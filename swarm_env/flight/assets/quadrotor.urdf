@@ -15,7 +15,10 @@
                     Izz = 0.002373 + 0.009072 + 0.001296 = 0.012741 kg m^2
   Rotors (9-inch class): T = k_f w^2 with k_f = 5.37e-6 N/(rad/s)^2 and w_max = 1100 rad/s, so
   T_max = 6.5 N per rotor and thrust/weight = 2.2; yaw reaction torque k_m w^2 with
-  k_m / k_f = 0.016 m; first-order motor lag 30 ms; linear (rotor) drag 0.10 N/(m/s).
+  k_m / k_f = 0.016 m; first-order motor lag 30 ms.
+  Airframe drag F = -c (1 + |v|) v with c = 0.10 N s/m (0.2 N at 1 m/s): PyBullet's multibody
+  linear damping has exactly this form (force m d (1 + |v|) v), so it is applied by the engine with
+  linearDamping = c / m.
 -->
 <robot name="swarm_env_quadrotor">
   <rotor_model
@@ -24,7 +27,7 @@
       torque_coeff_nm_per_radps2="8.592e-8"
       max_rotor_speed_radps="1100.0"
       motor_time_constant_s="0.03"
-      linear_drag_n_per_mps="0.10"
+      drag_coeff_n_s_per_m="0.10"
       spin_directions="1 1 -1 -1"/>
 
   <link name="base_link">
