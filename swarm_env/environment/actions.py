@@ -56,27 +56,55 @@ def check_value(space: spaces.Space, value: Any, path: str, rule: str) -> Any:
         if not space.start <= v < space.start + space.n:
             raise field_error(path, v, f"an integer in [{space.start}, {space.start + space.n - 1}]", ActionError)
         return v
-    arr = np.asarray(value, dtype=float) if not isinstance(value, np.ndarray) else value.astype(float)
+    arr = np.asarray(value, dtype=float)
     if arr.shape != space.shape:
         raise field_error(path, f"array of shape {arr.shape}", f"an array of shape {space.shape}", ActionError)
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise field_error(path, arr.tolist(), "finite numbers (no NaN or infinity)", ActionError)
     if isinstance(space, spaces.Box):
         low, high = space.low.astype(float), space.high.astype(float)
-        if np.any(arr < low) or np.any(arr > high):
+        if (arr < low).any() or (arr > high).any():
             if rule == "raise":
                 raise field_error(path, arr.tolist(), f"values in [{low.tolist()}, {high.tolist()}]", ActionError)
             arr = np.clip(arr, low, high)
         return arr.astype(space.dtype)
     if isinstance(space, spaces.MultiDiscrete):
-        if np.any(arr != np.round(arr)) or np.any(arr < 0) or np.any(arr >= space.nvec):
+        if (arr != np.round(arr)).any() or (arr < 0).any() or (arr >= space.nvec).any():
             raise field_error(path, arr.tolist(), f"integers in [0, {(space.nvec - 1).tolist()}]", ActionError)
         return arr.astype(np.int64)
     if isinstance(space, spaces.MultiBinary):
-        if np.any((arr != 0) & (arr != 1)):
+        if ((arr != 0) & (arr != 1)).any():
             raise field_error(path, arr.tolist(), "values 0 or 1", ActionError)
         return arr.astype(np.int8)
     raise ActionError(f"{path}: unsupported space {space}")  # pragma: no cover - spaces are ours
+
+
+def stacked_box_bounds(action_spaces: Mapping[str, spaces.Dict], agents: list[str]) -> dict[str, tuple]:
+    """For every Box field, the agents' float64 bounds stacked to (N, ...): computed once per env."""
+    first = action_spaces[agents[0]]
+    return {
+        key: (np.stack([action_spaces[a][key].low for a in agents]).astype(float),
+              np.stack([action_spaces[a][key].high for a in agents]).astype(float))
+        for key, sub in first.spaces.items() if isinstance(sub, spaces.Box)
+    }
+
+
+def _field_ok(sub: spaces.Space, stacked: np.ndarray, low: np.ndarray | None, high: np.ndarray | None,
+              rule: str) -> np.ndarray:
+    """(N,) bool: which agents' values of one field pass the checks that would make check_value raise."""
+    n = stacked.shape[0]
+    flat = stacked.reshape(n, -1)
+    ok = np.isfinite(flat).all(axis=1)
+    if isinstance(sub, spaces.Box):
+        if rule == "raise":
+            ok &= ((flat >= low.reshape(n, -1)) & (flat <= high.reshape(n, -1))).all(axis=1)
+    elif isinstance(sub, spaces.Discrete):
+        ok &= (flat == np.round(flat)).all(axis=1) & (flat >= sub.start).all(axis=1) & (flat < sub.start + sub.n).all(1)
+    elif isinstance(sub, spaces.MultiDiscrete):
+        ok &= (flat == np.round(flat)).all(axis=1) & (flat >= 0).all(axis=1) & (flat < sub.nvec.ravel()).all(axis=1)
+    elif isinstance(sub, spaces.MultiBinary):
+        ok &= ((flat == 0) | (flat == 1)).all(axis=1)
+    return ok
 
 
 def gather_commands(
@@ -85,8 +113,13 @@ def gather_commands(
     action_spaces: Mapping[str, spaces.Dict],
     source_index: np.ndarray,
     rule: str,
+    bounds: dict[str, tuple] | None = None,
 ) -> Commands:
-    """Validate every live agent's action and stack them into `Commands`."""
+    """Validate every live agent's action and stack them into `Commands`.
+
+    The checks run on each field stacked over all agents; where one fails, `check_value` on that
+    agent's action produces the error, so the messages are the same as for a single agent.
+    """
     if not isinstance(actions, Mapping):
         raise field_error("actions", type(actions).__name__, "a mapping agent -> action", ActionError)
     unknown = [a for a in actions if a not in agents]
@@ -95,14 +128,39 @@ def gather_commands(
     missing = [a for a in agents if a not in actions]
     if missing:
         raise field_error(f"actions[{missing[0]!r}]", "<missing>", "an action for every live agent", ActionError)
-    checked = [check_value(action_spaces[a], actions[a], f"actions[{a!r}]", rule) for a in agents]
+    first = action_spaces[agents[0]]
+    keys = set(first.spaces)
+    for a in agents:
+        value = actions[a]
+        if not isinstance(value, Mapping) or set(value) != keys:
+            check_value(action_spaces[a], value, f"actions[{a!r}]", rule)  # raises the precise error
+    bounds = bounds if bounds is not None else stacked_box_bounds(action_spaces, agents)
+    fields: dict[str, np.ndarray] = {}
+    for key, sub in first.spaces.items():
+        try:
+            stacked = np.asarray([actions[a][key] for a in agents], dtype=float)
+        except (TypeError, ValueError):
+            stacked = None
+        if stacked is None or stacked.shape[1:] != sub.shape:
+            bad = range(len(agents))
+        else:
+            low, high = bounds.get(key, (None, None))
+            bad = np.flatnonzero(~_field_ok(sub, stacked, low, high, rule))
+        for i in bad:
+            a = agents[i]
+            check_value(action_spaces[a][key], actions[a][key], f"actions[{a!r}].{key}", rule)
+        if isinstance(sub, spaces.Box):
+            low, high = bounds[key]
+            stacked = np.clip(stacked, low, high)
+        fields[key] = stacked
+    checked = [{key: fields[key][i] for key in fields} for i in range(len(agents))]
     n = len(agents)
     next_hop = np.stack([c["next_hop"] for c in checked], axis=1)  # (S, N)
     # N means "none"; naming oneself is in the space too and means the same
     next_hop = np.where((next_hop >= n) | (next_hop == np.arange(n)[None, :]), -1, next_hop)
     sessions = np.arange(len(source_index))
     return Commands(
-        motion_mode=np.array([c["motion_mode"] for c in checked], dtype=np.int64),
+        motion_mode=np.array([c["motion_mode"] for c in checked], dtype=np.int64).reshape(n),
         velocity_mps=np.stack([c["velocity_mps"] for c in checked]).astype(float),
         position_m=np.stack([c["position_m"] for c in checked]).astype(float),
         tx_power_dbm=np.array([c["tx_power_dbm"][0] for c in checked], dtype=float),

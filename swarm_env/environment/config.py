@@ -13,6 +13,9 @@ REWARD_SPLITS = ("shared", "local")
 PHYSICS = ("pybullet", "kinematic")
 OUT_OF_BOUNDS_RULES = ("clip", "raise")
 RENDER_MODES = ("rgb_array", "human")
+# The quadrotor's attitude dynamics need 240 Hz; a point mass with speed and acceleration limits is
+# integrated exactly enough at 20 Hz (0.05 s steps at 2 m/s^2 move 2.5 mm), which keeps large swarms fast.
+DEFAULT_PHYSICS_HZ = {"pybullet": 240.0, "kinematic": 20.0}
 
 
 @dataclass(frozen=True)
@@ -31,6 +34,13 @@ class EnvConfig:
     action_out_of_bounds: str = "clip"
     render_mode: str | None = None
     battery_autonomy_s: float = 1200.0  # Intel Aero: about 20 minutes of flight
+    physics_hz: float | None = None  # None: 240 Hz for pybullet, 20 Hz for the kinematic point mass
+
+    @property
+    def resolved_physics_hz(self) -> float:
+        if self.physics_hz is not None:
+            return float(self.physics_hz)
+        return DEFAULT_PHYSICS_HZ[self.physics]
 
     def __post_init__(self) -> None:
         if self.physics not in PHYSICS:
@@ -57,6 +67,10 @@ class EnvConfig:
             raise field_error("action_out_of_bounds", self.action_out_of_bounds, OUT_OF_BOUNDS_RULES)
         if self.render_mode is not None and self.render_mode not in RENDER_MODES:
             raise field_error("render_mode", self.render_mode, (None, *RENDER_MODES))
+        if self.physics_hz is not None and (
+            not isinstance(self.physics_hz, (int, float)) or not math.isfinite(self.physics_hz) or self.physics_hz <= 0
+        ):
+            raise field_error("physics_hz", self.physics_hz, "null or a finite number of Hz > 0")
         if not isinstance(self.battery_autonomy_s, (int, float)) or self.battery_autonomy_s <= 0:
             raise field_error("battery_autonomy_s", self.battery_autonomy_s, "a number of seconds > 0")
 

@@ -67,7 +67,7 @@ def neighbor_slots(gain: np.ndarray, num_slots: int) -> np.ndarray:
 
 def build_views(v: ViewInputs, lay: Layout, bounds_low: np.ndarray, bounds_high: np.ndarray) -> list[dict]:
     """One observation dict per node (float32 arrays, inside the observation spaces)."""
-    n, _s, k = lay.num_nodes, lay.num_sessions, lay.num_slots
+    n, k = lay.num_nodes, lay.num_slots
     f32 = np.float32
     slots = neighbor_slots(v.gain, k)  # (N, K)
     rows = np.arange(n)[:, None]
@@ -88,49 +88,41 @@ def build_views(v: ViewInputs, lay: Layout, bounds_low: np.ndarray, bounds_high:
     is_source = (v.sources[:, None] == np.arange(n)[None, :])  # (S,N)
     is_dest = (v.destinations[:, None] == np.arange(n)[None, :])
     knows_throughput = is_source | is_dest
-    noise_dbm = float(_db(np.array(v.noise_w))) + 30.0
+    noise_dbm = np.array([float(_db(np.array(v.noise_w))) + 30.0], dtype=f32)
+    # every conversion is done once for all nodes; the loop below only slices
+    roles = np.zeros((n, 4), dtype=np.int8)
+    roles[np.arange(n), [ROLE_ORDER.index(r) for r in v.roles]] = 1
+    battery = v.battery_fraction.astype(f32)[:, None]
+    hold = v.fixed.astype(f32)[:, None]
+    tx_dbm = v.tx_power_dbm.astype(f32)[:, None]
+    intf_dbm = np.maximum(_db(v.received_interference_w) + 30.0, DB_FLOOR).astype(f32)[:, None]
+    gain_db = _db(gain_in).astype(f32)
+    sinr_in_db = np.clip(_db(sinr_in), sinr_lo, sinr_hi).astype(f32)
+    sinr_out_db = np.clip(_db(sinr_out), sinr_lo, sinr_hi).astype(f32)
+    pos32, vel32, nb_pos32, nb_dist32 = pos.astype(f32), vel.astype(f32), nb_pos.astype(f32), nb_dist.astype(f32)
+    in_range8, slots64 = in_range.astype(np.int8), slots.astype(np.int64)
+    next_hop64 = next_hop_obs.T.astype(np.int64)  # (N, S)
+    hop32 = v.hop_index.T.astype(f32)
+    is_source8, is_dest8 = is_source.T.astype(np.int8), is_dest.T.astype(np.int8)
+    active8 = v.session_active.astype(np.int8)
+    rate32 = np.where(is_source, v.source_rate_bps[:, None], 0.0).T.astype(f32)
+    queue32 = v.queues_bits.T.astype(f32)
+    thr32 = np.where(knows_throughput, v.throughput_bps[:, None], 0.0).T.astype(f32)
+    fwd32, drop32 = v.forwarded_bps.T.astype(f32), v.dropped_bps.T.astype(f32)
+    msg32, valid8, age32 = msg_values.astype(f32), msg_valid.astype(np.int8), msg_age.astype(f32)
     views = []
     for i in range(n):
-        role = np.zeros(4, dtype=np.int8)
-        role[ROLE_ORDER.index(v.roles[i])] = 1
         views.append({
-            "L0_motion": {
-                "position_m": pos[i].astype(f32),
-                "velocity_mps": vel[i].astype(f32),
-                "battery_fraction": np.array([v.battery_fraction[i]], dtype=f32),
-                "hold": np.array([1.0 if v.fixed[i] else 0.0], dtype=f32),
-            },
-            "L1_physical": {
-                "tx_power_dbm": np.array([v.tx_power_dbm[i]], dtype=f32),
-                "noise_dbm": np.array([noise_dbm], dtype=f32),
-                "interference_dbm": np.array([_db(v.received_interference_w[i]) + 30.0], dtype=f32).clip(DB_FLOOR),
-                "gain_db": _db(gain_in[i]).astype(f32),
-                "sinr_in_db": np.clip(_db(sinr_in[i]), sinr_lo, sinr_hi).astype(f32),
-                "sinr_out_db": np.clip(_db(sinr_out[i]), sinr_lo, sinr_hi).astype(f32),
-            },
-            "L3_network": {
-                "neighbor_id": slots[i].astype(np.int64),
-                "neighbor_in_range": in_range[i].astype(np.int8),
-                "neighbor_position_m": nb_pos[i].astype(f32),
-                "neighbor_distance_m": nb_dist[i].astype(f32),
-                "next_hop": next_hop_obs[:, i].astype(np.int64),
-                "hop_index": v.hop_index[:, i].astype(f32),
-                "role": role,
-                "is_source": is_source[:, i].astype(np.int8),
-                "is_destination": is_dest[:, i].astype(np.int8),
-            },
-            "L4_transport": {
-                "session_active": v.session_active.astype(np.int8),
-                "source_rate_bps": np.where(is_source[:, i], v.source_rate_bps, 0.0).astype(f32),
-                "queue_bits": v.queues_bits[:, i].astype(f32),
-                "throughput_bps": np.where(knows_throughput[:, i], v.throughput_bps, 0.0).astype(f32),
-                "forwarded_bps": v.forwarded_bps[:, i].astype(f32),
-                "dropped_bps": v.dropped_bps[:, i].astype(f32),
-            },
-            "messages": {
-                "values": msg_values[i].astype(f32),
-                "valid": msg_valid[i].astype(np.int8),
-                "age_steps": msg_age[i].astype(f32),
-            },
+            "L0_motion": {"position_m": pos32[i], "velocity_mps": vel32[i], "battery_fraction": battery[i],
+                          "hold": hold[i]},
+            "L1_physical": {"tx_power_dbm": tx_dbm[i], "noise_dbm": noise_dbm.copy(), "interference_dbm": intf_dbm[i],
+                            "gain_db": gain_db[i], "sinr_in_db": sinr_in_db[i], "sinr_out_db": sinr_out_db[i]},
+            "L3_network": {"neighbor_id": slots64[i], "neighbor_in_range": in_range8[i],
+                           "neighbor_position_m": nb_pos32[i], "neighbor_distance_m": nb_dist32[i],
+                           "next_hop": next_hop64[i], "hop_index": hop32[i], "role": roles[i],
+                           "is_source": is_source8[i], "is_destination": is_dest8[i]},
+            "L4_transport": {"session_active": active8.copy(), "source_rate_bps": rate32[i], "queue_bits": queue32[i],
+                             "throughput_bps": thr32[i], "forwarded_bps": fwd32[i], "dropped_bps": drop32[i]},
+            "messages": {"values": msg32[i], "valid": valid8[i], "age_steps": age32[i]},
         })
     return views

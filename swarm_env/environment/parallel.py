@@ -8,7 +8,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from swarm_env.environment.actions import MOTION_HOVER, gather_commands
+from swarm_env.environment.actions import MOTION_HOVER, gather_commands, stacked_box_bounds
 from swarm_env.environment.config import EnvConfig
 from swarm_env.environment.observations import build_views
 from swarm_env.environment.render import draw, render_rgb
@@ -50,6 +50,7 @@ class SwarmParallelEnv(ParallelEnv):
         self._action_spaces = {
             a: action_space(self.scenario, self.config, i) for i, a in enumerate(self.possible_agents)
         }
+        self._action_bounds = stacked_box_bounds(self._action_spaces, self.possible_agents)
         self._world = SwarmWorld(self.scenario, self.config)
         lo = np.minimum(np.asarray(self.scenario.bounds.min_m) - POSITION_MARGIN_M, 0.0)
         hi = np.asarray(self.scenario.bounds.max_m) + POSITION_MARGIN_M
@@ -77,7 +78,7 @@ class SwarmParallelEnv(ParallelEnv):
         if not self.agents:
             return {}, {}, {}, {}, {}
         commands = gather_commands(actions, self.agents, self._action_spaces, self._world.sources,
-                                   self.config.action_out_of_bounds)
+                                   self.config.action_out_of_bounds, self._action_bounds)
         world = self._world
         world.step(commands)
         rewards_arr = split_rewards(

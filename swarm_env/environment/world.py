@@ -66,6 +66,7 @@ class SwarmWorld:
             max_speed_mps=sc.flight.max_speed_mps,
             max_accel_mps2=sc.flight.max_accel_mps2,
             min_separation_m=sc.flight.min_separation_m,
+            physics_hz=config.resolved_physics_hz,
         ))
         mins, maxs, loss = sc.obstacle_arrays()
         self.radio = RadioModel(sc.channel, mins, maxs, loss)
