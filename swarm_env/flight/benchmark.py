@@ -54,9 +54,10 @@ def _setpoints(home: np.ndarray, rng: np.random.Generator, period: int) -> Fligh
 def time_flight(backend: str, num_drones: int, sim_seconds: float = 5.0, seed: int = 0) -> dict[str, Any]:
     """Simulate ``sim_seconds`` of the benchmark swarm and report throughput.
 
-    Returns backend, num_drones, sim_seconds, physics_hz, physics_steps, wall_s, reset_s,
-    steps_per_s (physics steps of the whole swarm per wall second), drone_steps_per_s and
-    real_time_factor (simulated seconds per wall second).
+    Returns backend, num_drones, sim_seconds, physics_hz, physics_steps, wall_s, cpu_s, reset_s,
+    steps_per_s (physics steps of the whole swarm per wall second), drone_steps_per_s,
+    real_time_factor (simulated seconds per wall second) and cpu_real_time_factor (per CPU second
+    of this process, which a machine shared with other jobs disturbs less).
     """
     config, home = benchmark_scenario(num_drones)
     rng = np.random.default_rng(seed)
@@ -68,10 +69,12 @@ def time_flight(backend: str, num_drones: int, sim_seconds: float = 5.0, seed: i
         periods = max(1, round(sim_seconds / CONTROL_PERIOD_S))
         plans = [_setpoints(home, rng, k) for k in range(periods)]
         t0 = time.perf_counter()
+        c0 = time.process_time()
         for setpoints in plans:
             flight.apply(setpoints)
             state = flight.advance(CONTROL_PERIOD_S)
         wall_s = time.perf_counter() - t0
+        cpu_s = time.process_time() - c0
     finally:
         flight.close()
     steps = round(state.time_s * config.physics_hz)
@@ -82,10 +85,13 @@ def time_flight(backend: str, num_drones: int, sim_seconds: float = 5.0, seed: i
         "physics_hz": config.physics_hz,
         "physics_steps": steps,
         "wall_s": wall_s,
+        "cpu_s": cpu_s,
         "reset_s": reset_s,
         "steps_per_s": steps / wall_s,
         "drone_steps_per_s": steps * num_drones / wall_s,
         "real_time_factor": state.time_s / wall_s,
+        # simulated seconds per CPU second of this process: less sensitive to a busy machine
+        "cpu_real_time_factor": state.time_s / max(cpu_s, 1e-9),
     }
 
 
@@ -95,14 +101,19 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--drones", nargs="+", type=int, default=[8, 32, 128])
     parser.add_argument("--sim-seconds", type=float, default=5.0)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args(argv)
-    print(f"{'backend':>10} {'drones':>6} {'steps/s':>10} {'drone-steps/s':>14} {'RTF':>8} {'reset s':>8}")
+    print(
+        f"{'backend':>10} {'drones':>6} {'steps/s':>10} {'drone-steps/s':>14} {'RTF':>8} {'RTF(cpu)':>9} {'reset s':>8}"
+    )
     for backend in args.backends:
         for n in args.drones:
-            r = time_flight(backend, n, args.sim_seconds, args.seed)
+            # best of a few repeats: the machine may be shared; the minimum is the code's cost
+            runs = [time_flight(backend, n, args.sim_seconds, args.seed) for _ in range(args.repeats)]
+            r = max(runs, key=lambda x: x["real_time_factor"])
             print(
                 f"{backend:>10} {n:>6} {r['steps_per_s']:>10.0f} {r['drone_steps_per_s']:>14.0f} "
-                f"{r['real_time_factor']:>7.1f}x {r['reset_s']:>8.3f}"
+                f"{r['real_time_factor']:>7.1f}x {r['cpu_real_time_factor']:>8.1f}x {r['reset_s']:>8.3f}"
             )
 
 
