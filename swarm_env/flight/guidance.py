@@ -22,7 +22,12 @@ BRAKING_FRACTION = 0.5  # braking curve uses this fraction of max_accel, leaving
 
 
 class PositionLoop:
-    """Velocity command (N, 3) from the current setpoints and positions."""
+    """Velocity command (N, 3) from the current setpoints and positions.
+
+    Per-node scalars (distance, speed scale) are kept replicated over the three axes, so every
+    step operation works on same-shape (N, 3) arrays, which numpy runs fastest; velocity rows get
+    a zero position gain and their setpoint added, instead of a masked copy.
+    """
 
     def __init__(
         self,
@@ -34,37 +39,50 @@ class PositionLoop:
         self.gain_per_s = float(gain_per_s)
         self.max_speed_mps = float(max_speed_mps)
         self.braking_accel_mps2 = float(braking_accel_mps2)
+        self._braking_binds = self.gain_per_s * self.max_speed_mps > 2.0 * self.braking_accel_mps2
+        shape = (num_nodes, 3)
         # below this distance the P term is under the speed limit: max(d, d_sat) folds the
         # saturation into one division, v = e * v_max / max(d, v_max / K)
-        self._saturation_distance_m = self.max_speed_mps / self.gain_per_s
-        self._braking_binds = self.gain_per_s * self.max_speed_mps > 2.0 * self.braking_accel_mps2
-        self.target = np.zeros((num_nodes, 3))
-        self._velocity_rows = np.zeros((num_nodes, 3), dtype=bool)
+        self._saturation_distance = np.full(shape, self.max_speed_mps / self.gain_per_s)
+        self._sum_rows = np.ones((3, 3))  # (e * e) @ ones = |e|^2 in every column
+        self.target = np.zeros(shape)  # position targets (rows of velocity nodes unused)
+        self._velocity = np.zeros(shape)  # velocity setpoints (zero on position rows)
+        self._speed_limit = np.zeros(shape)  # v_max on position rows, 0 on velocity rows
         self._any_velocity = False
-        self._error = np.zeros((num_nodes, 3))
-        self._dist = np.zeros(num_nodes)
-        self._scale = np.zeros(num_nodes)
-        self.command = np.zeros((num_nodes, 3))
+        self._error = np.zeros(shape)
+        self._sq = np.zeros(shape)
+        self._scale = np.zeros(shape)
+        self._braking_num = np.full(shape, 2.0 * self.braking_accel_mps2)
+        self._braking = np.zeros(shape)
+        self.command = np.zeros(shape)
 
     def set_targets(self, is_position: np.ndarray, value: np.ndarray) -> None:
         """Rows with ``is_position`` are position targets (m); the others velocity setpoints (m/s)."""
-        self.target[:] = value
-        self._velocity_rows[:] = ~is_position[:, None]
+        pos_rows = is_position[:, None]
+        self.target[:] = np.where(pos_rows, value, 0.0)
+        self._velocity[:] = np.where(pos_rows, 0.0, value)
+        self._speed_limit[:] = np.where(pos_rows, self.max_speed_mps, 0.0)
         self._any_velocity = bool((~is_position).any())
 
     def velocity_command(self, positions_m: np.ndarray) -> np.ndarray:
         """The command buffer (N, 3), overwritten on each call; callers may edit it in place."""
         err = np.subtract(self.target, positions_m, out=self._error)
-        dist = np.sqrt(row_dot(err, err), out=self._dist)
-        scale = np.maximum(dist, self._saturation_distance_m, out=self._scale)
-        np.divide(self.max_speed_mps, scale, out=scale)  # = min(K, v_max / d)
+        scale = self._scale
+        np.dot(np.multiply(err, err, out=self._sq), self._sum_rows, out=scale)
+        np.sqrt(scale, out=scale)  # |e| in every column
         if self._braking_binds:
             # |v| <= sqrt(2 a_b d)  <=>  scale <= sqrt(2 a_b / d)
-            braking = np.sqrt((2.0 * self.braking_accel_mps2) / np.maximum(dist, 1e-12))
+            braking = np.divide(self._braking_num, np.maximum(scale, 1e-12), out=self._braking)
+            np.sqrt(braking, out=braking)
+            np.maximum(scale, self._saturation_distance, out=scale)
+            np.divide(self._speed_limit, scale, out=scale)  # = min(K, v_max / d), 0 on velocity rows
             np.minimum(scale, braking, out=scale)
-        command = np.multiply(err, scale[:, None], out=self.command)
+        else:
+            np.maximum(scale, self._saturation_distance, out=scale)
+            np.divide(self._speed_limit, scale, out=scale)  # = min(K, v_max / d), 0 on velocity rows
+        command = np.multiply(err, scale, out=self.command)
         if self._any_velocity:
-            np.copyto(command, self.target, where=self._velocity_rows)
+            command += self._velocity
         return command
 
 

@@ -166,24 +166,37 @@ class CascadedController:
 
         self.max_accel_mps2 = float(max_accel_mps2)
         max_descent = min(self.max_accel_mps2, g.max_descent_accel_fraction_of_g * GRAVITY_MPS2)
-        self._m_amax_sq = (mass * self.max_accel_mps2) ** 2
-        self._fz_min = mass * (GRAVITY_MPS2 - max_descent)
-        self._fz_max = mass * (GRAVITY_MPS2 + self.max_accel_mps2)
         self._tan_tilt = math.tan(g.max_tilt_rad)
         # the tilt limit can only bind if the largest horizontal force beats the smallest vertical
         self.tilt_limit_can_bind = self.max_accel_mps2 > (GRAVITY_MPS2 - max_descent) * self._tan_tilt
-        self._aw_coef = (2.0 / vel_p) / mass
-        self._integral_limit = np.concatenate(
+
+        # Constants are stored at the full (M, k) shape of the arrays they meet: numpy's
+        # same-shape contiguous loops are several times faster than broadcasting on tiny arrays.
+        def full(row: np.ndarray | list[float] | float, k: int) -> np.ndarray:
+            return np.ascontiguousarray(np.broadcast_to(np.asarray(row, dtype=float), (m, k)))
+
+        inf = math.inf
+        self._amax_sq = full((mass * self.max_accel_mps2) ** 2, 3)
+        # (F * F) @ _horizontal = |F_xy|^2 in columns x, y and 0 in z (so z keeps a scale of 1)
+        self._horizontal = np.array([[1.0, 1.0, 0.0], [1.0, 1.0, 0.0], [0.0, 0.0, 0.0]])
+        self._sum_rows = np.ones((3, 3))
+        self._ones3 = full(1.0, 3)
+        self._f_min = full([-inf, -inf, mass * (GRAVITY_MPS2 - max_descent)], 3)
+        self._f_max = full([inf, inf, mass * (GRAVITY_MPS2 + self.max_accel_mps2)], 3)
+        self._aw_coef = full((2.0 / vel_p) / mass, 3)
+        limit = np.concatenate(
             (
                 g.velocity_integrator_limit_mps2 / np.maximum(vel_i * dt, 1e-12),
                 g.rate_integrator_limit_radps2 / np.maximum(rate_i * dt, 1e-12),
             )
         )
-        self._neg_integral_limit = -self._integral_limit
-        self._max_rate = np.asarray(g.max_rate_radps, dtype=float)
-        self._neg_max_rate = -self._max_rate
-        self._rotor_cmd_max = lag * lag * params.max_rotor_speed_radps**2
-        self._keep = 1.0 - lag
+        self._integral_limit = full(limit, 6)
+        self._neg_integral_limit = full(-limit, 6)
+        self._max_rate = full(g.max_rate_radps, 3)
+        self._neg_max_rate = full(-np.asarray(g.max_rate_radps), 3)
+        self._zeros4 = full(0.0, 4)
+        self._rotor_cmd_max = full(lag * lag * params.max_rotor_speed_radps**2, 4)
+        self._keep = full(1.0 - lag, 4)
 
         # state and scratch, all preallocated
         self._loop = np.zeros((m, _LOOP_COLUMNS))
@@ -197,12 +210,11 @@ class CascadedController:
         self._rot = self._rot9.reshape(m, 3, 3)
         self._b = self._att_in[:, 9:12]
         self._acc = np.zeros((m, 3))
-        self._acc_h = self._acc[:, 0:2]
-        self._acc_z = self._acc[:, 2]
-        self._h = np.zeros(m)
-        self._h_col = self._h[:, None]
-        self._inv_r = np.zeros(m)
-        self._inv_r_col = self._inv_r[:, None]
+        self._acc_limited = np.zeros((m, 3))
+        self._sq = np.zeros((m, 3))
+        self._scale = np.zeros((m, 3))
+        self._force = np.zeros((m, 3))
+        self._inv_r = np.zeros((m, 3))
         self._aw = np.zeros((m, 3))
         self._rate_sp = np.zeros((m, 3))
         self._rotor_cmd = np.zeros((m, 4))
@@ -228,8 +240,6 @@ class CascadedController:
             body,
             world[:, 1:3].reshape(m, 6),  # [v, w] (filled from PyBullet's state)
             world[:, 0],  # F
-            world[:, 0, 0:2],  # F_xy
-            world[:, 0, 2],  # F_z
             world[:, 1],  # v
             body[:, 0],  # F_b
             body[:, 0, 2],  # F_b,z = collective thrust
@@ -261,7 +271,7 @@ class CascadedController:
     @property
     def thrust_vector_n(self) -> np.ndarray:
         """Desired thrust vector F (world) of the last step, after the limits."""
-        return self._views[1 - self._parity][3]
+        return self._force
 
     def update(self, state_rows: np.ndarray, velocity_sp: np.ndarray) -> np.ndarray:
         """One control step for the physics step that follows.
@@ -274,7 +284,7 @@ class CascadedController:
         now = self._views[self._parity]
         before = self._views[1 - self._parity]
         self._parity = 1 - self._parity
-        world, body, world_vw, force, force_h, force_z, vel, force_b, thrust_b, rate_b = now
+        world, body, world_vw, world_f, vel, force_b, thrust_b, rate_b = now
         loop = self._loop
 
         # rotation matrix from the quaternion, straight into the attitude input
@@ -282,24 +292,26 @@ class CascadedController:
         np.multiply(q[:, :, None], q[:, None, :], out=self._qq)
         np.matmul(self._qq16, _QUAT_TO_ROT, out=self._rot9)
         np.copyto(world_vw, state_rows[:, 7:13])
-        np.subtract(vel, before[6], out=self._l_d_vel)
+        np.subtract(vel, before[4], out=self._l_d_vel)
 
         # 1. velocity PID -> unlimited force setpoint (gravity included)
         np.subtract(velocity_sp, vel, out=self._l_e_vel)
         acc = np.dot(loop, self._velocity_gain, out=self._acc)
 
-        # 2. limits -> thrust vector F, written into the world rows
-        h = self._h
-        row_dot(self._acc_h, self._acc_h, out=h)
-        np.maximum(h, self._m_amax_sq, out=h)
-        np.divide(self._m_amax_sq, h, out=h)
-        np.sqrt(h, out=h)  # horizontal scale = min(1, m a_max / |F_xy|)
-        np.multiply(self._acc_h, self._h_col, out=force_h)
-        np.maximum(self._acc_z, self._fz_min, out=force_z)
-        np.minimum(force_z, self._fz_max, out=force_z)
+        # 2. limits -> thrust vector F: |F_xy| <= m a_max (scale replicated over the axes),
+        # m (g - a_descent) <= F_z <= m (g + a_max)
+        scale = self._scale
+        np.dot(np.multiply(acc, acc, out=self._sq), self._horizontal, out=scale)
+        np.maximum(scale, self._amax_sq, out=scale)
+        np.divide(self._amax_sq, scale, out=scale)
+        np.sqrt(scale, out=scale)  # [s, s, 1] with s = min(1, m a_max / |F_xy|)
+        limited = np.maximum(acc, self._f_min, out=self._acc_limited)
+        np.minimum(limited, self._f_max, out=limited)
+        force = np.multiply(limited, scale, out=self._force)
         if self.tilt_limit_can_bind:
-            h_norm = np.sqrt(row_dot(force_h, force_h))
-            force_h *= np.minimum(1.0, force_z * self._tan_tilt / np.maximum(h_norm, 1e-12))[:, None]
+            h_norm = np.sqrt(row_dot(force[:, 0:2], force[:, 0:2]))
+            force[:, 0:2] *= np.minimum(1.0, force[:, 2] * self._tan_tilt / np.maximum(h_norm, 1e-12))[:, None]
+        np.copyto(world_f, force)
         # tracking anti-windup: the integrator sums e - (2/Kp) (a_unlimited - a_limited)
         aw = np.subtract(acc, force, out=self._aw)
         aw *= self._aw_coef
@@ -309,17 +321,17 @@ class CascadedController:
         np.matmul(world, self._rot, out=body)
         np.copyto(self._l_thrust, thrust_b)
         inv_r = self._inv_r
-        row_dot(force, force, out=inv_r)
+        np.dot(np.multiply(force, force, out=self._sq), self._sum_rows, out=inv_r)
         np.sqrt(inv_r, out=inv_r)
-        np.divide(1.0, inv_r, out=inv_r)
-        np.multiply(force_b, self._inv_r_col, out=self._b)
+        np.divide(self._ones3, inv_r, out=inv_r)  # 1 / |F| in every column
+        np.multiply(force_b, inv_r, out=self._b)
         rate_sp = np.dot(self._att_in, self._attitude_gain, out=self._rate_sp)
         np.minimum(rate_sp, self._max_rate, out=rate_sp)
         np.maximum(rate_sp, self._neg_max_rate, out=rate_sp)
 
         # 5. body-rate errors; integrators of both loops (the velocity loop used last step's sum)
         np.subtract(rate_sp, rate_b, out=self._l_e_rate)
-        np.subtract(rate_b, before[9], out=self._l_d_rate)
+        np.subtract(rate_b, before[7], out=self._l_d_rate)
         integrals = self._l_integrals
         integrals += self._l_errors
         np.minimum(integrals, self._integral_limit, out=integrals)
@@ -327,7 +339,7 @@ class CascadedController:
 
         # 6. rate PID, inverse allocation and motor lag in one product: lag * commanded rotor speed
         cmd = np.dot(loop, self._rotor_gain, out=self._rotor_cmd)
-        np.maximum(cmd, 0.0, out=cmd)
+        np.maximum(cmd, self._zeros4, out=cmd)
         np.minimum(cmd, self._rotor_cmd_max, out=cmd)  # = each rotor's thrust clipped to [0, T_max]
         np.sqrt(cmd, out=cmd)
         speed = self.mixer.rotor_speed_radps

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+from itertools import chain
 
 import numpy as np
 import pybullet as p
@@ -211,7 +212,7 @@ class PyBulletBackend:
             pos, orn = get_pose(body, c)
             lin, ang = get_vel(body, c)
             append(pos + orn + lin + ang)
-        self._rows = np.array(rows, dtype=np.float64).reshape(self._num_fly, 13)
+        self._rows = np.fromiter(chain.from_iterable(rows), np.float64, 13 * self._num_fly).reshape(-1, 13)
         if self._all_fly:
             self._positions = self._rows[:, 0:3]  # a view: no copy
         else:
@@ -229,8 +230,10 @@ class PyBulletBackend:
         apply_force = p.applyExternalForce
         apply_torque = p.applyExternalTorque
         frame = p.LINK_FRAME
-        for body, row in zip(self._body_ids, wrench.tolist(), strict=True):
-            apply_force(body, -1, row[0:3], _ZERO3, frame, c)
-            apply_torque(body, -1, row[3:6], frame, c)
+        forces = wrench[:, 0:3].tolist()
+        torques = wrench[:, 3:6].tolist()
+        for body, force, torque in zip(self._body_ids, forces, torques, strict=True):
+            apply_force(body, -1, force, _ZERO3, frame, c)
+            apply_torque(body, -1, torque, frame, c)
         p.stepSimulation(c)
         self._read_state()

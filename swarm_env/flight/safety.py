@@ -249,7 +249,7 @@ class SafetyFilter:
         diff = positions_m.take(src, axis=0) - positions_m.take(self._oth, axis=0)
         dist_sq = row_dot(diff, diff)
         # a constraint allows at least max speed (and so cannot bind: |v| <= max speed) beyond reach
-        if not (dist_sq < self._pair_reach_sq).any():
+        if not np.count_nonzero(dist_sq < self._pair_reach_sq):  # cheaper than .any() on tiny arrays
             return velocity_mps
         dist = np.sqrt(dist_sq)
         normal = diff / np.maximum(dist, 1e-9)[:, None]
