@@ -15,8 +15,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from swarm_env.flight.base import row_dot
-
 DEFAULT_POSITION_GAIN_PER_S = 2.0
 BRAKING_FRACTION = 0.5  # braking curve uses this fraction of max_accel, leaving room for tracking lag
 
