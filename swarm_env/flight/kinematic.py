@@ -4,7 +4,7 @@ Every node is a point mass with a speed limit and an acceleration limit, all N i
 Each physics sub-step (1 / physics_hz):
 
 1. velocity command: position setpoints go through the shared position loop
-   (:func:`~swarm_env.flight.guidance.position_to_velocity`), velocity setpoints are used as given;
+   (:class:`~swarm_env.flight.guidance.PositionLoop`), velocity setpoints are used as given;
    hold nodes target their initial position;
 2. the shared :class:`~swarm_env.flight.safety.SafetyFilter` makes the command safe;
 3. the velocity moves toward the command by at most ``max_accel * dt`` (norm), and the position is

@@ -3,24 +3,30 @@
 Per physics sub-step (1/240 s by default), for all flying nodes at once:
 
 1. velocity command from the setpoints: the shared position P loop
-   (:func:`~swarm_env.flight.guidance.position_to_velocity`) for position setpoints and hold nodes,
-   the (speed-clipped) velocity setpoint otherwise;
+   (:class:`~swarm_env.flight.guidance.PositionLoop`) for position setpoints and hold nodes, the
+   (speed-clipped) velocity setpoint otherwise;
 2. the shared :class:`~swarm_env.flight.safety.SafetyFilter` (geofence, separation);
 3. :class:`~swarm_env.flight.pid.CascadedController`: velocity PID -> thrust vector and attitude ->
    attitude P -> rate PID -> mixer -> four rotor thrusts (k_f w^2, motor lag, clipped) -> the net
-   body force and torque of those thrusts (plus rotor drag);
-4. per drone: one ``applyExternalForce`` (net thrust + drag, LINK_FRAME at the centre of mass) and
-   one ``applyExternalTorque`` (LINK_FRAME), then one ``stepSimulation`` for the whole world;
-5. per drone: ``getBasePositionAndOrientation`` and ``getBaseVelocity``, batched into one array.
+   force and torque of those four thrusts and their drag torques on the body;
+4. per drone: one ``applyExternalForce`` (net thrust along body z at the centre of mass,
+   ``LINK_FRAME``) and one ``applyExternalTorque`` (``LINK_FRAME``), then one ``stepSimulation``;
+5. per drone: ``getBasePositionAndOrientation`` and ``getBaseVelocity``, gathered into one array.
 
 Those four PyBullet calls per drone per step are the only per-drone Python work; everything else is
-numpy on (M, k) arrays. Engine settings: a private ``p.DIRECT`` client, gravity -9.81 z, fixed step
-1/physics_hz with no internal sub-steps, zero PyBullet linear/angular damping (drag is modelled in
-the mixer output instead, so the damping is not counted twice), URDF inertia used as written
-(``URDF_USE_INERTIA_FROM_FILE``; PyBullet would otherwise derive it from the collision box), and
-deterministic overlapping pairs so contact order cannot depend on memory layout. Contacts stay on
-(drone-drone and drone-ground-node collisions are physical); the safety layer keeps bodies apart,
-so the contact solver normally has nothing to do and its iteration count does not cost time.
+numpy on (M, k) arrays. Engine settings, and why:
+
+* a private ``p.DIRECT`` client per backend (no GUI, several backends can coexist);
+* gravity -9.81 z; fixed step 1/physics_hz with ``numSubSteps=0``: one engine step per controller
+  step, so the controller really runs at the physics rate;
+* ``URDF_USE_INERTIA_FROM_FILE``: PyBullet otherwise derives the inertia from the collision box,
+  about six times too large for this airframe;
+* airframe drag through the engine's multibody linear damping, whose force ``m d (1 + |v|) v`` is
+  our drag law with ``d = c / m`` (no Python cost); angular damping 0 (the rate loop damps);
+* ``deterministicOverlappingPairs=1`` so the contact order cannot depend on memory layout;
+* contacts stay on (drone-drone and drone-ground-node collisions are physical). Solver iterations
+  and the other contact settings were measured and left at their defaults: with the safety layer
+  keeping bodies apart there are no contacts, and a step costs ~0.8 us per drone whatever they are.
 
 Static (ground) nodes are fixed-base bodies: they collide but are never integrated or read back.
 There is no floor body: the geofence keeps drones ``wall_margin_m`` above the box's floor, and

@@ -3,7 +3,7 @@
 Two stages, one implementation for both backends:
 
 1. ``sanitize`` (on ``apply``): position setpoints are clamped into the *safe box*, the bounds shrunk
-   by ``wall_margin_m`` (default 0.5 m, about one Aero diagonal plus tracking error); velocity
+   by ``wall_margin_m`` (default 0.5 m; see the end of this docstring); velocity
    setpoints are clipped to ``max_speed_mps``.
 2. ``filter_velocity`` (every physics sub-step, on the velocity command that the position loop or a
    velocity setpoint produced): barrier constraints on the velocity of every *free* node (flying, not
@@ -24,12 +24,18 @@ Two stages, one implementation for both backends:
 
    Constraints are imposed by iterated projection (remove the violating component along each
    normal, clip to the box and the speed limit; a few rounds). A node still infeasible after the
-   last round stops (zero velocity satisfies every separation constraint with gap >= 0).
+   last round has its velocity scaled toward zero until its constraints hold (zero satisfies every
+   separation constraint with gap >= 0, and the safe box contains it). A pushed-back node's speed
+   is capped at ``max_speed_mps`` too.
 
 Candidate pairs come from a Verlet list: pairs within the activation distance plus a skin, rebuilt
-only when some node has moved more than half the skin, so the per-step cost is a displacement check
-unless nodes are actually close. The list is built densely for small swarms and with a k-d tree
-(scipy) for large ones.
+only when some node has moved more than half the skin. The smallest pair gap and wall gap at the
+rebuild, minus what the nodes can have moved since, tell exactly when no constraint can bind, so
+while nothing is close the per-step cost is one displacement check. The list is built densely for
+small swarms and with a k-d tree (scipy) for large ones.
+
+The wall margin (0.5 m) is the geofence's guard band: setpoints stay 0.5 m inside the bounds, so
+the PyBullet airframe (0.59 m rotor span) and its tracking error stay inside the room.
 """
 
 from __future__ import annotations
