@@ -76,7 +76,7 @@ class ControllerGains:
     """Gains per axis (x, y, z) in SI; tuned for the URDF in ``assets`` (tests state the response)."""
 
     velocity_p_per_s: tuple[float, float, float] = (6.0, 6.0, 6.0)
-    velocity_i_per_s2: tuple[float, float, float] = (2.0, 2.0, 2.0)
+    velocity_i_per_s2: tuple[float, float, float] = (1.0, 1.0, 1.0)
     velocity_d: tuple[float, float, float] = (0.3, 0.3, 0.1)
     velocity_integrator_limit_mps2: float = 2.0
     attitude_p_per_s: tuple[float, float, float] = (7.0, 7.0, 3.0)
