@@ -220,7 +220,8 @@ class PyBulletBackend:
             append(pos + orn + lin + ang)
         self._rows = np.fromiter(chain.from_iterable(rows), np.float64, 13 * self._num_fly).reshape(-1, 13)
         if self._all_fly:
-            self._positions = self._rows[:, 0:3]  # a view: no copy
+            # one contiguous copy: the position loop and the safety filter each read it
+            np.copyto(self._positions, self._rows[:, 0:3])
         else:
             self._positions[self._fly_index] = self._rows[:, 0:3]
 
