@@ -1,6 +1,6 @@
 """PyBullet flight backend: quadrotor rigid bodies driven by rotor thrusts at ``physics_hz``.
 
-Per physics sub-step (1/240 s by default), for all flying nodes at once:
+Per control step (1/120 s by default), for all flying nodes at once:
 
 1. velocity command from the setpoints: the shared position P loop
    (:class:`~swarm_env.flight.guidance.PositionLoop`) for position setpoints and hold nodes, the
@@ -17,8 +17,11 @@ Those four PyBullet calls per drone per step are the only per-drone Python work;
 numpy on (M, k) arrays. Engine settings, and why:
 
 * a private ``p.DIRECT`` client per backend (no GUI, several backends can coexist);
-* gravity -9.81 z; fixed step 1/physics_hz with ``numSubSteps=0``: one engine step per controller
-  step, so the controller really runs at the physics rate;
+* gravity -9.81 z; physics at ``physics_hz`` (240 Hz): the controller runs at ``control_hz``
+  (120 Hz by default) and each ``stepSimulation`` integrates ``physics_hz / control_hz`` engine
+  sub-steps of 1/physics_hz (``numSubSteps``) with the rotor wrench held over them, as an ESC holds
+  its last command (gym-pybullet-drones' CtrlAviary holds it over 5 sub-steps, at 48 Hz control);
+  ``control_hz = physics_hz`` runs the cascade at every physics step;
 * ``URDF_USE_INERTIA_FROM_FILE``: PyBullet otherwise derives the inertia from the collision box,
   about six times too large for this airframe;
 * airframe drag through the engine's multibody linear damping, whose force ``m d (1 + |v|) v`` is
@@ -59,6 +62,8 @@ from swarm_env.flight.safety import DEFAULT_WALL_MARGIN_M, SafetyFilter
 # the rigid body lags its velocity setpoint by a fraction of a second; keep this much extra
 # distance in the separation barrier so that the *measured* separation holds, not just the command
 DEFAULT_SEPARATION_BUFFER_M = 0.1
+# the cascade's rate; physics stays at FlightConfig.physics_hz (240 Hz) underneath
+DEFAULT_CONTROL_HZ = 120.0
 _ZERO3 = (0.0, 0.0, 0.0)
 
 
@@ -73,8 +78,17 @@ class PyBulletBackend:
         wall_margin_m: float = DEFAULT_WALL_MARGIN_M,
         separation_buffer_m: float = DEFAULT_SEPARATION_BUFFER_M,
         urdf_path: str | None = None,
+        control_hz: float = DEFAULT_CONTROL_HZ,
     ) -> None:
         self.config = config
+        ratio = config.physics_hz / control_hz if control_hz > 0 else 0.0
+        if control_hz <= 0 or ratio < 1 or abs(ratio - round(ratio)) > 1e-9:
+            from swarm_env.errors import field_error
+
+            allowed = f"physics_hz ({config.physics_hz:g}) divided by an integer >= 1"
+            raise field_error("control_hz", control_hz, allowed)
+        self.control_hz = float(control_hz)
+        self._substeps_per_control = round(ratio)
         self.urdf_path = str(urdf_path or default_urdf_path())
         self.params = QuadrotorParams.from_urdf(self.urdf_path)
         # Bullet's multibody damping force is m d (1 + |v|) v: our drag law with d = c / m
@@ -84,13 +98,13 @@ class PyBulletBackend:
         self.gains = gains
         self.position_gain_per_s = float(position_gain_per_s)
         self.safety = SafetyFilter(config, wall_margin_m=wall_margin_m, separation_buffer_m=separation_buffer_m)
-        self._clock = SubstepClock(config.physics_hz)
+        self._clock = SubstepClock(self.control_hz)
         n = config.num_nodes
         self._fly_index = np.flatnonzero(config.flying)
         self._all_fly = self._fly_index.size == n
         self._num_fly = int(self._fly_index.size)
         self.controller = CascadedController(
-            self.params, self._num_fly, config.physics_dt_s, config.max_accel_mps2, gains
+            self.params, self._num_fly, 1.0 / self.control_hz, config.max_accel_mps2, gains
         )
         self._client = -1
         self._body_ids: list[int] = []
@@ -126,8 +140,8 @@ class PyBulletBackend:
         p.resetSimulation(physicsClientId=c)
         p.setGravity(0.0, 0.0, -GRAVITY_MPS2, physicsClientId=c)
         p.setPhysicsEngineParameter(
-            fixedTimeStep=self.config.physics_dt_s,
-            numSubSteps=0,
+            fixedTimeStep=self._substeps_per_control * self.config.physics_dt_s,
+            numSubSteps=self._substeps_per_control if self._substeps_per_control > 1 else 0,
             deterministicOverlappingPairs=1,
             physicsClientId=c,
         )
