@@ -37,7 +37,8 @@ from swarm_env.radio.noise import noise_w as effective_noise_w
 from swarm_env.scenario import Scenario
 from swarm_env.units import dbm_to_w
 
-FLOW_SUBSTEPS = 10
+# the data plane needs at least one sub-step per hop to cross the network within a period
+FLOW_SUBSTEPS = 4
 
 
 class SwarmWorld:
