@@ -13,7 +13,13 @@ buffers, no Python loop over nodes.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
+
+if TYPE_CHECKING:
+    from swarm_env.flight.base import FlightConfig, FlightSetpoints
+    from swarm_env.flight.safety import SafetyFilter
 
 DEFAULT_POSITION_GAIN_PER_S = 2.0
 BRAKING_FRACTION = 0.5  # braking curve uses this fraction of max_accel, leaving room for tracking lag
@@ -91,3 +97,16 @@ def position_to_velocity(
     loop = PositionLoop(error_m.shape[0], gain_per_s, max_speed_mps, braking_accel_mps2)
     loop.set_targets(np.ones(error_m.shape[0], dtype=bool), error_m)
     return loop.velocity_command(np.zeros_like(error_m)).copy()
+
+
+def pinned_targets(
+    setpoints: FlightSetpoints, safety: SafetyFilter, config: FlightConfig, home_m: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The safe (is_position, value) targets both backends follow, with hold and static nodes pinned
+    to their initial position whatever was asked."""
+    setpoints.check_num_nodes(config.num_nodes)
+    is_position, value = safety.sanitize(setpoints)
+    fixed = ~config.free
+    is_position[fixed] = True
+    value[fixed] = home_m[fixed]
+    return is_position, value

@@ -28,7 +28,7 @@ from swarm_env.flight.base import (
     make_state,
     row_dot,
 )
-from swarm_env.flight.guidance import BRAKING_FRACTION, DEFAULT_POSITION_GAIN_PER_S, PositionLoop
+from swarm_env.flight.guidance import BRAKING_FRACTION, DEFAULT_POSITION_GAIN_PER_S, PositionLoop, pinned_targets
 from swarm_env.flight.safety import DEFAULT_WALL_MARGIN_M, SafetyFilter
 
 
@@ -73,13 +73,7 @@ class KinematicBackend:
 
     def apply(self, setpoints: FlightSetpoints) -> None:
         self._require_reset()
-        setpoints.check_num_nodes(self.config.num_nodes)
-        is_position, value = self.safety.sanitize(setpoints)
-        # hold (and static) nodes keep their initial position whatever was asked
-        fixed = ~self.config.free
-        is_position[fixed] = True
-        value[fixed] = self._home[fixed]
-        self.position_loop.set_targets(is_position, value)
+        self.position_loop.set_targets(*pinned_targets(setpoints, self.safety, self.config, self._home))
 
     def advance(self, dt_s: float) -> FlightState:
         self._require_reset()

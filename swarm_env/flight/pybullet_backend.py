@@ -54,7 +54,7 @@ from swarm_env.flight.base import (
     make_state,
     quaternion_to_rpy,
 )
-from swarm_env.flight.guidance import BRAKING_FRACTION, DEFAULT_POSITION_GAIN_PER_S, PositionLoop
+from swarm_env.flight.guidance import BRAKING_FRACTION, DEFAULT_POSITION_GAIN_PER_S, PositionLoop, pinned_targets
 from swarm_env.flight.pid import CascadedController, ControllerGains
 from swarm_env.flight.quadrotor_params import QuadrotorParams, default_urdf_path
 from swarm_env.flight.safety import DEFAULT_WALL_MARGIN_M, SafetyFilter
@@ -169,13 +169,7 @@ class PyBulletBackend:
 
     def apply(self, setpoints: FlightSetpoints) -> None:
         self._require_reset()
-        setpoints.check_num_nodes(self.config.num_nodes)
-        is_position, value = self.safety.sanitize(setpoints)
-        # hold (and static) nodes keep their initial position whatever was asked
-        fixed = ~self.config.free
-        is_position[fixed] = True
-        value[fixed] = self._home[fixed]
-        self.position_loop.set_targets(is_position, value)
+        self.position_loop.set_targets(*pinned_targets(setpoints, self.safety, self.config, self._home))
 
     def advance(self, dt_s: float) -> FlightState:
         self._require_reset()
