@@ -31,6 +31,7 @@ from swarm_env.network import (
     next_source_rates,
     trace_path,
 )
+from swarm_env.network.channels import fdm_channels
 from swarm_env.radio.collisions import expected_link_goodput_bps
 from swarm_env.radio.model import RadioModel
 from swarm_env.radio.noise import noise_w as effective_noise_w
@@ -169,18 +170,8 @@ class SwarmWorld:
         return airtime
 
     def _channels(self) -> np.ndarray:
-        """Each transmitter's sub-channel: its hop index mod K on the first session it forwards."""
-        k = self.scenario.channel.num_channels
         self.hop_index = hop_indices(self.next_hop, self.sources, self.destinations)
-        channel = np.zeros(self.n, dtype=np.int64)
-        if k == 1:
-            return channel
-        assigned = np.zeros(self.n, dtype=bool)
-        for s in range(self.num_sessions):
-            on = (self.hop_index[s] >= 0) & ~assigned
-            channel[on] = self.hop_index[s][on] % k
-            assigned |= on
-        return channel
+        return fdm_channels(self.next_hop, self.sources, self.destinations, self.scenario.channel.num_channels)
 
     def _evaluate_radio(self) -> None:
         self.channel = self._channels()

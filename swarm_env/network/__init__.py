@@ -6,6 +6,7 @@
 * ``transport``: AIMD source rates, with controller-set rates taking precedence where given.
 """
 
+from swarm_env.network.channels import fdm_channels
 from swarm_env.network.flow import (
     AIRTIME_RULES,
     FlowStepResult,
@@ -45,6 +46,7 @@ __all__ = [
     "advance_flow",
     "aimd_update",
     "controller_rate_mask",
+    "fdm_channels",
     "fluid_delivered_rate_bps",
     "hop_indices",
     "link_load_bps",
