@@ -1,0 +1,1 @@
+"""The Control Framework: operator directives -> Network Control Problem -> decomposed node programs."""
