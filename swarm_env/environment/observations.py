@@ -79,6 +79,9 @@ def build_views(v: ViewInputs, lay: Layout, bounds_low: np.ndarray, bounds_high:
     nb_dist = np.linalg.norm(nb_pos - v.positions_m[:, None, :], axis=2)
     pos = np.clip(v.positions_m, bounds_low, bounds_high)
     nb_pos = np.clip(nb_pos, bounds_low, bounds_high)
+    # a neighbor's position is known only from its beacons: nodes out of radio range report zeros
+    nb_pos = np.where(in_range[..., None], nb_pos, 0.0)
+    nb_dist = np.where(in_range, nb_dist, 0.0)
     vel = np.clip(v.velocities_mps, -MAX_SPEED_OBS_MPS, MAX_SPEED_OBS_MPS)
     sinr_lo, sinr_hi = SINR_DB_RANGE
     msg_values = v.inbox.values[rows, slots]  # (N,K,M)

@@ -11,7 +11,9 @@ per message):
   link neighbor → me), ``sinr_out_db`` (K: SINR of the link me → neighbor, as fed back by the
   neighbor).
 * ``L3_network``: ``neighbor_id`` (K: node index, N = empty slot), ``neighbor_in_range`` (K),
-  ``neighbor_position_m`` (K×3, zeros in empty slots), ``neighbor_distance_m`` (K),
+  ``neighbor_position_m`` (K×3) and ``neighbor_distance_m`` (K), learned from the neighbor's
+  beacons, so zeros for neighbors out of radio range; gains and SINRs above are measured for every
+  slot (a known preamble is detected below the SNR needed to decode a packet),
   ``next_hop`` (S: node index, N = none), ``hop_index`` (S: position on the session's path,
   −1 off the path), ``role`` (4: one-hot source/relay/destination/ground), ``is_source`` (S),
   ``is_destination`` (S).

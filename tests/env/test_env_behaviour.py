@@ -158,3 +158,20 @@ def test_truncation_after_max_periods():
         assert not any(terms.values())
         assert all(truncs.values()) == (step == 49)
     assert env.agents == []
+
+
+def test_neighbor_positions_are_known_only_within_radio_range():
+    env = swarm_env.parallel_env("s3", physics="kinematic", max_periods=5)
+    obs, _ = env.reset(seed=0)
+    truth = env.snapshot().positions_m
+    seen_in, seen_out = 0, 0
+    for agent, o in obs.items():
+        net = o["L3_network"]
+        for slot, j in enumerate(net["neighbor_id"]):
+            if net["neighbor_in_range"][slot]:
+                assert np.allclose(net["neighbor_position_m"][slot], truth[j], atol=1e-5)
+                seen_in += 1
+            else:
+                assert np.all(net["neighbor_position_m"][slot] == 0) and net["neighbor_distance_m"][slot] == 0
+                seen_out += 1
+    assert seen_in > 0 and seen_out > 0  # s3 has both near and far pairs
