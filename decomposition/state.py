@@ -8,6 +8,7 @@ and the capacity model c_l = min(W·log2(1 + SINR_l/Γ), R_b) of `swarm_env.radi
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -91,7 +92,7 @@ class LinkSet:
             path = trace_path(state.next_hop[s], int(src[s]), int(dst[s]))
             if path is None:
                 raise ValueError(f"session {scenario.sessions[s].id!r} has no route in next_hop")
-            for a, b in zip(path[:-1], path[1:], strict=True):
+            for a, b in itertools.pairwise(path):
                 links.setdefault((a, b), len(links))
                 uses.append((links[(a, b)], s))
         pairs = np.array(list(links), dtype=np.int64).reshape(-1, 2)

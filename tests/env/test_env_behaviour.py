@@ -165,7 +165,7 @@ def test_neighbor_positions_are_known_only_within_radio_range():
     obs, _ = env.reset(seed=0)
     truth = env.snapshot().positions_m
     seen_in, seen_out = 0, 0
-    for agent, o in obs.items():
+    for o in obs.values():
         net = o["L3_network"]
         for slot, j in enumerate(net["neighbor_id"]):
             if net["neighbor_in_range"][slot]:
