@@ -1,0 +1,196 @@
+"""`solve_centralized`: the NCP the distributed programs solve, solved centrally (MATH.md §3).
+
+Layer by layer: fixed routes and positions give a convex (min_power: LP) or SCALE-convexified
+(max_log_rate, max_sum_rate) problem; "network" adds enumeration over candidate route combinations
+(exact within the candidates); "motion" adds multi-start local search over free nodes' positions
+(best known, not certified). Past ``LARGE_LINKS`` links the SCALE surrogates are solved by
+L-BFGS-B on a penalty form instead of cvxpy (see `decomposition.reference.large`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import replace
+
+import numpy as np
+
+from decomposition.directive import Directive
+from decomposition.reference.common import (
+    CentralizedSolution,
+    InfeasibleDirective,
+    exact_capacity_bps,
+    feasible_rates,
+    link_names,
+    power_box_w,
+)
+from decomposition.reference.large import solve_rates_penalty
+from decomposition.reference.log_rate import solve_rates_scale
+from decomposition.reference.min_power import sinr_targets, solve_min_power_lp
+from decomposition.reference.motion import GainModel, MotionRegion, optimize_positions
+from decomposition.reference.routes import candidate_next_hops
+from decomposition.state import LinkSet, NetworkState
+from swarm_env.scenario import Scenario
+
+LARGE_LINKS = 150  # cvxpy's compile dominates beyond this (MATH.md §3.1, §6)
+RATE_FLOOR_BPS = 1.0  # r_s ≥ 1 bit/s keeps log r finite when the directive sets no floor
+
+
+def _rate_box(directive: Directive, scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
+    src, _ = scenario.session_endpoints()
+    ids = scenario.node_ids
+    lo = np.array([max(RATE_FLOOR_BPS, float(directive.constraint("min_rate_bps", ids[s], 0.0) or 0.0)) for s in src])
+    return lo, np.full(len(src), scenario.channel.raw_bit_rate_bps)
+
+
+def _fixed(directive: Directive, scenario: Scenario, state: NetworkState, starts: int, seed: int,
+           tol: float, large_links: int) -> CentralizedSolution:
+    """The fixed-routes, fixed-positions problem; raises `InfeasibleDirective`."""
+    t0 = time.perf_counter()
+    links = LinkSet.from_state(state, scenario)
+    names = link_names(links, scenario)
+    p_lo, p_hi = power_box_w(directive, scenario)
+    common = dict(next_hop=state.next_hop.copy(), positions_m=state.positions_m.copy(), link_names=names)
+    if directive.objective == "min_power":
+        gamma = sinr_targets(directive, scenario, links, names)
+        p = solve_min_power_lp(links, gamma, p_lo, p_hi, names, scenario.node_ids)
+        cap = exact_capacity_bps(links, p, scenario)
+        r_lo, _ = _rate_box(directive, scenario)
+        rates, _ = feasible_rates(links, np.where(r_lo > RATE_FLOOR_BPS, r_lo, 0.0), cap)
+        return CentralizedSolution(
+            "min_power", float(p.sum()), p, rates, sinr=links.sinr(p), capacity_bps=cap, iterations=1,
+            status="optimal", method="LP (HiGHS): g_l·p_tx − γ_l·F_l·p ≥ γ_l·N over the power box",
+            wall_time_s=time.perf_counter() - t0, details={"gamma_linear": gamma}, **common)
+    r_lo, r_hi = _rate_box(directive, scenario)
+    if links.num_links > large_links:
+        sol, info = solve_rates_penalty(links, scenario, p_lo, p_hi, r_lo, r_hi, directive.objective,
+                                        starts=starts, seed=seed, tol=tol)
+        method = "SCALE, each surrogate by L-BFGS-B on a quadratic-penalty form (large instance)"
+    else:
+        sol, info = solve_rates_scale(links, scenario, p_lo, p_hi, r_lo, r_hi, directive.objective,
+                                      starts=starts, seed=seed, tol=tol)
+        method = "SCALE, exp-cone surrogates in cvxpy/Clarabel (DPP, compiled once)"
+    if not np.isfinite(sol.value):
+        raise InfeasibleDirective(f"no start found rates ≥ min_rate_bps on links {', '.join(names)} ({sol.status})",
+                                  links=names, constraint="min_rate_bps", value=float(r_lo.max()))
+    cap = exact_capacity_bps(links, sol.power_w, scenario)
+    rates, overload = feasible_rates(links, sol.rate_bps, cap)
+    value = float(np.sum(np.log(rates))) if directive.objective == "max_log_rate" else float(np.sum(rates))
+    info = {**info, "surrogate_value": sol.value, "history": sol.history}
+    return CentralizedSolution(directive.objective, value, sol.power_w, rates, sinr=links.sinr(sol.power_w),
+                               capacity_bps=cap, iterations=sol.iterations, status=sol.status, method=method,
+                               wall_time_s=time.perf_counter() - t0, max_overload=overload, details=info, **common)
+
+
+def _better(a: CentralizedSolution | None, b: CentralizedSolution) -> bool:
+    if a is None:
+        return True
+    return b.value < a.value if b.objective == "min_power" else b.value > a.value
+
+
+def _over_routes(directive: Directive, scenario: Scenario, state: NetworkState, tables: Sequence[np.ndarray],
+                 starts: int, seed: int, tol: float, large_links: int) -> CentralizedSolution:
+    """Best feasible solution over the route tables; the first table's infeasibility if none is."""
+    best: CentralizedSolution | None = None
+    first_error: InfeasibleDirective | None = None
+    iterations = 0
+    for table in tables:
+        try:
+            sol = _fixed(directive, scenario, replace(state, next_hop=np.asarray(table, dtype=np.int64)),
+                         starts, seed, tol, large_links)
+        except InfeasibleDirective as err:
+            first_error = first_error or err
+            continue
+        iterations += sol.iterations
+        if _better(best, sol):
+            best = sol
+    if best is None:
+        assert first_error is not None
+        if len(tables) > 1:
+            raise InfeasibleDirective(f"all {len(tables)} route combinations infeasible; first: {first_error}",
+                                      links=first_error.links, constraint=first_error.constraint,
+                                      value=first_error.value)
+        raise first_error
+    if len(tables) > 1:
+        best = replace(best, iterations=iterations, method=f"{best.method}; best of {len(tables)} route combinations")
+    return best
+
+
+def solve_centralized(directive: Directive, scenario: Scenario, state: NetworkState, *, starts: int | None = None,
+                      seed: int = 0, route_candidates: Sequence[np.ndarray] | None = None, k_paths: int = 10,
+                      max_hops: int = 4, max_combinations: int = 400, tol: float = 1e-6,
+                      motion_rounds: int = 2, large_links: int = LARGE_LINKS) -> CentralizedSolution:
+    """The centralized reference optimum of ``directive`` on ``scenario`` from ``state``.
+
+    ``starts``: SCALE power starts (default 3) or, with "motion", position starts (default 8: the
+    initial layout plus random ones). ``route_candidates``: next-hop tables to choose among when
+    "network" is a layer (default: k-shortest-path combinations). With "motion", routes and positions
+    alternate for ``motion_rounds`` rounds (routes chosen at the current layout, then positions for
+    those routes). Raises `InfeasibleDirective` naming the links and the constraint.
+    """
+    t0 = time.perf_counter()
+    if directive.objective not in ("min_power", "max_log_rate", "max_sum_rate"):
+        raise ValueError(f"unknown objective {directive.objective!r}")
+    rate_starts = 3 if starts is None or directive.optimizes("motion") else int(starts)
+
+    def tables_at(st: NetworkState) -> list[np.ndarray]:
+        if not directive.optimizes("network"):
+            return [st.next_hop]
+        if route_candidates is not None:
+            return [np.asarray(t) for t in route_candidates]
+        return candidate_next_hops(directive, scenario, st, k=k_paths, max_hops=max_hops,
+                                   max_combinations=max_combinations)
+
+    best = _over_routes(directive, scenario, state, tables_at(state), rate_starts, seed, tol, large_links)
+    if not directive.optimizes("motion"):
+        return replace(best, wall_time_s=time.perf_counter() - t0)
+    region = MotionRegion.from_directive(directive, scenario)
+    if region.free.size == 0:
+        return replace(best, wall_time_s=time.perf_counter() - t0, method=best.method + "; no free node to move")
+    gains = GainModel(scenario, state, seed)
+    evals = 0
+    try:
+        for _ in range(motion_rounds):
+            routes = best.next_hop
+
+            def cost(pos: np.ndarray, routes: np.ndarray = routes) -> float:
+                st = replace(state, positions_m=pos, gain=gains.gain(pos), next_hop=routes)
+                try:
+                    sol = _fixed(directive, scenario, st, 1, seed, max(tol, 1e-5), large_links)
+                except InfeasibleDirective:
+                    return _infeasibility_measure(directive, scenario, st)
+                return sol.value if directive.objective == "min_power" else -sol.value
+
+            pos, _, n_evals = optimize_positions(cost, best.positions_m, region,
+                                                 starts=8 if starts is None else int(starts), seed=seed)
+            evals += n_evals
+            moved = replace(state, positions_m=pos, gain=gains.gain(pos), next_hop=routes)
+            try:
+                tables = tables_at(moved)
+            except ValueError:  # the new layout leaves some session without a path in range: keep routes
+                tables = [routes]
+            if not any(np.array_equal(t, routes) for t in tables):
+                tables = [routes, *tables]
+            cand = _over_routes(directive, scenario, moved, tables, rate_starts, seed, tol, large_links)
+            if not _better(best, cand):
+                break
+            best = cand
+    finally:
+        gains.close()
+    return replace(best, wall_time_s=time.perf_counter() - t0, iterations=best.iterations + evals,
+                   method=best.method + f"; motion: multi-start Nelder–Mead ({evals} evaluations), best known")
+
+
+def _infeasibility_measure(directive: Directive, scenario: Scenario, state: NetworkState) -> float:
+    """A graded cost for infeasible layouts, above any feasible one: 1e3 + Σ_l shortfall (dB) at full power."""
+    links = LinkSet.from_state(state, scenario)
+    _, p_hi = power_box_w(directive, scenario)
+    if directive.objective == "min_power":
+        need = sinr_targets(directive, scenario, links, link_names(links, scenario))
+    else:
+        need = np.ones(links.num_links)
+    p = np.zeros(scenario.num_nodes)
+    p[links.transmitters] = p_hi[links.transmitters]
+    short = 10.0 * np.log10(need) - 10.0 * np.log10(np.maximum(links.sinr(p), 1e-300))
+    return 1e3 + float(np.sum(np.maximum(short, 0.0))) + (0.0 if math.isfinite(short.sum()) else 1e3)
