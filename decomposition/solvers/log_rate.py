@@ -1,0 +1,201 @@
+"""Joint congestion and power control for max Σ U(r_s) with fixed routes and positions (MATH.md §4).
+
+Every node runs the same program; which parts are active follows from its role and its links.
+
+Receiver part (per incoming link l, with c_l from the measured SINR by ``shannon_capacity_bps``):
+
+* congestion price, multiplicative (scale-free) form: λ_l ← λ_l·exp(a·clip(load_l/c_l − 1, −1, 1)),
+  started at λ_l = 1/(H·c_l) with H the hop count hint (so that the first rates are ≈ c_l/H... ≤ c);
+* power weight ψ_l = λ_l·∂c_l/∂ln SINR_l = λ_l·SINR_l·dc/dSINR (``capacity_sinr_derivative``; this
+  is (W/ln 2)·λ_l·α_l with the SCALE weight α_l = SINR/(Γ + SINR), and 0 where the capacity is capped);
+* interference price m_l = ψ_l / I_l, I_l the noise plus interference the link sees;
+* broadcast (tx(l), c_l, λ_l, ψ_l, m_l) in an in-link slot.
+
+Transmitter part (node i with outgoing links, if it optimizes its power): with the ψ of its own
+links and the interference prices of the other links its neighbors receive,
+
+    p̂_i = Σ_{l: tx(l)=i} ψ_l / Σ_{l: tx(l)≠i} m_l·ζ(c_i, c_l)·G_{i,rx(l)}
+
+(the stationarity condition ∂L/∂y_i = Σ_{own} ψ_l − p_i·Σ m_l F_{l,i} = 0 in y = ln p), and a relaxed
+step y ← y + γ_i·(ln p̂ − y), projected on [ln p_min, ln p_max]. Step safeguard and acceleration
+(local, sign-based, as in Rprop): γ_i grows by ``step_grow`` while the direction of ln p̂ − y stays
+the same (up to ``power_step_max``; this crosses the nearly flat common-scaling direction of §6 in
+a few dozen iterations instead of thousands) and shrinks by ``step_shrink`` when it flips (down to
+``power_step_min``; this damps the fight of co-channel transmitters at a shared receiver). One
+step changes p by at most ``max_power_ratio``.
+
+Source part (session s sourced here): the path price q_s = λ_{(i, nh)} + q_{nh}^s from the next
+hop's slot and path_price field, and r_s = clip(w_s/q_s, r_min, r_max) (the maximizer of
+w_s·log r − r·q_s), optionally approached in log-rate steps: ln r ← ln r + β·(ln r̂ − ln r),
+β = ``rate_smoothing`` (1: the exact maximizer). A relay or source forwards
+q_i^s = λ_{(i, nh)} + q_{nh}^s in ``path_price``.
+Destinations announce 0. Prices travel one hop per iteration, so q_s at the source lags by the
+route length.
+
+``max_sum_rate`` uses the same program with U(r) = r: the rate is r_max where q_s < 1/(a scale)
+and r_min otherwise, smoothed as r_s = clip(r_s·exp(b·(1 − q_s·r_ref))) — see ``utility``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from decomposition.solvers.base import (
+    NO_PRICE,
+    SLOT_WIDTH,
+    GuardedSolver,
+    MessageLayout,
+    NodeInputs,
+    NodeSolution,
+)
+from swarm_env.radio.capacity import capacity_sinr_derivative, fit_gap, shannon_capacity_bps
+from swarm_env.radio.params import ChannelParams
+from swarm_env.radio.sinr import channel_leakage_matrix
+
+LAMBDA_FLOOR = 1e-15  # 1/(bit/s): far below any price that matters (1/R_b ≈ 4e-6)
+
+
+class LogRateSolver(GuardedSolver):
+    """One node's congestion/power/rate program (see the module docstring for each update)."""
+
+    def __init__(self, layout: MessageLayout, channel: ChannelParams, *, optimizes_power: bool,
+                 rate_sessions: tuple[int, ...], rate_limits_bps: dict[int, tuple[float, float]],
+                 utility: str = "log", price_gain: float = 0.4, power_step: float = 0.05,
+                 power_step_min: float = 0.01, power_step_max: float = 0.15, step_grow: float = 1.1,
+                 step_shrink: float = 0.5, max_power_ratio: float = 1.6,
+                 hop_hint: int = 3, weights: dict[int, float] | None = None,
+                 rate_smoothing: float = 1.0) -> None:
+        super().__init__(layout)
+        self.params = channel
+        self.gap = fit_gap(channel).gap_linear
+        self.zeta = channel_leakage_matrix(channel.num_channels, channel.adjacent_channel_leakage)
+        self.optimizes_power = optimizes_power
+        self.rate_sessions = tuple(rate_sessions)
+        self.rate_limits = dict(rate_limits_bps)
+        self.utility = utility
+        self.price_gain = float(price_gain)
+        self.gamma = float(power_step)
+        self.gamma_min = float(power_step_min)
+        self.gamma_max = float(power_step_max)
+        self.grow = float(step_grow)
+        self.shrink = float(step_shrink)
+        self.direction = 0.0  # sign of the last power step
+        self.max_log_step = math.log(max_power_ratio)
+        self.hop_hint = max(int(hop_hint), 1)
+        self.rate_smoothing = float(rate_smoothing)
+        self.weights = {s: 1.0 for s in rate_sessions} if weights is None else dict(weights)
+        self.lam: dict[int, float] = {}  # incoming link (by transmitter) -> λ_l
+        self.path_price: dict[int, float] = {}  # session -> q_i^s
+
+    # -- receiver --------------------------------------------------------------------------------
+    def _receiver(self, inputs: NodeInputs) -> np.ndarray:
+        """Update λ_l of every incoming link and fill the in-link slots (tx, c_l, λ_l, ψ_l, m_l)."""
+        slots = np.zeros((self.layout.num_sessions, SLOT_WIDTH))
+        slots[:, 0] = -1.0
+        for k, link in enumerate(inputs.in_links[: self.layout.num_sessions]):
+            cap = float(shannon_capacity_bps(link.sinr, self.gap, self.params))
+            cap = max(cap, 1e-3)
+            lam = self.lam.get(link.tx)
+            if lam is None:
+                lam = 1.0 / (self.hop_hint * cap)
+            else:
+                lam *= math.exp(self.price_gain * min(max(link.load_bps / cap - 1.0, -1.0), 1.0))
+            lam = max(lam, LAMBDA_FLOOR)
+            self.lam[link.tx] = lam
+            psi = lam * link.sinr * float(capacity_sinr_derivative(link.sinr, self.gap, self.params))
+            slots[k] = (link.tx, link.channel, lam, psi, psi / link.interference_w)
+        return slots
+
+    # -- transmitter -----------------------------------------------------------------------------
+    def _power(self, inputs: NodeInputs) -> float:
+        """Relaxed best response in y = ln p (module docstring); the current power when idle."""
+        p = inputs.tx_power_w
+        if not (self.optimizes_power and inputs.out_links):
+            return p
+        own_psi = 0.0
+        price = 0.0
+        receivers = {link.rx for link in inputs.out_links}
+        for sender, msg in inputs.inbox.items():
+            gain = inputs.neighbor_gain.get(sender)
+            if gain is None:
+                continue
+            for tx, ch, _lam, psi, m in self.layout.slots(msg):
+                if tx < 0:
+                    continue
+                if int(tx) == inputs.index:
+                    if sender in receivers:
+                        own_psi += psi
+                else:
+                    price += m * self.zeta[inputs.channel, int(ch)] * gain
+        lo, hi = math.log(inputs.p_min_w), math.log(inputs.p_max_w)
+        y = math.log(p)
+        if own_psi <= 0.0 and price <= 0.0:
+            target = y
+        elif price <= 0.0:
+            target = hi
+        elif own_psi <= 0.0:
+            target = lo
+        else:
+            target = math.log(own_psi / price)
+        direction = float(np.sign(target - y))
+        if direction != 0.0 and self.direction != 0.0:
+            factor = self.grow if direction == self.direction else self.shrink
+            self.gamma = float(np.clip(self.gamma * factor, self.gamma_min, self.gamma_max))
+        self.direction = direction
+        step = float(np.clip(self.gamma * (target - y), -self.max_log_step, self.max_log_step))
+        return math.exp(float(np.clip(y + step, lo, hi)))
+
+    # -- path prices and sources -----------------------------------------------------------------
+    def _path_prices(self, inputs: NodeInputs) -> np.ndarray:
+        """q_i^s = λ_{(i,nh)} + q_nh^s from the next hop's message; 0 at destinations."""
+        out = np.full(self.layout.num_sessions, NO_PRICE)
+        for s in inputs.destination_of:
+            out[s] = 0.0
+        for s, nh in inputs.next_hop.items():
+            msg = inputs.inbox.get(nh)
+            if msg is None:
+                continue
+            downstream = float(msg[self.layout.path_price][s])
+            lam = None
+            for tx, _ch, lam_l, _psi, _m in self.layout.slots(msg):
+                if int(tx) == inputs.index:
+                    lam = float(lam_l)
+            if lam is None or downstream < 0.0:
+                continue
+            out[s] = lam + downstream
+        return out
+
+    def _rates(self, inputs: NodeInputs, path_price: np.ndarray) -> dict[int, float]:
+        """r_s = clip(w_s/q_s) (log utility) or a multiplicative step toward q_s·r = 1 (linear utility)."""
+        rates = {}
+        for s in self.rate_sessions:
+            lo, hi = self.rate_limits[s]
+            current = inputs.source_rate_bps.get(s, lo)
+            q = path_price[s]
+            if q <= 0.0:
+                rates[s] = current
+                continue
+            if self.utility == "log":
+                target = math.log(float(np.clip(self.weights[s] / q, lo, hi)))
+                now = math.log(float(np.clip(current, lo, hi)))
+                rates[s] = math.exp(now + self.rate_smoothing * (target - now))
+            else:  # linear utility: marginal utility w_s against the path price, scale-free step
+                rates[s] = float(np.clip(current * math.exp(self.price_gain * (1.0 - q / self.weights[s])), lo, hi))
+        return rates
+
+    def _update(self, inputs: NodeInputs) -> tuple[NodeSolution, np.ndarray]:
+        msg = self.layout.empty()
+        msg[self.layout.position] = inputs.position_m
+        slots = self._receiver(inputs)
+        path_price = self._path_prices(inputs)
+        rates = self._rates(inputs, path_price)
+        power = self._power(inputs)
+        msg[self.layout.power] = power
+        msg[self.layout.channel] = inputs.channel
+        msg[self.layout.path_price] = path_price
+        msg[self.layout.received] = inputs.received_power_w
+        msg[self.layout.slots_start:self.layout.size] = slots.ravel()
+        solution = NodeSolution(power_w=power, rates_bps=rates, next_hop=dict(inputs.next_hop))
+        return solution, msg
