@@ -27,6 +27,9 @@ from swarm_env.radio.capacity import fit_gap
 from swarm_env.scenario import Scenario
 
 LN2 = math.log(2.0)
+# tighter than Clarabel's 1e-8 defaults: rates are ~1e-3 in units of W, so the defaults leave ~1e-6
+# relative slack in U; these keep the surrogate solve well below the 1e-6 SCALE stopping rule
+CLARABEL_OPTIONS = {"tol_gap_abs": 1e-11, "tol_gap_rel": 1e-11, "tol_feas": 1e-11}
 
 
 @dataclass(frozen=True)
@@ -129,7 +132,7 @@ class ScaleProblem:
         r_hat = np.zeros(self.links.routing.shape[1])
         for _ in range(max_iter):
             self.alpha.value, self.beta.value = scale_weights(self.norm.z(y))
-            self.problem.solve(solver=cp.CLARABEL)
+            self.problem.solve(solver=cp.CLARABEL, **CLARABEL_OPTIONS)
             if self.problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
                 status = self.problem.status
                 break
