@@ -11,7 +11,8 @@ binding link follows from stationarity of L = Σ p − Σ λ_l θ_l in p_i:
 
     λ_l = (1 + Σ_{k: tx(k)≠i} μ_k·ζ(c_i, c_k)·G_{i,rx(k)}) / G_l,   μ_k = γ·λ_k,
 
-0 for the other out-links of i and when p_i sits at p_min with slack. It is a Jacobi sweep of the
+0 for the other out-links of i and when p_i sits at p_min with slack; λ_l·G_l is capped at
+``DUAL_CAP`` so an infeasible γ (ρ(DF) ≥ 1: the duals diverge) keeps finite messages. It is a Jacobi sweep of the
 dual system, whose fixed point is the exact LP dual (the KKT conditions) while ρ(DF) < 1. The node
 sends λ_l to its receiver (``out_price``); receivers broadcast μ_l = γ·λ_l — the marginal power
 cost of one watt more interference at them — in their in-link slots (field m; λ and ψ = μ too).
@@ -22,8 +23,9 @@ reaching candidate n and going on from there,
     cost(n) = p_req(i→n)·(1 + Σ_k μ_k·F_{k,i}) + D_n^s,   p_req = γ·(R_n − G_{i,n}·p_i)/G_{i,n},
 
 where R_n is the total power n measures on i's sub-channel (``received``) and D_n^s is n's own
-downstream cost, announced in ``path_price`` (relays: the same expression for their fixed next hop,
-with the hop's cost shared among the sessions it carries; destinations 0). The source switches
+downstream cost, announced in ``path_price`` (relays: the marginal cost of carrying s — the same
+expression for their fixed next hop, or 0 for the hop when it already carries another session,
+since its power does not depend on the load; plus the next hop's D; destinations 0). The source switches
 only if the best candidate is at least ``hysteresis`` cheaper, at most once per
 ``switch_period`` iterations, staggered by node index so sources do not switch together.
 
@@ -56,6 +58,9 @@ from decomposition.solvers.base import (
 from swarm_env.radio.pathloss import log_gain_gradient
 from swarm_env.radio.sinr import channel_leakage_matrix
 from swarm_env.scenario import Scenario
+
+# cap on λ_l·G_l = 1 + interference price: the dual iteration diverges when ρ(DF) ≥ 1 (γ infeasible)
+DUAL_CAP = 1e6
 
 
 class MinPowerSolver(GuardedSolver):
@@ -109,7 +114,8 @@ class MinPowerSolver(GuardedSolver):
         new_p = float(np.clip(need[binding], inputs.p_min_w, inputs.p_max_w)) if self.optimizes_power else p
         for k, link in enumerate(inputs.out_links):
             slack = new_p <= inputs.p_min_w and need[k] < inputs.p_min_w
-            self.out_lambda[link.rx] = 0.0 if (k != binding or slack) else (1.0 + price) / link.gain
+            lam = 0.0 if (k != binding or slack) else min(1.0 + price, DUAL_CAP) / link.gain
+            self.out_lambda[link.rx] = lam
         return new_p
 
     # -- routing ---------------------------------------------------------------------------------
@@ -156,17 +162,15 @@ class MinPowerSolver(GuardedSolver):
                 hops[s] = best
             if hops.get(s) in costs:
                 announce[s] = costs[hops[s]]
-        sharing: dict[int, int] = {}
-        for s, nh in hops.items():
-            if s not in self.role.next_hop_candidates:
-                sharing[nh] = sharing.get(nh, 0) + 1
+        carried = set(inputs.next_hop)
         for s, nh in hops.items():
             if s in self.role.next_hop_candidates:
                 continue
             hop = self._hop_cost(inputs, nh, price)
             down = self._downstream(inputs, nh, s)
             if hop is not None and down is not None:
-                announce[s] = hop / sharing[nh] + down
+                shared = bool(carried - {s})  # the hop is paid for by another session already
+                announce[s] = (0.0 if shared else hop) + down
         chosen = {s: nh for s, nh in hops.items() if s in inputs.next_hop or s in self.role.next_hop_candidates}
         return chosen, announce
 
