@@ -12,7 +12,7 @@ Message layout (:class:`MessageLayout`, S sessions, K sub-channels; all float32 
     field                   width    meaning
     ======================  =======  ==================================================================
     position                3        the sender's position π_i (m)
-    power                   1        the sender's transmit power p_i (W)
+    power                   1        the sender's transmit power p_i (W); 0 when it has no active link
     channel                 1        the sender's sub-channel c_i
     path_price[s]           S        downstream price of session s from the sender to its destination:
                                      q_i^s = Σ_{l from i to dst_s} λ_l (rate problems), or the

@@ -192,7 +192,7 @@ class LogRateSolver(GuardedSolver):
         path_price = self._path_prices(inputs)
         rates = self._rates(inputs, path_price)
         power = self._power(inputs)
-        msg[self.layout.power] = power
+        msg[self.layout.power] = power if inputs.out_links else 0.0  # 0: not transmitting
         msg[self.layout.channel] = inputs.channel
         msg[self.layout.path_price] = path_price
         msg[self.layout.received] = inputs.received_power_w

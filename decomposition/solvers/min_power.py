@@ -240,7 +240,7 @@ class MinPowerSolver(GuardedSolver):
         setpoint = self._motion(inputs)
         msg = self.layout.empty()
         msg[self.layout.position] = inputs.position_m
-        msg[self.layout.power] = power
+        msg[self.layout.power] = power if inputs.out_links else 0.0  # 0: not transmitting
         msg[self.layout.channel] = inputs.channel
         msg[self.layout.path_price] = announce
         out_price = np.full(self.layout.num_sessions, NO_PRICE)
