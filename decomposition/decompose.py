@@ -1,0 +1,241 @@
+"""Decomposition (paper §II-C2, eqs. 4–7): Taylor linearization, Lagrangian relaxation, node sub-problems.
+
+Every coupling family g_l(v) >= 0 gets a price ν_l >= 0 (λ for SINR, μ for capacity). Around the
+iterate v^t, g_l is replaced by its first-order expansion g̃_l = g_l(v^t) + Σ_i ∇_{v_i} g_l(v^t)ᵀ(v_i − v_i^t);
+the gradient blocks are computed *once*, symbolically, for each role a node can play in an instance
+(transmitter i, receiver k, interferer m, source of a session s). With the consistent sign,
+
+    L(ν, v) = f(v) − Σ_l ν_l g̃_l(v) = Σ_i (f_i(v_i) − Γ_i(ν, v_i)) + const,
+    Γ_i = Σ_l ν_l ∇_{v_i} g_l(v^t)ᵀ (v_i − v_i^t),
+
+so each node solves  min_{v_i ∈ V_i}  ±f_i(v_i) − Γ_i + τ/2 ‖v_i − v_i^t‖²  (the DPL proximal term keeps
+the linear sub-problem bounded), and the receivers update ν_l(t) = [ν_l(t−1) − α(t) g̃_l(t−1)]⁺ with
+α(t) = α_0/√t. Because the blocks are generic in the indices, none of this grows with the swarm.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import sympy as sp
+
+from decomposition import symbols as sym
+from decomposition.directive import Directive
+from decomposition.ncp import NCP, ConstraintFamily, build_ncp
+
+PRICE_OF = {"sinr": sym.lam, "capacity": sym.mu}
+# the node that runs a family's price update (it measures the constraint): the receiver of the link
+PRICE_OWNER_ROLE = "k"
+_CURRENT = {"p": sym.p_t, "x": sym.x_t, "pi": sym.pi_t, "r": sym.r_t}
+_VARS = (sym.p, sym.x, sym.pi, sym.r)
+
+
+def _distinct(*indices: sp.Expr) -> set[frozenset]:
+    return {frozenset((a, b)) for a in indices for b in indices if a != b}
+
+
+def collapse(expr: sp.Expr, distinct: set[frozenset]) -> sp.Expr:
+    """Resolve the Kronecker deltas that differentiation leaves.
+
+    δ(a, a) = 1; δ(a, b) = 0 for indices known distinct; Σ_m f(m) δ(m, q) = f(q); χ_ikm = 0 when m is an
+    end of its own link (a node never interferes with its own link).
+    """
+
+    def delta(a: sp.Expr, b: sp.Expr) -> sp.Expr:
+        if a == b:
+            return sp.S.One
+        if frozenset((a, b)) in distinct:
+            return sp.S.Zero
+        return sp.KroneckerDelta(a, b)
+
+    def fold_sum(body: sp.Expr, *limits: sp.Tuple) -> sp.Expr:
+        (dummy, _, _), rest = limits[0], limits[1:]
+        kept, out = [], sp.S.Zero
+        for term in sp.Add.make_args(sp.expand(body)):
+            hits = [f for f in sp.Mul.make_args(term) if isinstance(f, sp.KroneckerDelta) and dummy in f.args]
+            if hits:
+                other = hits[0].args[0] if hits[0].args[1] == dummy else hits[0].args[1]
+                out += collapse((term / hits[0]).subs(dummy, other), distinct)
+            else:
+                kept.append(term)
+        if kept:
+            out += sp.Sum(sp.Add(*kept), limits[0])
+        return sp.Sum(out, *rest) if rest else out
+
+    expr = expr.replace(sp.KroneckerDelta, delta)
+    expr = expr.replace(lambda e: isinstance(e, sp.Sum), lambda e: fold_sum(e.function, *e.limits))
+    expr = expr.replace(
+        lambda e: isinstance(e, sp.Indexed) and e.base == sym.chi and e.indices[2] in e.indices[:2],
+        lambda e: sp.S.Zero)
+    expr = expr.replace(lambda e: isinstance(e, sp.Sum) and e.function == 0, lambda e: sp.S.Zero)
+    return sp.simplify(expr) if expr.has(sp.KroneckerDelta) else expr
+
+
+def gradient(expr: sp.Expr, wrt: sp.Indexed, distinct_indices: tuple[sp.Expr, ...]) -> sp.Expr:
+    """∂expr/∂wrt with the deltas resolved, the listed indices taken pairwise distinct."""
+    return collapse(sp.diff(expr, wrt), _distinct(*distinct_indices))
+
+
+@lru_cache(maxsize=8)
+def theta_gradient_blocks() -> dict[str, sp.Expr]:
+    """MATH.md §2 P3: ∂θ_ik/∂(p_i, p_j, x_ik, π_i, π_j, π_k) with j a third node (an interferer)."""
+    from decomposition.ncp import theta
+
+    i, j, k = sym.i, sym.j, sym.k
+    th = theta(i, k)
+    return {
+        "p_i": gradient(th, sym.p[i], (i, j, k)),
+        "p_j": gradient(th, sym.p[j], (i, j, k)),
+        "x_ik": gradient(th, sym.x[i, k], (i, j, k)),
+        "pi_i": gradient(th, sym.pi[i], (i, j, k)),
+        "pi_j": gradient(th, sym.pi[j], (i, j, k)),
+        "pi_k": gradient(th, sym.pi[k], (i, j, k)),
+    }
+
+
+@dataclass(frozen=True)
+class RoleTerm:
+    """One piece of Γ_i: node i playing ``role`` in family ``family``, for its variable ``base``.
+
+    ``gradient`` is generic (in the variables); ``term`` is ν·∇_{v_i} g(v^t)·(v_i − v_i^t) with i as the
+    node, summed over the other indices (a product with a π block is the inner product).
+    """
+
+    family: str
+    role: str  # "transmitter" | "receiver" | "interferer" | "source"
+    base: str
+    gradient: sp.Expr  # ∇ of g w.r.t. the node's variable, generic in i
+    term: sp.Expr
+
+
+def _delta(base: sp.IndexedBase, *idx: sp.Expr) -> sp.Expr:
+    name = str(base.label)
+    return base[idx] - _CURRENT[name][idx]
+
+
+def role_terms(family: ConstraintFamily) -> tuple[RoleTerm, ...]:
+    """Γ_i's pieces for a link family over (i, k): node i as transmitter, receiver and interferer."""
+    if family.indices != (sym.i, sym.k):
+        raise ValueError(f"role_terms expects a link family over (i, k), got {family.name}")
+    price = PRICE_OF[family.name]
+    i, j, k, q = sym.i, sym.j, sym.k, sym.q
+    g = family.expr
+    out: list[RoleTerm] = []
+    nodes = (0, sym.n_nodes - 1)
+
+    def add(role: str, base: sp.IndexedBase, grad: sp.Expr, dv: sp.Expr, price_idx: tuple, sums: tuple) -> None:
+        if grad == 0:
+            return
+        term = price[price_idx] * at_iterate(grad) * dv
+        for dummy, lo, hi in sums:
+            term = sp.Sum(term, (dummy, lo, hi))
+        out.append(RoleTerm(family.name, role, str(base.label), grad, term))
+
+    # node i transmits on (i, k): blocks w.r.t. its own p_i, x_ik, π_i, summed over receivers k
+    for base, idx in ((sym.p, (i,)), (sym.x, (i, k)), (sym.pi, (i,))):
+        grad = gradient(g, base[idx], (i, j, k))
+        add("transmitter", base, grad, _delta(base, *idx), (i, k), ((k, *nodes),))
+    # node i receives on (j, i): the π_k block with (i, k) -> (j, i)
+    grad = gradient(g, sym.pi[k], (i, j, k)).xreplace({i: j, k: i})  # simultaneous
+    add("receiver", sym.pi, grad, _delta(sym.pi, i), (j, i), ((j, *nodes),))
+    # node i interferes with (j, k): the p_m, π_m blocks with (i, k, m) -> (j, k, i)
+    for base in (sym.p, sym.pi):
+        grad = gradient(g, base[j], (i, j, k)).xreplace({i: j, j: i})  # simultaneous swap
+        add("interferer", base, grad, _delta(base, i), (j, k), ((j, *nodes), (k, *nodes)))
+    # node i is the source of session q carried on (i', k): the r_q block
+    if g.has(sym.r):
+        grad = collapse(gradient(g, sym.r[q], (i, j, k)).xreplace({i: j}), _distinct(i, j, k))
+        add("source", sym.r, sym.own[q, i] * grad, _delta(sym.r, q), (j, k),
+            ((j, *nodes), (k, *nodes), (q, 0, sym.n_sessions - 1)))
+    return tuple(out)
+
+
+def own_objective(ncp: NCP) -> tuple[sp.Expr, tuple[str, ...]]:
+    """f_i: node i's share of the objective (separable Sum terms; sessions through o[s, i]).
+
+    Returns the expression in minimize form and the names of any objective terms that are not
+    separable, which are then linearized like the coupling constraints.
+    """
+    sign = -1 if ncp.sense == "maximize" else 1
+    own_part = sp.S.Zero
+    coupled: list[str] = []
+    for term in sp.Add.make_args(sp.expand(ncp.objective)):
+        coeff, rest = term.as_independent(sp.Sum)
+        if isinstance(rest, sp.Sum) and len(rest.limits) == 1:
+            dummy = rest.limits[0][0]
+            body = rest.function
+            if dummy == sym.i:
+                own_part += coeff * body
+                continue
+            if dummy == sym.s:
+                own_part += coeff * sp.Sum(sym.own[sym.s, sym.i] * body, (sym.s, 0, sym.n_sessions - 1))
+                continue
+        if term.free_symbols & {sym.p.label, sym.x.label, sym.pi.label, sym.r.label}:
+            coupled.append(str(term))
+    return sign * own_part, tuple(coupled)
+
+
+@dataclass(frozen=True)
+class Decomposition:
+    """The decomposed NCP: node-generic sub-problem, Γ_i pieces, price updates, messages."""
+
+    ncp: NCP
+    own_objective: sp.Expr  # f_i in minimize form, generic node i
+    role_terms: tuple[RoleTerm, ...]
+    Gamma_i: sp.Expr  # Γ_i(ν, v_i), generic node i
+    subproblem: sp.Expr  # f_i − Γ_i + τ/2 ‖v_i − v_i^t‖², minimized over V_i
+    price_updates: dict[str, sp.Expr]  # family -> ν_ik(t) = [ν_ik(t−1) − α(t) g̃_ik]⁺
+    at_iterate: dict[str, sp.Expr]  # family -> g̃_ik at v^t (= g_ik(v^t)), the dual update's input
+    local_constraints: tuple[str, ...]  # families each node keeps in V_i
+    coupled_objective_terms: tuple[str, ...]
+
+
+def proximal(bases: tuple[str, ...]) -> sp.Expr:
+    """τ/2 ‖v_i − v_i^t‖² over the node's variable blocks."""
+    i, k = sym.i, sym.k
+    parts = {
+        "p": _delta(sym.p, i) ** 2,
+        "x": sp.Sum(_delta(sym.x, i, k) ** 2, (k, 0, sym.n_nodes - 1)),
+        "pi": sym.sqnorm(_delta(sym.pi, i)),
+        "r": sp.Sum(sym.own[sym.q, i] * _delta(sym.r, sym.q) ** 2, (sym.q, 0, sym.n_sessions - 1)),
+    }
+    return sym.tau / 2 * sp.Add(*(parts[b] for b in bases))
+
+
+def at_iterate(expr: sp.Expr) -> sp.Expr:
+    """expr evaluated at the iterate v^t (every variable replaced by its current value)."""
+    return expr.xreplace({sym.p: sym.p_t, sym.x: sym.x_t, sym.pi: sym.pi_t, sym.r: sym.r_t})
+
+
+def _at_iterate(family: ConstraintFamily) -> sp.Expr:
+    """g̃_ik at its own linearization point v^t, which is g_ik(v^t): what the receiver measures."""
+    return at_iterate(family.expr)
+
+
+def decompose_ncp(ncp: NCP, optimized_bases: tuple[str, ...]) -> Decomposition:
+    """Relax the link families with prices, linearize, and split into the node-generic sub-problem."""
+    coupled = [f for f in ncp.constraints if f.name in PRICE_OF]
+    terms: list[RoleTerm] = []
+    for fam in coupled:
+        terms.extend(t for t in role_terms(fam) if t.base in optimized_bases)
+    Gamma_i = sp.Add(*(t.term for t in terms))
+    f_i, coupled_obj = own_objective(ncp)
+    sub = f_i - Gamma_i + proximal(optimized_bases)
+    step = sym.alpha / sp.sqrt(sym.t_iter)
+    updates = {f.name: sp.Max(0, PRICE_OF[f.name][sym.i, sym.k] - step * _at_iterate(f)) for f in coupled}
+    local = tuple(f.name for f in ncp.constraints if f.name not in PRICE_OF)
+    return Decomposition(ncp, f_i, tuple(terms), Gamma_i, sub, updates,
+                         {f.name: _at_iterate(f) for f in coupled}, local, coupled_obj)
+
+
+@lru_cache(maxsize=64)
+def _cached(directive_key: str, bases: tuple[str, ...]) -> Decomposition:
+    return decompose_ncp(build_ncp(Directive.from_yaml(directive_key)), bases)
+
+
+def decompose(directive: Directive) -> Decomposition:
+    """The decomposition of a directive (cached: the symbolic work depends on the directive only)."""
+    layer_base = {"physical": "p", "network": "x", "motion": "pi", "transport": "r"}
+    bases = tuple(layer_base[la] for la in ("physical", "network", "motion", "transport") if directive.optimizes(la))
+    return _cached(directive.to_yaml(), bases)

@@ -1,0 +1,206 @@
+"""Template program generation (paper §II-C3, Fig. 4): the decomposed sub-problem as keyword text.
+
+`KeywordPrinter` writes the node-generic sympy sub-problem with the keyword library's names: the
+node's own index prints as ``self``, its variables as ``opt_var.*``, its registers as ``HW.*`` /
+``MSR.*`` / ``NET.*`` and its neighbors' values as ``MSG.*``. The interference sums become the
+measured ``MSR.intf`` (at the node's own receiver) or the received ``MSG.intf`` (a neighbor's).
+
+`specialize` applies a node's role symbolically (hold mode: π_i ↦ π_i^t, i.e. HW.location; fixed
+next hop: x_ik ↦ x_ik^t; no power/rate: likewise); the result depends only on the role's *shape*,
+so it is cached and shared by every node with that shape.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+import sympy as sp
+from sympy.printing.str import StrPrinter
+
+from decomposition import symbols as sym
+from decomposition.decompose import Decomposition
+from decomposition.ncp import ConstraintFamily
+
+_INDEX_NAMES = {sym.i: "self"}
+_SUM_RANGES = {sym.k: "NET.neighbors", sym.j: "NET.neighbors", sym.m: "NET.neighbors",
+               sym.s: "NET.sessions", sym.q: "NET.own_sessions"}
+_PLAIN = {
+    "N": "MSR.noise", "gamma": "HW.min_snr", "W": "HW.bandwidth", "Gamma": "HW.snr_gap", "tau": "HW.prox",
+    "alpha": "HW.step", "t": "HW.iteration", "v_max": "HW.max_speed", "Delta_t": "HW.period",
+    "d_safe": "HW.min_separation", "h_min": "HW.min_altitude", "h_max": "HW.max_altitude",
+    "f_min": "HW.geofence_min", "f_max": "HW.geofence_max",
+}
+_VARIABLE_KW = {"p": "opt_var.phy", "x": "opt_var.net.nextHop.isRouteActive", "pi": "opt_var.loc",
+                "r": "opt_var.rate"}
+_OWN_REGISTER = {"p_t": "HW.power", "x_t": "NET.nextHop.isRouteActive", "pi_t": "HW.location",
+                 "p_min": "HW.p_min", "p_max": "HW.p_max", "pi_prev": "HW.location", "a": "NET.candidates"}
+_OTHER_MESSAGE = {"p_t": "MSG.power", "x_t": "MSG.route", "pi_t": "MSG.location", "r_t": "MSG.rate"}
+_INDEXED_KW = {"lambda": "MSG.lambda", "mu": "MSG.mu", "chi": "MSR.intf_weight", "y": "NET.sessions",
+               "r_t": "NET.rate", "r_min": "NET.min_rate", "r_max": "NET.max_rate"}
+
+
+class KeywordPrinter(StrPrinter):
+    """sympy -> template text with keywords (node index ``i`` printed as ``self``)."""
+
+    printmethod = "_keywordstr"  # not Indexed._sympystr, which would bypass the keyword names
+
+    def _idx(self, ix: sp.Expr) -> str:
+        return _INDEX_NAMES.get(ix, str(ix))
+
+    def _print_Idx(self, expr: sp.Idx) -> str:  # noqa: N802 - sympy's printer protocol
+        return self._idx(expr)
+
+    def _print_Symbol(self, expr: sp.Symbol) -> str:  # noqa: N802 - sympy's printer protocol
+        return _PLAIN.get(expr.name, expr.name)
+
+    def _print_Indexed(self, expr: sp.Indexed) -> str:  # noqa: N802 - sympy's printer protocol
+        base, idx = str(expr.base.label), expr.indices
+        own = idx[0] == sym.i
+        args = ",".join(self._idx(ix) for ix in idx)
+        if base in _VARIABLE_KW:
+            if base == "x":
+                return f"{_VARIABLE_KW[base]}[{self._idx(idx[1])}]" if own else f"MSG.route[{args}]"
+            if base == "r":
+                return f"opt_var.rate[{args}]"
+            return _VARIABLE_KW[base] if own else f"{_OTHER_MESSAGE[base + '_t']}[{args}]"
+        if base == "a":
+            return f"NET.candidates[{self._idx(idx[1])}]"
+        if base == "o":
+            return f"NET.own_sessions[{self._idx(idx[0])}]"
+        if base in _OWN_REGISTER and own and base != "x_t":
+            return _OWN_REGISTER[base]
+        if base == "x_t" and own:
+            return f"NET.nextHop.isRouteActive[{self._idx(idx[1])}]"
+        if base in _OTHER_MESSAGE and not own:
+            return f"{_OTHER_MESSAGE[base]}[{args}]"
+        return f"{_INDEXED_KW.get(base, base)}[{args}]"
+
+    def _print_Function(self, expr: sp.Function) -> str:  # noqa: N802 - sympy's printer protocol
+        if expr.func == sym.G:
+            return f"MSR.gain[{','.join(self._idx(a.indices[0]) for a in expr.args)}]"
+        return super()._print_Function(expr)
+
+    def _print_Derivative(self, expr: sp.Derivative) -> str:  # noqa: N802 - sympy's printer protocol
+        inner = expr.expr
+        if inner.func == sym.G:
+            ends = [self._idx(a.indices[0]) for a in inner.args]
+            wrt = self._idx(expr.variables[0].indices[0])
+            return f"MSR.gain_grad[{','.join(ends)};d{wrt}]"
+        return super()._print_Derivative(expr)
+
+    def _print_Sum(self, expr: sp.Sum) -> str:  # noqa: N802 - sympy's printer protocol
+        (dummy, _, _), *rest = expr.limits
+        body = expr.function
+        if dummy == sym.m and body.has(sym.chi):
+            chi_atom = next(a for a in body.atoms(sp.Indexed) if a.base == sym.chi)
+            tx, rx = chi_atom.indices[0], chi_atom.indices[1]
+            where = "MSR" if rx == sym.i else "MSG"
+            name = "intf_grad" if body.has(sp.Derivative) else "intf"
+            inner = f"{where}.{name}[{self._idx(tx)},{self._idx(rx)}]"
+        else:
+            inner = f"sum({self._print(body)} for {self._idx(dummy)} in {_SUM_RANGES.get(dummy, dummy)})"
+        for lim in rest:
+            inner = f"sum({inner} for {self._idx(lim[0])} in {_SUM_RANGES.get(lim[0], lim[0])})"
+        return inner
+
+
+def to_text(expr: sp.Expr) -> str:
+    return KeywordPrinter().doprint(expr)
+
+
+@dataclass(frozen=True)
+class RoleShape:
+    """The parts of a role that change the program text (cache key of `specialize`)."""
+
+    optimizes_power: bool
+    optimizes_location: bool
+    chooses_route: bool
+    optimizes_rate: bool
+
+
+def _drop_zero_sums(expr: sp.Expr) -> sp.Expr:
+    return expr.replace(lambda e: isinstance(e, sp.Sum) and e.function == 0, lambda e: sp.S.Zero)
+
+
+def specialize_expr(expr: sp.Expr, shape: RoleShape) -> sp.Expr:
+    """Freeze the blocks a role does not optimize at their current values (the paper's Fig. 4)."""
+    i, k, q = sym.i, sym.k, sym.q
+    reps: dict[sp.Basic, sp.Basic] = {}
+    if not shape.optimizes_location:
+        reps[sym.pi[i]] = sym.pi_t[i]
+    if not shape.optimizes_power:
+        reps[sym.p[i]] = sym.p_t[i]
+    if not shape.chooses_route:
+        reps[sym.x[i, k]] = sym.x_t[i, k]
+    if not shape.optimizes_rate:
+        reps[sym.r[q]] = sym.r_t[q]
+    return _drop_zero_sums(expr.xreplace(reps)) if reps else expr
+
+
+def _has_own_variable(expr: sp.Expr) -> bool:
+    return any(isinstance(a, sp.Indexed) and str(a.base.label) in sym.VARIABLE_BASES
+               and (a.indices[0] == sym.i or str(a.base.label) == "r") for a in expr.atoms(sp.Indexed))
+
+
+def _constraint_line(fam: ConstraintFamily, expr: sp.Expr) -> str:
+    rel = "==" if fam.equality else ">="
+    return f"  {fam.name}: {to_text(expr)} {rel} 0"
+
+
+@dataclass(frozen=True)
+class ProgramBody:
+    """The printed parts of a (template or specialized) program."""
+
+    variables: tuple[str, ...]
+    objective: str
+    constraints: tuple[str, ...]
+    price_updates: tuple[str, ...]
+    messages_in: tuple[str, ...]
+
+
+_VAR_LINES = {
+    "p": "  opt_var.phy                                   # physical: transmit power p_i",
+    "x": "  opt_var.net.nextHop.isRouteActive[k], k in NET.candidates   # network: next hop x_ik",
+    "pi": "  opt_var.loc                                   # motion: next location π_i",
+    "r": "  opt_var.rate[q], q in NET.own_sessions        # transport: source rates r_q",
+}
+
+
+def program_body(dec: Decomposition, shape: RoleShape | None, bases: tuple[str, ...]) -> ProgramBody:
+    """Template (shape None) or role-specialized body, printed with keywords."""
+    sub = dec.subproblem if shape is None else specialize_expr(dec.subproblem, shape)
+    keep = bases if shape is None else tuple(
+        b for b, on in (("p", shape.optimizes_power), ("x", shape.chooses_route), ("pi", shape.optimizes_location),
+                        ("r", shape.optimizes_rate)) if on and b in bases)
+    lines = []
+    for fam in dec.ncp.constraints:
+        if fam.name in dec.price_updates:
+            continue
+        expr = fam.expr if shape is None else specialize_expr(fam.expr, shape)
+        if _has_own_variable(expr) or (fam.name == "rate_min" and "r" in keep) or (
+                fam.name == "rate_max" and "r" in keep):
+            if fam.indices == (sym.s,):
+                expr = expr.xreplace({sym.s: sym.q})
+            lines.append(_constraint_line(fam, expr))
+    updates = tuple(f"  {'MSG.lambda' if name == 'sinr' else 'MSG.mu'}[j,self] := "
+                    f"{to_text(expr.xreplace({sym.i: sym.j, sym.k: sym.i}))}"
+                    for name, expr in dec.price_updates.items())
+    text = " ".join((to_text(sub), *updates, *lines))
+    used = {tok.split("[")[0] for tok in re.split(r"[\s()*+/-]+", text) if tok.startswith("MSG.")}
+    if "MSR.gain_grad" in text or "MSR.intf_grad" in text:
+        used.add("MSG.location")  # the gain gradient needs the other end's location
+    used = sorted(used)
+    return ProgramBody(tuple(_VAR_LINES[b] for b in keep), to_text(sub), tuple(lines), updates, tuple(used))
+
+
+def render(header: list[str], body: ProgramBody) -> str:
+    """The program text: header, variables, objective, constraints, price updates, messages."""
+    no_vars = ("  (none: the node only updates the prices of the links it receives)",)
+    out = [*header, "variables:", *(body.variables or no_vars),
+           "minimize:", f"  {body.objective}", "subject to:", *(body.constraints or ("  (none)",))]
+    if body.price_updates:
+        out += ["price update (for every link (j, self) this node receives, α(t) = HW.step/sqrt(HW.iteration)):",
+                *body.price_updates]
+    out += ["receive:", *(f"  {m}" for m in body.messages_in)]
+    return "\n".join(out) + "\n"

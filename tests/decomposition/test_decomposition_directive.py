@@ -1,0 +1,104 @@
+"""Directive validation (every problem listed, field and allowed values) and YAML round trips."""
+
+from __future__ import annotations
+
+import pytest
+
+from decomposition.directive import LAYERS, OBJECTIVE_TEMPLATES, Directive, DirectiveError
+from swarm_env import scenarios
+from swarm_env.errors import ScenarioError
+
+
+@pytest.fixture(scope="module")
+def toy():
+    return scenarios.get("toy")
+
+
+def _problems(directive: Directive, scenario) -> list[str]:
+    with pytest.raises(DirectiveError) as info:
+        directive.validate(scenario)
+    return list(info.value.problems)
+
+
+def test_toy_directive_is_valid(toy):
+    d = Directive("min_power", ["motion", "physical", "network"], constraints={"min_sinr_db": 10.0},
+                  hold=["A", "B", "E"], fixed_next_hop={"C": "E"})
+    assert d.validate(toy) is d
+
+
+def test_unknown_objective_names_templates(toy):
+    (msg,) = _problems(Directive("max_throughput_please"), toy)
+    assert msg.startswith("objective:")
+    assert "max_throughput_please" in msg
+    for name in OBJECTIVE_TEMPLATES:
+        assert name in msg
+
+
+def test_layer_typo_names_field_and_layers(toy):
+    (msg,) = _problems(Directive("min_power", ["physcal", "network"], constraints={"min_sinr_db": 5}), toy)
+    assert msg.startswith("layers[0]: got 'physcal'")
+    for layer in LAYERS:
+        assert repr(layer) in msg
+
+
+def test_every_problem_is_reported_at_once(toy):
+    d = Directive(
+        "min_power", ["motion", "physical", "netwrk"],
+        constraints={"min_sinr_db": 5, "p_min_dbm": 5.0, "p_max_dbm": -3.0, "min_rate_bps": -1.0, "max_hops": 3,
+                     "nodes": {"Z": {"max_speed_mps": 1.0}}},
+        hold=["A", "Q"], fixed_next_hop={"C": "C", "X": "E", "D": "Y"})
+    problems = _problems(d, toy)
+    fields = [p.split(":")[0] for p in problems]
+    assert "layers[2]" in fields
+    assert "constraints.max_hops" in fields
+    assert "constraints.p_min_dbm" in fields
+    assert "constraints.min_rate_bps" in fields
+    assert "constraints.nodes.Z" in fields
+    assert "hold[1]" in fields
+    assert fields.count("fixed_next_hop.C") == 1
+    assert "fixed_next_hop.X" in fields
+    assert "fixed_next_hop.D" in fields
+    text = "\n".join(problems)
+    assert "a value <= p_max_dbm (-3.0)" in text
+    assert "a node other than the node itself" in text
+    assert "'A', 'B', 'C', 'D', 'E'" in text  # allowed node ids listed
+    assert "min_sinr_db" in next(p for p in problems if p.startswith("constraints.max_hops"))
+
+
+def test_directive_error_is_a_scenario_error(toy):
+    with pytest.raises(ScenarioError):
+        Directive(layers=["radio"]).validate(toy)
+
+
+def test_custom_objective_known_symbols_pass(toy):
+    Directive("maximize: Sum(log(r[s]), s) - 0.01*Sum(p[i], i)", ["physical", "transport"]).validate(toy)
+
+
+def test_custom_objective_unknown_symbol_is_named(toy):
+    (msg,) = _problems(Directive("minimize: Sum(p[i] * zeta[i], i)", ["physical"]), toy)
+    assert "zeta" in msg
+    assert "'p'" in msg and "'gamma'" in msg and "'Sum'" in msg
+
+
+def test_custom_objective_rejects_attribute_access(toy):
+    (msg,) = _problems(Directive("p.__class__", ["physical"]), toy)
+    assert msg.startswith("objective:")
+
+
+def test_yaml_round_trip(tmp_path):
+    d = Directive("min_power", ["motion", "physical", "network"],
+                  constraints={"min_sinr_db": 10.0, "geofence_min_m": [0, 0, 1], "geofence_max_m": [10, 10, 5],
+                               "nodes": {"C": {"max_speed_mps": 0.5}}},
+                  hold=["A", "B", "E"], fixed_next_hop={"C": "E"})
+    assert Directive.from_yaml(d.to_yaml()) == d
+    path = tmp_path / "directive.yaml"
+    d.save(path)
+    assert Directive.load(path) == d
+    assert Directive.load(path).constraint("max_speed_mps", "C") == 0.5
+
+
+def test_from_dict_unknown_key():
+    with pytest.raises(DirectiveError) as info:
+        Directive.from_dict({"objective": "min_power", "layer": ["physical"]})
+    assert "directive.layer" in str(info.value)
+    assert "layers" in str(info.value)
