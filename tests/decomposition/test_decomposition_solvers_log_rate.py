@@ -129,3 +129,13 @@ def test_rates_follow_path_prices_and_messages_have_the_layout_size(setup):
     trace = run_distributed(DIRECTIVE, scenario, state, roles, iterations=60)
     assert trace.rates_bps.shape == (60, 2) and trace.power_w.shape == (60, scenario.num_nodes)
     assert np.all(trace.rates_bps >= 1e3) and np.all(trace.rates_bps <= 2.5e5)
+
+
+def test_s3_optimum_agrees_with_the_reference_solver_and_the_distributed_end_point(setup, optimum):
+    reference = pytest.importorskip("decomposition.reference")
+    scenario, state, roles = setup
+    sol = reference.solve_centralized(DIRECTIVE, scenario, state)
+    print(f"s3: SLSQP U* = {optimum:.5f}, reference SCALE U* = {sol.value:.5f}")
+    assert sol.value == pytest.approx(optimum, abs=2e-3)
+    trace = run_distributed(DIRECTIVE, scenario, state, roles, iterations=200)
+    assert gap_metric(trace.delivered_objective[-1], sol.value, 2) < 0.005

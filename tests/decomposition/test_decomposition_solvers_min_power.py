@@ -148,3 +148,20 @@ def test_toy_motion_moves_relays_within_the_speed_limit_and_keeps_the_sinr():
     print(f"toy motion: total power {trace.objective[-1] * 1e3:.4f} mW vs {fixed.objective[-1] * 1e3:.4f} mW fixed")
     assert trace.objective[-1] <= fixed.objective[-1] * 1.001
     assert trace.violation[-1] < 1e-2
+
+
+def test_toy_min_power_agrees_with_the_reference_solver():
+    reference = pytest.importorskip("decomposition.reference")
+    sc = toy()
+    state = NetworkState.from_scenario(sc, seed=0)
+    directive = Directive(objective="min_power", layers=("physical", "network"),
+                          constraints={"min_sinr_db": TOY_GAMMA_DB})
+    combos = []
+    for a, b in itertools.product((2, 3), (2, 3)):
+        table = np.full((2, 5), -1)
+        table[0, 0], table[1, 1] = a, b
+        table[:, 2] = table[:, 3] = 4
+        combos.append(table)
+    sol = reference.solve_centralized(directive, sc, state, route_candidates=combos)
+    trace = run_distributed(directive, sc, state, toy_roles(), iterations=200)
+    assert trace.objective[-1] == pytest.approx(sol.value, rel=1e-3)
