@@ -74,42 +74,59 @@ def message_neighbors(state: NetworkState, p_max_w: np.ndarray, snr_db: float = 
     return reach
 
 
+@dataclass(frozen=True)
+class Measurements:
+    """What every radio measures at one moment, computed once per iteration for all nodes."""
+
+    sinr: np.ndarray  # (L,)
+    interference_w: np.ndarray  # (L,) N + Σ_j F_lj·p_j
+    load_bps: np.ndarray  # (L,)
+    received_w: np.ndarray  # (N, K) N + Σ_{j transmitting} ζ(c_j, c)·G[j, k]·p_j
+    link_sessions: tuple[tuple[int, ...], ...]
+    paths: tuple[tuple[int, ...] | None, ...]  # per session: the current path (None if inactive/broken)
+
+    @classmethod
+    def take(cls, state: NetworkState, links: LinkSet, scenario: Scenario, power_w: np.ndarray,
+             rates_bps: np.ndarray) -> Measurements:
+        n = scenario.num_nodes
+        src, dst = scenario.session_endpoints()
+        zeta = channel_leakage_matrix(scenario.channel.num_channels, scenario.channel.adjacent_channel_leakage)
+        transmitting = np.zeros(n, dtype=bool)
+        transmitting[links.transmitters] = True
+        arriving = np.where(transmitting[:, None], state.gain * power_w[:, None], 0.0)  # [j, k]
+        received = links.noise_w + arriving.T @ zeta[links.channel, :]  # (N, K)
+        paths = []
+        for s in range(len(src)):
+            path = trace_path(state.next_hop[s], int(src[s]), int(dst[s])) if state.session_active[s] else None
+            paths.append(None if path is None else tuple(path))
+        return cls(links.sinr(power_w), links.noise_w + links.cross_gain @ power_w, links.routing @ rates_bps,
+                   received, tuple(tuple(int(s) for s in np.flatnonzero(row)) for row in links.routing),
+                   tuple(paths))
+
+
 def build_inputs(index: int, state: NetworkState, links: LinkSet, scenario: Scenario, power_w: np.ndarray,
                  rates_bps: np.ndarray, p_limits_w: tuple[np.ndarray, np.ndarray], hears: np.ndarray,
-                 inbox: dict[int, np.ndarray], step: int) -> NodeInputs:
+                 inbox: dict[int, np.ndarray], step: int, measured: Measurements | None = None) -> NodeInputs:
     """Node ``index``'s measurements of the true network, plus its inbox (see the module docstring)."""
-    n = scenario.num_nodes
+    m = Measurements.take(state, links, scenario, power_w, rates_bps) if measured is None else measured
     src, dst = scenario.session_endpoints()
-    sinr = links.sinr(power_w)
-    interference = links.noise_w + links.cross_gain @ power_w
-    load = links.routing @ rates_bps
-    zeta = channel_leakage_matrix(scenario.channel.num_channels, scenario.channel.adjacent_channel_leakage)
-    transmitting = np.zeros(n, dtype=bool)
-    transmitting[links.transmitters] = True
-    arriving = np.where(transmitting, state.gain[:, index] * power_w, 0.0)
-    received = links.noise_w + np.array([arriving @ zeta[links.channel, c] for c in range(zeta.shape[0])])
     in_links = tuple(
-        InLink(int(links.tx[k]), int(links.channel[links.tx[k]]), float(links.direct_gain[k]), float(sinr[k]),
-               float(interference[k]), float(load[k]), tuple(int(s) for s in np.flatnonzero(links.routing[k])))
+        InLink(int(links.tx[k]), int(links.channel[links.tx[k]]), float(links.direct_gain[k]), float(m.sinr[k]),
+               float(m.interference_w[k]), float(m.load_bps[k]), m.link_sessions[k])
         for k in np.flatnonzero(links.rx == index)
     )
     out_links = tuple(
-        OutLink(int(links.rx[k]), float(links.direct_gain[k]), float(sinr[k]), float(load[k]),
-                tuple(int(s) for s in np.flatnonzero(links.routing[k])))
+        OutLink(int(links.rx[k]), float(links.direct_gain[k]), float(m.sinr[k]), float(m.load_bps[k]),
+                m.link_sessions[k])
         for k in np.flatnonzero(links.tx == index)
     )
     heard = np.flatnonzero(hears[:, index])
-    next_hop: dict[int, int] = {}
-    for s in range(len(src)):
-        if not state.session_active[s]:
-            continue
-        path = trace_path(state.next_hop[s], int(src[s]), int(dst[s]))
-        if path is not None and index in path[:-1]:
-            next_hop[s] = int(state.next_hop[s, index])
+    next_hop = {s: int(state.next_hop[s, index]) for s, path in enumerate(m.paths)
+                if path is not None and index in path[:-1]}
     return NodeInputs(
         index=index, step=step, tx_power_w=float(power_w[index]), p_min_w=float(p_limits_w[0][index]),
         p_max_w=float(p_limits_w[1][index]), position_m=state.positions_m[index].copy(),
-        channel=int(links.channel[index]), noise_w=float(state.noise_w), received_power_w=received,
+        channel=int(links.channel[index]), noise_w=float(state.noise_w), received_power_w=m.received_w[index].copy(),
         in_links=in_links, out_links=out_links,
         neighbor_gain={int(j): float(state.gain[j, index]) for j in heard},
         next_hop=next_hop,
@@ -179,9 +196,10 @@ def run_distributed(directive: Directive, scenario: Scenario, state: NetworkStat
     for it in range(iterations):
         t0 = time.perf_counter()
         inputs = []
+        measured = Measurements.take(state, links, scenario, power, rates)
         for i in range(n):
             got = {int(j): inbox.values[i, j].astype(float) for j in np.flatnonzero(inbox.valid[i])}
-            inputs.append(build_inputs(i, state, links, scenario, power, rates, p_limits, hears, got, it))
+            inputs.append(build_inputs(i, state, links, scenario, power, rates, p_limits, hears, got, it, measured))
         t1 = time.perf_counter()
         results: list[tuple[NodeSolution, np.ndarray]] = [prog.step(inp) for prog, inp in zip(programs, inputs,
                                                                                                 strict=True)]
