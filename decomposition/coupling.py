@@ -174,7 +174,8 @@ def draw_coupling_graph(graph: nx.Graph, path: str | Path, title: str = "Layered
     ax.tick_params(left=True, bottom=True, labelleft=True, labelbottom=True)
     ax.set_title(title)
     meaning = {"horizontal": "different nodes", "vertical": "same node, different layers"}
-    handles = [Line2D([0], [0], color=c, linestyle=ls, label=f"{k} ({meaning[k]})") for k, (c, ls) in EDGE_STYLE.items()]
+    handles = [Line2D([0], [0], color=c, linestyle=ls, label=f"{k} ({meaning[k]})")
+               for k, (c, ls) in EDGE_STYLE.items()]
     ax.legend(handles=handles, loc="upper right", fontsize=8)
     fig.tight_layout()
     out = Path(path)

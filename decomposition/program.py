@@ -256,8 +256,8 @@ class ControlProgram:
             why = "hold mode" if a in sets.held else "motion not optimized"
             header.append(f"HW.location = {pos}   # {why}: opt_var.loc removed, the fixed location is used")
         if not shape.optimizes_power:
-            header.append("HW.power fixed   # opt_var.phy removed "
-                          + ("(the node never transmits)" if a not in sets.transmitter_set else "(layer not optimized)"))
+            why = "the node never transmits" if a not in sets.transmitter_set else "layer not optimized"
+            header.append(f"HW.power fixed   # opt_var.phy removed ({why})")
         if role.optimizes_rate:
             header.append(f"NET.own_sessions = {{{', '.join(sets.session_ids[s] for s in role.optimizes_rate)}}}")
         text = render(header, body)
