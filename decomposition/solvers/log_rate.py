@@ -22,7 +22,7 @@ step y ← y + γ_i·(ln p̂ − y), projected on [ln p_min, ln p_max]. Step saf
 the same (up to ``power_step_max``; this crosses the nearly flat common-scaling direction of §6 in
 a few dozen iterations instead of thousands) and shrinks by ``step_shrink`` when it flips (down to
 ``power_step_min``; this damps the fight of co-channel transmitters at a shared receiver). One
-step changes p by at most ``max_power_ratio``.
+step changes p by at most ``max_power_ratio`` (0.5 dB by default).
 
 Source part (session s sourced here): the path price q_s = λ_{(i, nh)} + q_{nh}^s from the next
 hop's slot and path_price field, and r_s = clip(w_s/q_s, r_min, r_max) (the maximizer of
@@ -63,8 +63,8 @@ class LogRateSolver(GuardedSolver):
     def __init__(self, layout: MessageLayout, channel: ChannelParams, *, optimizes_power: bool,
                  rate_sessions: tuple[int, ...], rate_limits_bps: dict[int, tuple[float, float]],
                  utility: str = "log", price_gain: float = 0.4, power_step: float = 0.05,
-                 power_step_min: float = 0.01, power_step_max: float = 0.15, step_grow: float = 1.1,
-                 step_shrink: float = 0.5, max_power_ratio: float = 1.6,
+                 power_step_min: float = 0.01, power_step_max: float = 0.5, step_grow: float = 1.1,
+                 step_shrink: float = 0.5, max_power_ratio: float = 1.12,
                  hop_hint: int = 3, weights: dict[int, float] | None = None,
                  rate_smoothing: float = 1.0) -> None:
         super().__init__(layout)

@@ -118,7 +118,7 @@ def test_s3_from_low_power_start_approaches_the_optimum(setup, optimum):
                             initial_power_w=np.full(scenario.num_nodes, dbm_to_w(-5.0)))
     k = iterations_to(trace, optimum)
     print(f"s3 from -5 dBm: 1 % from iteration {k}")
-    assert k <= 280
+    assert k <= 200
 
 
 def test_rates_follow_path_prices_and_messages_have_the_layout_size(setup):
