@@ -114,6 +114,7 @@ def _delta(base: sp.IndexedBase, *idx: sp.Expr) -> sp.Expr:
     return base[idx] - _CURRENT[name][idx]
 
 
+@lru_cache(maxsize=32)
 def role_terms(family: ConstraintFamily) -> tuple[RoleTerm, ...]:
     """Γ_i's pieces for a link family over (i, k): node i as transmitter, receiver and interferer."""
     if family.indices != (sym.i, sym.k):
@@ -223,7 +224,7 @@ def decompose_ncp(ncp: NCP, optimized_bases: tuple[str, ...]) -> Decomposition:
     f_i, coupled_obj = own_objective(ncp)
     sub = f_i - Gamma_i + proximal(optimized_bases)
     step = sym.alpha / sp.sqrt(sym.t_iter)
-    updates = {f.name: sp.Max(0, PRICE_OF[f.name][sym.i, sym.k] - step * _at_iterate(f)) for f in coupled}
+    updates = {f.name: sym.positive_part(PRICE_OF[f.name][sym.i, sym.k] - step * _at_iterate(f)) for f in coupled}
     local = tuple(f.name for f in ncp.constraints if f.name not in PRICE_OF)
     return Decomposition(ncp, f_i, tuple(terms), Gamma_i, sub, updates,
                          {f.name: _at_iterate(f) for f in coupled}, local, coupled_obj)

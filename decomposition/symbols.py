@@ -79,6 +79,21 @@ class sqnorm(sp.Function):  # noqa: N801 - reads like the math
 altitude = sp.Function("altitude")  # z coordinate of a location block
 
 
+class positive_part(sp.Function):  # noqa: N801 - reads like the math
+    """[z]⁺ = max(0, z), kept unevaluated (a sympy Max re-simplifies on every substitution)."""
+
+    nargs = 1
+
+    def _sympystr(self, printer) -> str:
+        return f"[{printer._print(self.args[0])}]^+"
+
+    def _keywordstr(self, printer) -> str:
+        return f"max(0, {printer._print(self.args[0])})"
+
+    def _eval_evalf(self, prec: int) -> sp.Expr:
+        return sp.Max(0, self.args[0]).evalf(prec)
+
+
 def gain(a: sp.Expr, b: sp.Expr) -> sp.Expr:
     """G between the locations of nodes a and b."""
     return G(pi[a], pi[b])

@@ -9,9 +9,10 @@ import sympy as sp
 
 from decomposition import symbols as sym
 from decomposition.compile import compile, compile_directive
-from decomposition.decompose import theta_gradient_blocks
+from decomposition.decompose import at_iterate, theta_gradient_blocks
 from decomposition.directive import Directive
 from decomposition.keywords import KEYWORDS, keyword
+from decomposition.ncp import theta
 
 TOY = Directive("min_power", ["motion", "physical", "network"], constraints={"min_sinr_db": 10.0},
                 hold=["A", "B", "E"])
@@ -85,7 +86,7 @@ def test_coupling_graph_paper_examples(program):
     # routing with power, vertical, at the same node
     assert g.edges["x[A,C]", "p[A]"]["kind"] == "vertical"
     assert g.edges["pi[C]", "pi[D]"]["constraints"] == {"sinr", "separation"}
-    for name, data in g.nodes(data=True):
+    for _, data in g.nodes(data=True):
         assert data["node"] in "ABCD" and data["layer"] in ("motion", "physical", "network")
     assert "pi[A]" not in g and "p[E]" not in g
 
@@ -118,7 +119,7 @@ def test_theta_gradient_matches_math_md():
 def test_theta_gradient_numerically_on_three_nodes():
     """∂θ_01/∂p_2 of the generic block equals the derivative of θ written out for n = 3 (χ = 1)."""
     gk = sp.symbols("g0:3")  # G(π_m, π_1)
-    p0, p1, p2, x01 = sp.symbols("p0 p1 p2 x01")
+    p0, p2, x01 = sp.symbols("p0 p2 x01")
     theta = gk[0] * p0 - x01 * sym.gamma * (sym.N + gk[2] * p2)
     block = theta_gradient_blocks()["p_j"]
     reps = {sym.x[sym.i, sym.k]: x01, sym.chi[sym.i, sym.k, sym.j]: 1, sym.G(sym.pi[sym.j], sym.pi[sym.k]): gk[2]}
@@ -141,7 +142,7 @@ def _section(text: str, start: str, end: str) -> str:
     return text.split(start, 1)[1].split(end, 1)[0]
 
 
-def test_source_A_in_hold_mode_chooses_between_C_and_D(program):
+def test_source_a_in_hold_mode_chooses_between_c_and_d(program):
     prog = program.instantiate("A")
     body = prog.text.split("variables:", 1)[1]
     assert "opt_var.loc" not in body
@@ -156,7 +157,7 @@ def test_source_A_in_hold_mode_chooses_between_C_and_D(program):
     assert prog.messages_in["MSG.intf"] == ("C", "D")
 
 
-def test_relay_C_forwards_to_E_without_routing_variables(program):
+def test_relay_c_forwards_to_e_without_routing_variables(program):
     prog = program.instantiate("C")
     assert "opt_var.net" not in prog.text
     assert "NET.destination = E" in prog.text
@@ -167,13 +168,13 @@ def test_relay_C_forwards_to_E_without_routing_variables(program):
     assert prog.variables == ("p[C]", "pi[C]")
 
 
-def test_destination_E_only_updates_prices(program):
+def test_destination_e_only_updates_prices(program):
     prog = program.instantiate("E")
     assert "opt_var" not in prog.text.split("variables:", 1)[1].split("price update", 1)[0]
     assert "MSG.lambda[j,self] :=" in prog.text
 
 
-def test_subproblem_of_A_is_in_A_variables_only(program):
+def test_subproblem_of_a_is_in_a_variables_only(program):
     expr = program.subproblems["A"]
     own = {a for a in expr.atoms(sp.Indexed) if str(a.base.label) in sym.VARIABLE_BASES}
     assert own and all(a.indices[0] == 0 for a in own)  # A is node 0
@@ -183,8 +184,11 @@ def test_subproblem_of_A_is_in_A_variables_only(program):
 
 def test_dual_update_is_projected_with_diminishing_step(program):
     upd = program.decomposition.price_updates["sinr"]
-    assert isinstance(upd, sp.Max) and 0 in upd.args
-    assert upd.has(sym.alpha / sp.sqrt(sym.t_iter)) or upd.has(sp.sqrt(sym.t_iter))
+    assert isinstance(upd, sym.positive_part)  # [λ − α(t) θ̃]⁺
+    want = sym.lam[sym.i, sym.k] - sym.alpha / sp.sqrt(sym.t_iter) * at_iterate(theta(sym.i, sym.k))
+    assert sp.expand(upd.args[0] - want) == 0
+    assert float(sym.positive_part(sp.Integer(-3)).evalf()) == 0.0
+    assert float(sym.positive_part(sp.Integer(2)).evalf()) == 2.0
     kws = {m.keyword for m in program.messages}
     assert {"MSG.lambda", "MSG.intf"} <= kws
 
