@@ -32,8 +32,11 @@ q_i^s = λ_{(i, nh)} + q_{nh}^s in ``path_price``.
 Destinations announce 0. Prices travel one hop per iteration, so q_s at the source lags by the
 route length.
 
-``max_sum_rate`` uses the same program with U(r) = r: the rate is r_max where q_s < 1/(a scale)
-and r_min otherwise, smoothed as r_s = clip(r_s·exp(b·(1 − q_s·r_ref))) — see ``utility``.
+``max_sum_rate`` (``utility="linear"``) uses the same program with U(r) = r: prices start at
+1/H (marginal utility 1 per bit/s) and the source takes a multiplicative step toward the
+stationarity condition q_s = w_s, r_s ← clip(r_s·exp(b·clip(1 − q_s/w_s, −1, 1))), b = ``rate_gain``.
+Without strict concavity this primal-dual iteration does not settle: on Scenario 3 (whose optimum
+switches one session off) it oscillates; a proximal or averaged variant is still to be done.
 """
 
 from __future__ import annotations
@@ -66,7 +69,7 @@ class LogRateSolver(GuardedSolver):
                  power_step_min: float = 0.01, power_step_max: float = 0.5, step_grow: float = 1.1,
                  step_shrink: float = 0.5, max_power_ratio: float = 1.12,
                  hop_hint: int = 3, weights: dict[int, float] | None = None,
-                 rate_smoothing: float = 1.0) -> None:
+                 rate_smoothing: float = 1.0, rate_gain: float = 0.1) -> None:
         super().__init__(layout)
         self.params = channel
         self.gap = fit_gap(channel).gap_linear
@@ -85,6 +88,7 @@ class LogRateSolver(GuardedSolver):
         self.max_log_step = math.log(max_power_ratio)
         self.hop_hint = max(int(hop_hint), 1)
         self.rate_smoothing = float(rate_smoothing)
+        self.rate_gain = float(rate_gain)
         self.weights = {s: 1.0 for s in rate_sessions} if weights is None else dict(weights)
         self.lam: dict[int, float] = {}  # incoming link (by transmitter) -> λ_l
         self.path_price: dict[int, float] = {}  # session -> q_i^s
@@ -98,8 +102,8 @@ class LogRateSolver(GuardedSolver):
             cap = float(shannon_capacity_bps(link.sinr, self.gap, self.params))
             cap = max(cap, 1e-3)
             lam = self.lam.get(link.tx)
-            if lam is None:
-                lam = 1.0 / (self.hop_hint * cap)
+            if lam is None:  # log utility: q ≈ H/c gives r ≈ c/H; linear utility: marginal utility 1 per bit/s
+                lam = 1.0 / (self.hop_hint * cap) if self.utility == "log" else 1.0 / self.hop_hint
             else:
                 lam *= math.exp(self.price_gain * min(max(link.load_bps / cap - 1.0, -1.0), 1.0))
             lam = max(lam, LAMBDA_FLOOR)
@@ -182,7 +186,8 @@ class LogRateSolver(GuardedSolver):
                 now = math.log(float(np.clip(current, lo, hi)))
                 rates[s] = math.exp(now + self.rate_smoothing * (target - now))
             else:  # linear utility: marginal utility w_s against the path price, scale-free step
-                rates[s] = float(np.clip(current * math.exp(self.price_gain * (1.0 - q / self.weights[s])), lo, hi))
+                step = self.rate_gain * min(max(1.0 - q / self.weights[s], -1.0), 1.0)
+                rates[s] = float(np.clip(current * math.exp(step), lo, hi))
         return rates
 
     def _update(self, inputs: NodeInputs) -> tuple[NodeSolution, np.ndarray]:
