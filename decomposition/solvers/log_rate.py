@@ -58,6 +58,7 @@ from swarm_env.radio.params import ChannelParams
 from swarm_env.radio.sinr import channel_leakage_matrix
 
 LAMBDA_FLOOR = 1e-15  # 1/(bit/s): far below any price that matters (1/R_b ≈ 4e-6)
+LAMBDA_CEIL = 1e6  # keeps m_l = ψ_l/I_l within float32 when a link's capacity collapses
 
 
 class LogRateSolver(GuardedSolver):
@@ -106,7 +107,7 @@ class LogRateSolver(GuardedSolver):
                 lam = 1.0 / (self.hop_hint * cap) if self.utility == "log" else 1.0 / self.hop_hint
             else:
                 lam *= math.exp(self.price_gain * min(max(link.load_bps / cap - 1.0, -1.0), 1.0))
-            lam = max(lam, LAMBDA_FLOOR)
+            lam = min(max(lam, LAMBDA_FLOOR), LAMBDA_CEIL)
             self.lam[link.tx] = lam
             psi = lam * link.sinr * float(capacity_sinr_derivative(link.sinr, self.gap, self.params))
             slots[k] = (link.tx, link.channel, lam, psi, psi / link.interference_w)

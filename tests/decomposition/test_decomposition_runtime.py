@@ -172,3 +172,27 @@ def test_loss_drops_messages_with_the_seeded_probability(setup):
     programs = [Recorder(make_node_solver(DIRECTIVE, role, scenario)) for role in roles]
     run_distributed(DIRECTIVE, scenario, state, roles, iterations=2, solvers=programs, message_loss=1.0)
     assert all(not h for prog in programs for h in prog.heard)
+
+
+def test_dispatch_rejects_what_it_cannot_solve(setup):
+    scenario, _, roles = setup
+    with pytest.raises(ValueError, match="min_sinr_db"):
+        make_node_solver(Directive(objective="min_power"), roles[0], scenario)
+    with pytest.raises(TypeError):
+        make_node_solver("max_log_rate", roles[0], scenario)
+
+    class Program:
+        directive = DIRECTIVE
+
+    assert make_node_solver(Program(), roles[0], scenario).layout.size == make_node_solver(
+        DIRECTIVE, roles[0], scenario).layout.size
+
+
+def test_a_collapsed_link_keeps_messages_finite_in_float32(setup):
+    """Sources at p_min for a long run: prices hit their ceiling, messages stay finite on the float32 channel."""
+    scenario, state, roles = setup
+    frozen = [NodeRole(r.node_id, r.index, r.role, False, False, r.optimizes_rate) for r in roles]
+    trace = run_distributed(DIRECTIVE, scenario, state, frozen, iterations=120,
+                            initial_power_w=np.full(scenario.num_nodes, dbm_to_w(-20.0)))
+    assert not trace.failures
+    assert np.all(np.isfinite(trace.rates_bps)) and np.all(np.isfinite(trace.delivered_objective))
