@@ -2,17 +2,22 @@
 
     python -m decomposition.bench_compile
 
-Prints, per swarm size, the time of the network state (radio gains; done by the environment
-anyway), the symbolic pipeline (validate, NCP, decomposition) on a cold and a warm cache, and the
-index sets plus ``instantiate_all``. Targets: < 100 ms at 8 nodes, < 2 s at 1000 nodes.
+Prints, per swarm size, the time of the network state (radio gains; measured by the nodes anyway,
+so not counted), then directive -> every node program ready (validate, NCP, decomposition, index
+sets, ``instantiate_all``): *cold* with every symbolic cache cleared (a directive this process has
+never seen), *warm* with the symbolic work cached (recompiling after a change of the scenario, the
+network state or the directive's numbers, holds and fixed hops), and *recompile*: a directive with
+a different hold set and speed limit. Targets: < 100 ms at 8 nodes, < 2 s at 1000 nodes.
 """
 
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
 from decomposition.compile import compile_directive
-from decomposition.decompose import _cached, theta_gradient_blocks
+from decomposition import program as program_module
+from decomposition.decompose import _cached, role_terms, theta_gradient_blocks
 from decomposition.directive import Directive
 from decomposition.state import NetworkState
 from swarm_env import scenarios
@@ -24,23 +29,34 @@ DIRECTIVE = Directive(objective="min_power", layers=("motion", "physical", "netw
 def run_once(scenario, state, cold: bool) -> tuple[float, int]:
     if cold:
         _cached.cache_clear()
+        role_terms.cache_clear()
         theta_gradient_blocks.cache_clear()
+        program_module._BODIES.clear()
     start = time.perf_counter()
     program = compile_directive(DIRECTIVE, scenario, state=state)
     programs = program.instantiate_all()
     return time.perf_counter() - start, len(programs)
 
 
+def recompile_once(scenario, state, speed_mps: float) -> float:
+    changed = replace(DIRECTIVE, hold=scenario.node_ids[:2],
+                      constraints={**DIRECTIVE.constraints, "max_speed_mps": speed_mps})
+    start = time.perf_counter()
+    compile_directive(changed, scenario, state=state).instantiate_all()
+    return time.perf_counter() - start
+
+
 def main() -> None:
     cases = [("s1", scenarios.get("s1")), ("swarm100", scenarios.swarm(100)), ("swarm1000", scenarios.swarm(1000))]
-    print(f"{'scenario':>10} {'nodes':>6} {'state (s)':>10} {'cold (s)':>9} {'warm (s)':>9}")
+    print(f"{'scenario':>10} {'nodes':>6} {'state (s)':>10} {'cold (s)':>9} {'warm (s)':>9} {'recompile (s)':>14}")
     for name, scenario in cases:
         t0 = time.perf_counter()
         state = NetworkState.from_scenario(scenario)
         t_state = time.perf_counter() - t0
         cold, n = run_once(scenario, state, cold=True)
         warm = min(run_once(scenario, state, cold=False)[0] for _ in range(3))
-        print(f"{name:>10} {n:>6} {t_state:>10.3f} {cold:>9.3f} {warm:>9.3f}")
+        again = min(recompile_once(scenario, state, 0.5 + 0.1 * r) for r in range(3))
+        print(f"{name:>10} {n:>6} {t_state:>10.3f} {cold:>9.3f} {warm:>9.3f} {again:>14.3f}")
 
 
 if __name__ == "__main__":

@@ -231,12 +231,27 @@ def decompose_ncp(ncp: NCP, optimized_bases: tuple[str, ...]) -> Decomposition:
 
 
 @lru_cache(maxsize=64)
-def _cached(directive_key: str, bases: tuple[str, ...]) -> Decomposition:
-    return decompose_ncp(build_ncp(Directive.from_yaml(directive_key)), bases)
+def _cached(signature: tuple, bases: tuple[str, ...]) -> Decomposition:
+    objective, layers, min_sinr, altitude = signature
+    constraints = {"min_sinr_db": 0.0} if min_sinr else {}
+    if altitude:
+        constraints["min_altitude_m"] = 0.0
+    return decompose_ncp(build_ncp(Directive(objective, layers, constraints=constraints)), bases)
+
+
+def symbolic_signature(directive: Directive) -> tuple:
+    """What the symbolic NCP depends on: objective, layers, and which optional families exist.
+
+    Numbers, holds and fixed next hops enter only at instantiation, so changing them reuses the
+    cached decomposition.
+    """
+    altitude = any(directive.constraint(n) is not None for n in ("min_altitude_m", "max_altitude_m"))
+    return (directive.objective, tuple(sorted(directive.layers)), directive.constraint("min_sinr_db") is not None,
+            altitude)
 
 
 def decompose(directive: Directive) -> Decomposition:
-    """The decomposition of a directive (cached: the symbolic work depends on the directive only)."""
+    """The decomposition of a directive (cached by `symbolic_signature`)."""
     layer_base = {"physical": "p", "network": "x", "motion": "pi", "transport": "r"}
     bases = tuple(layer_base[la] for la in ("physical", "network", "motion", "transport") if directive.optimizes(la))
-    return _cached(directive.to_yaml(), bases)
+    return _cached(symbolic_signature(directive), bases)

@@ -53,7 +53,9 @@ class IndexSets:
         state = NetworkState.from_scenario(scenario) if state is None else state
         n = scenario.num_nodes
         ids = scenario.node_ids
-        src, dst = scenario.session_endpoints()
+        index = {nid: a for a, nid in enumerate(ids)}
+        src = np.array([index[se.source] for se in scenario.sessions], dtype=int)
+        dst = np.array([index[se.destination] for se in scenario.sessions], dtype=int)
         _, p_max_dbm = scenario.power_limits_dbm()
         threshold_db = directive.constraint("min_sinr_db", default=RANGE_SNR_DB)
         reach = state.gain * dbm_to_w(p_max_dbm)[:, None] / state.noise_w >= 10.0 ** (float(threshold_db) / 10.0)
@@ -61,7 +63,6 @@ class IndexSets:
         hops = np.atleast_2d(shortest_path(csr_matrix(reach.T.astype(float)), directed=True, indices=dst,
                                            unweighted=True))
         roles = tuple(nd.role for nd in scenario.nodes)
-        index = {nid: a for a, nid in enumerate(ids)}
         forced = {index[a]: index[b] for a, b in directive.fixed_next_hop.items()}
         candidates: dict[int, dict[int, tuple[int, ...]]] = {}
         fixed: dict[int, dict[int, int]] = {}
@@ -74,9 +75,15 @@ class IndexSets:
         closer = (hops[:, e_rx] == hops[:, e_tx] - 1) & carrier[:, e_tx] & np.isfinite(hops[:, e_tx])
         for a in forced:  # the operator's fixed next hop replaces the candidates
             closer[:, e_tx == a] = False
-        for sess, edge in zip(*np.nonzero(closer), strict=True):
-            per = candidates.setdefault(int(e_tx[edge]), {})
-            per[int(sess)] = (*per.get(int(sess), ()), int(e_rx[edge]))
+        sess_of, edge_of = np.nonzero(closer)
+        tx_of, rx_of = e_tx[edge_of], e_rx[edge_of]
+        order = np.lexsort((rx_of, sess_of, tx_of))  # by node, then session, then candidate
+        tx_of, sess_of, rx_of = tx_of[order], sess_of[order], rx_of[order]
+        starts = np.flatnonzero(np.r_[True, (tx_of[1:] != tx_of[:-1]) | (sess_of[1:] != sess_of[:-1])])
+        bounds = np.r_[starts, len(tx_of)].tolist()
+        rx_list, tx_start, sess_start = rx_of.tolist(), tx_of[starts].tolist(), sess_of[starts].tolist()
+        for g, (a, sess) in enumerate(zip(tx_start, sess_start, strict=True)):
+            candidates.setdefault(a, {})[sess] = tuple(rx_list[bounds[g]:bounds[g + 1]])
         for a, b in forced.items():
             for sess in range(len(src)):
                 if carrier[sess, a]:

@@ -20,7 +20,7 @@ import sympy as sp
 
 from decomposition import symbols as sym
 from decomposition.coupling import coupling_graph, draw_coupling_graph
-from decomposition.decompose import Decomposition
+from decomposition.decompose import Decomposition, symbolic_signature
 from decomposition.detection import IndexSets, Instance, classify
 from decomposition.directive import Directive
 from decomposition.ncp import NCP
@@ -30,7 +30,7 @@ from decomposition.template import ProgramBody, RoleShape, program_body, render,
 from swarm_env.scenario import Scenario
 
 # printed bodies by (directive, role shape, bases): the text depends on nothing else
-_BODIES: dict[tuple[str, RoleShape | None, tuple[str, ...]], ProgramBody] = {}
+_BODIES: dict[tuple[tuple, RoleShape | None, tuple[str, ...]], ProgramBody] = {}
 _LAYER_BASE = {"physical": "p", "network": "x", "motion": "pi", "transport": "r"}
 
 
@@ -95,6 +95,10 @@ class NodeProgram:
             raise ImportError("decomposition.solvers is not available: the node programs' numerical solvers "
                               f"(make_node_solver) could not be imported ({exc})") from exc
         return make_node_solver(self, self.role, self.scenario, **options)
+
+
+def _sessions(names: list[str]) -> str:
+    return ("session " if len(names) == 1 else "sessions ") + ", ".join(names)
 
 
 class _LazySubproblems(Mapping[str, sp.Expr]):
@@ -169,7 +173,7 @@ class ControlProgram:
         return tuple(MESSAGE_SPECS[kw] for kw in self._body(None).messages_in if kw in MESSAGE_SPECS)
 
     def _body(self, shape: RoleShape | None) -> ProgramBody:
-        key = (self.directive.to_yaml(), shape, self.bases)
+        key = (self._directive_key, shape, self.bases)
         if key not in _BODIES:
             _BODIES[key] = program_body(self.decomposition, shape, self.bases)
         return _BODIES[key]
@@ -196,6 +200,10 @@ class ControlProgram:
 
     def _own_sessions(self, a: int) -> tuple[int, ...]:
         return self.sets.own_sessions.get(a, ())
+
+    @cached_property
+    def _directive_key(self) -> tuple:
+        return symbolic_signature(self.directive)
 
     @cached_property
     def _movable(self) -> frozenset[int]:
@@ -241,15 +249,21 @@ class ControlProgram:
         ids, sets = self.sets.node_ids, self.sets
         header = [f"# SwarmControl node program for node {node_id} ({role.role}), instantiated from the template",
                   f"self = {node_id}"]
+        sid = sets.session_ids
+        by_candidates: dict[tuple[int, ...], list[str]] = {}
         for s, cands in role.next_hop_candidates.items():
-            header.append(f"NET.candidates = {{{', '.join(ids[b] for b in cands)}}}   # session {sets.session_ids[s]}")
-        choice = sets.choice_links(a)
+            by_candidates.setdefault(cands, []).append(sid[s])
+        for cands, sessions in by_candidates.items():
+            header.append(f"NET.candidates = {{{', '.join(ids[b] for b in cands)}}}   # {_sessions(sessions)}")
         if shape.chooses_route:
-            names = ", ".join(f"x[{node_id},{ids[b]}]" for b in choice)
+            names = ", ".join(f"x[{node_id},{ids[b]}]" for b in sets.choice_links(a))
             header.append(f"opt_var.net.nextHop.isRouteActive ∈ {{{names}}}")
+        by_hop: dict[tuple[str, int], list[str]] = {}
         for s, b in role.fixed_next_hop.items():
-            kw = "NET.destination" if b == int(sets.destinations[s]) else f"NET.nextHop[{sets.session_ids[s]}]"
-            header.append(f"{kw} = {ids[b]}   # session {sets.session_ids[s]}: fixed next hop, "
+            kw = "NET.destination" if b == int(sets.destinations[s]) else "NET.nextHop"
+            by_hop.setdefault((kw, b), []).append(sid[s])
+        for (kw, b), sessions in by_hop.items():
+            header.append(f"{kw} = {ids[b]}   # {_sessions(sessions)}: fixed next hop, "
                           f"NET.nextHop.isRouteActive[{ids[b]}] = 1 (routing variables removed)")
         if not shape.optimizes_location:
             pos = tuple(round(float(c), 3) for c in self.scenario.nodes[a].position_m)
