@@ -15,8 +15,8 @@ from __future__ import annotations
 import time
 from dataclasses import replace
 
-from decomposition.compile import compile_directive
 from decomposition import program as program_module
+from decomposition.compile import compile_directive
 from decomposition.decompose import _cached, role_terms, theta_gradient_blocks
 from decomposition.directive import Directive
 from decomposition.state import NetworkState
