@@ -1,0 +1,101 @@
+"""The symbolic NCP: indexed templates (size-independent), other objectives, custom expressions, scaling."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+import sympy as sp
+
+from decomposition import symbols as sym
+from decomposition.compile import compile_directive
+from decomposition.decompose import decompose
+from decomposition.directive import Directive, DirectiveError
+from decomposition.ncp import build_ncp
+from swarm_env import scenarios
+
+
+def test_min_power_ncp_is_indexed_not_expanded():
+    ncp = build_ncp(Directive("min_power", ["motion", "physical", "network"], constraints={"min_sinr_db": 5}))
+    assert ncp.sense == "minimize"
+    assert ncp.objective == sp.Sum(sym.p[sym.i], (sym.i, 0, sym.n_nodes - 1))
+    sinr = ncp.family("sinr")
+    assert sinr.indices == (sym.i, sym.k) and sinr.domain == "links" and sinr.coupling
+    # θ_ik = G_ik p_i − x_ik γ (N + Σ_m χ_ikm G_mk p_m): one Sum, no per-pair terms
+    assert len(sinr.expr.atoms(sp.Sum)) == 1
+    assert sinr.expr.atoms(sp.Indexed) >= {sym.p[sym.i], sym.x[sym.i, sym.k], sym.p[sym.m]}
+    assert set(ncp.names) >= {"power_min", "power_max", "single_next_hop", "speed", "geofence_min", "separation"}
+    assert ncp.family("single_next_hop").equality
+
+
+def test_max_log_rate_ncp_has_capacity_with_gap():
+    ncp = build_ncp(Directive("max_log_rate", ["physical", "transport"]))
+    assert ncp.sense == "maximize"
+    assert ncp.objective == sp.Sum(sp.log(sym.r[sym.s]), (sym.s, 0, sym.n_sessions - 1))
+    cap = ncp.family("capacity").expr
+    assert cap.has(sym.W) and cap.has(sym.Gamma) and cap.has(sym.r[sym.s])
+    assert "single_next_hop" not in ncp.names and "speed" not in ncp.names  # layers not optimized
+
+
+def test_symbolic_work_does_not_depend_on_swarm_size():
+    d = Directive("min_power", ["physical", "network"], constraints={"min_sinr_db": 10.0})
+    small = compile_directive(d, scenarios.swarm(16))
+    large = compile_directive(d, scenarios.swarm(64))
+    assert small.decomposition is large.decomposition  # the same cached symbolic object
+    assert small.template == large.template
+
+
+def test_max_log_rate_program_on_s1():
+    prog = compile_directive(Directive("max_log_rate", ["physical", "transport"]), "s1")
+    assert {v.owner for v in prog.variables.values() if v.base == "r"} == {"S1", "S2"}
+    assert all(v.layer == "transport" for v in prog.variables.values() if v.base == "r")
+    assert "MSG.mu" in {m.keyword for m in prog.messages}
+    s1 = prog.instantiate("S1")
+    assert s1.role.optimizes_rate == (0,)
+    assert "opt_var.rate" in s1.text and "NET.own_sessions = {session1}" in s1.text
+    r1 = prog.instantiate("R1")
+    assert r1.role.optimizes_rate == () and "opt_var.rate" not in r1.text.split("variables:", 1)[1].split(
+        "minimize:", 1)[0]
+    # routes are parameters when the network layer is not optimized
+    assert all(p.kind in ("excluded_layer", "fixed_route") for p in prog.parameters.values() if p.base == "x")
+    assert not r1.role.next_hop_candidates
+
+
+def test_source_rate_gradient_is_the_path_price():
+    dec = decompose(Directive("max_log_rate", ["physical", "transport"]))
+    (src,) = [t for t in dec.role_terms if t.role == "source"]
+    assert src.gradient == -sym.own[sym.q, sym.i] * sym.x[sym.j, sym.k] * sym.y[sym.q, sym.j]
+
+
+def test_custom_objective_compiles_and_couples_layers():
+    d = Directive("minimize: Sum(p[i] + 0.1*p[i]*G[i, i], i)", ["physical"])
+    prog = compile_directive(d, "toy")
+    assert prog.ncp.template == "custom" and prog.ncp.sense == "minimize"
+    assert prog.ncp.objective.has(sym.G(sym.pi[sym.i], sym.pi[sym.i]))
+    custom = compile_directive(Directive("maximize: Sum(log(r[s]), s)", ["transport", "physical"]), "toy")
+    assert custom.ncp.sense == "maximize" and "capacity" in custom.ncp.names
+
+
+def test_custom_objective_unknown_symbol_fails_compile():
+    with pytest.raises(DirectiveError, match="unknown symbol 'q'"):
+        compile_directive(Directive("minimize: Sum(q[i], i)", ["physical"]), "toy")
+
+
+def test_fixed_next_hop_from_the_directive():
+    d = Directive("min_power", ["physical", "network"], constraints={"min_sinr_db": 10.0}, fixed_next_hop={"A": "D"})
+    prog = compile_directive(d, "toy")
+    assert prog.parameters["x[A,D]"].kind == "fixed_route"
+    assert "x[A,C]" not in prog.variables and "x[B,C]" in prog.variables
+    a = prog.instantiate("A")
+    assert a.role.fixed_next_hop == {0: 3} and "opt_var.net" not in a.text
+
+
+def test_compile_and_instantiate_scale():
+    d = Directive("min_power", ["motion", "physical", "network"], constraints={"min_sinr_db": 10.0})
+    scenario = scenarios.swarm(200)
+    compile_directive(d, scenario)  # warm the symbolic caches
+    start = time.perf_counter()
+    programs = compile_directive(d, scenario).instantiate_all()
+    elapsed = time.perf_counter() - start
+    assert len(programs) == 200
+    assert elapsed < 5.0  # generous: ~0.1 s on the dev machine, the benchmark reports the real figure
