@@ -153,30 +153,34 @@ def draw_coupling_graph(graph: nx.Graph, path: str | Path, title: str = "Layered
     from matplotlib.lines import Line2D
 
     owners = sorted({str(d["node"]) for _, d in graph.nodes(data=True)})
+    layers = [la for la in LAYER_ORDER if any(d["layer"] == la for _, d in graph.nodes(data=True))]
     column = {nid: c for c, nid in enumerate(owners)}
     slots: dict[tuple[str, str], int] = {}
     pos = {}
     for name, data in sorted(graph.nodes(data=True)):
-        key = (data["node"], data["layer"])
+        key = (str(data["node"]), data["layer"])
         slot = slots.get(key, 0)
         slots[key] = slot + 1
-        row = len(LAYER_ORDER) - 1 - LAYER_ORDER.index(data["layer"])
-        pos[name] = (column[str(data["node"])] * 2.0 + 0.55 * slot, row * 1.5)
-    width = max(6.0, 1.6 * len(owners))
-    fig, ax = plt.subplots(figsize=(width, 5.5))
+        row = len(layers) - 1 - layers.index(data["layer"])
+        pos[name] = (column[key[0]] * 2.0 + 0.6 * slot, row * 1.5)
+    width = max(7.0, 1.8 * len(owners))
+    fig, ax = plt.subplots(figsize=(width, 1.6 * len(layers) + 2.5))
     for kind, (colour, style) in EDGE_STYLE.items():
         edges = [(a, b) for a, b, d in graph.edges(data=True) if d["kind"] == kind]
-        nx.draw_networkx_edges(graph, pos, edgelist=edges, edge_color=colour, style=style, alpha=0.6, ax=ax)
-    nx.draw_networkx_nodes(graph, pos, node_color="white", edgecolors="black", node_size=900, ax=ax)
+        # arcs, so that an edge between two vertices of one row does not run through the ones between
+        nx.draw_networkx_edges(graph, pos, edgelist=edges, edge_color=colour, style=style, alpha=0.55, ax=ax,
+                               arrows=True, arrowstyle="-", connectionstyle="arc3,rad=0.12", node_size=1100)
+    nx.draw_networkx_nodes(graph, pos, node_color="white", edgecolors="black", node_size=1100, ax=ax)
     nx.draw_networkx_labels(graph, pos, font_size=7, ax=ax)
-    ax.set_yticks([r * 1.5 for r in range(len(LAYER_ORDER))], list(reversed(LAYER_ORDER)))
+    ax.set_yticks([r * 1.5 for r in range(len(layers))], list(reversed(layers)))
     ax.set_xticks([c * 2.0 for c in range(len(owners))], [f"node {o}" for o in owners])
     ax.tick_params(left=True, bottom=True, labelleft=True, labelbottom=True)
-    ax.set_title(title)
+    ax.margins(x=0.12, y=0.18)
+    ax.set_title(title, fontsize=10)
     meaning = {"horizontal": "different nodes", "vertical": "same node, different layers"}
     handles = [Line2D([0], [0], color=c, linestyle=ls, label=f"{k} ({meaning[k]})")
                for k, (c, ls) in EDGE_STYLE.items()]
-    ax.legend(handles=handles, loc="upper right", fontsize=8)
+    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=2, fontsize=8, frameon=False)
     fig.tight_layout()
     out = Path(path)
     fig.savefig(out, dpi=120)
