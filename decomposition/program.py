@@ -57,7 +57,7 @@ MESSAGE_SPECS = {
                              "current transmit power p_j (receivers' dual update and motion blocks)"),
     "MSG.route": MessageSpec("MSG.route", "transmitter j", "its candidate receivers",
                              "current next-hop indicators x_jk (receivers' dual update)"),
-    "MSG.location": MessageSpec("MSG.location", "every moving node", "nodes within radio range",
+    "MSG.location": MessageSpec("MSG.location", "node j in range", "nodes within radio range",
                                 "current location π_j (gain gradients, separation)"),
     "MSG.rate": MessageSpec("MSG.rate", "source of session s", "the nodes on s's route", "current rate r_s"),
 }
@@ -72,6 +72,7 @@ class NodeProgram:
     text: str
     shape: RoleShape
     messages_in: Mapping[str, tuple[str, ...]]  # keyword -> the nodes it comes from
+    messages_out: Mapping[str, tuple[str, ...]]  # keyword -> the nodes it goes to
     program: ControlProgram = field(repr=False, compare=False)
 
     @property
@@ -187,7 +188,12 @@ class ControlProgram:
             + ", ".join(f"{k}={v}" for k, v in d.protocols.items()),
             f"# sub-problem: {self.ncp.sense} own objective − Γ_i (linearized, priced coupling) + τ/2‖v_i − v_i^t‖²",
         ]
-        return render(header, self._body(None))
+        body = self._body(None)
+        receive = [f"  {kw}   from the {MESSAGE_SPECS[kw].sender}: {MESSAGE_SPECS[kw].carries}"
+                   for kw in body.messages_in if kw in MESSAGE_SPECS]
+        send = [f"  {kw}   to {MESSAGE_SPECS[kw].receivers} (when this node is the {MESSAGE_SPECS[kw].sender})"
+                for kw in body.messages_in if kw in MESSAGE_SPECS]
+        return render(header, body, receive, send)
 
     def shape_of(self, a: int) -> RoleShape:
         sets = self.sets
@@ -195,6 +201,7 @@ class ControlProgram:
             optimizes_power=self.directive.optimizes("physical") and a in sets.transmitter_set,
             optimizes_location=a in self._movable,
             chooses_route=self.directive.optimizes("network") and bool(sets.choice_links(a)),
+            receives_links=a in self._receivers,
             optimizes_rate=self.directive.optimizes("transport") and bool(self._own_sessions(a)),
         )
 
@@ -234,11 +241,32 @@ class ControlProgram:
         heard_at = [int(k) for k in np.flatnonzero(sets.reach[a]) if int(k) in self._receivers]
         near = sorted(int(b) for b in np.flatnonzero(sets.reach[a] | sets.reach[:, a]))
         priced = sorted(set(next_hops) | set(heard_at))
+        powered = sorted((set(upstream) | set(near)) & sets.transmitter_set)
         senders = {"MSG.lambda": priced, "MSG.mu": priced,
-                   "MSG.intf": next_hops, "MSG.intf_grad": next_hops, "MSG.power": sorted(set(upstream) | set(near)),
+                   "MSG.intf": next_hops, "MSG.intf_grad": next_hops, "MSG.power": powered,
                    "MSG.route": sorted(set(upstream).union(*(sets.upstream[k] for k in heard_at))),
                    "MSG.location": near, "MSG.rate": upstream}
         return {kw: tuple(ids[b] for b in senders.get(kw, ()) if b != a) for kw in body.messages_in}
+
+    def _messages_out(self, a: int) -> dict[str, tuple[str, ...]]:
+        """keyword -> the nodes this node sends it to (only the message types the program uses)."""
+        sets, ids = self.sets, self.sets.node_ids
+        upstream = set(sets.upstream.get(a, ()))
+        near = {int(b) for b in np.flatnonzero(sets.reach[a] | sets.reach[:, a])}
+        hears_me = {int(b) for b in np.flatnonzero(sets.reach[:, a])}  # transmitters whose signal reaches a
+        next_hops = {b for c in sets.candidates.get(a, {}).values() for b in c}
+        receiver = bool(upstream)
+        targets = {
+            "MSG.lambda": upstream | (hears_me & sets.transmitter_set) if receiver else set(),
+            "MSG.mu": upstream | (hears_me & sets.transmitter_set) if receiver else set(),
+            "MSG.intf": upstream, "MSG.intf_grad": upstream,
+            "MSG.power": near if a in sets.transmitter_set else set(),
+            "MSG.route": next_hops,
+            "MSG.location": near,
+            "MSG.rate": next_hops if self._own_sessions(a) else set(),
+        }
+        used = self._body(None).messages_in
+        return {kw: tuple(ids[b] for b in sorted(targets[kw] - {a})) for kw in used if targets.get(kw)}
 
     def instantiate(self, node_id: str) -> NodeProgram:
         """The template specialized for one node (paper Fig. 4: A drops opt_var.loc, C drops routing)."""
@@ -274,8 +302,12 @@ class ControlProgram:
             header.append(f"HW.power fixed   # opt_var.phy removed ({why})")
         if role.optimizes_rate:
             header.append(f"NET.own_sessions = {{{', '.join(sets.session_ids[s] for s in role.optimizes_rate)}}}")
-        text = render(header, body)
-        return NodeProgram(node_id, role, text, shape, self._messages_in(a, body), self)
+        inbox = self._messages_in(a, body)
+        outbox = self._messages_out(a)
+        receive = [f"  {kw} from {', '.join(src) or '(no neighbor)'}" for kw, src in inbox.items()]
+        send = [f"  {kw} to {', '.join(dst)}" for kw, dst in outbox.items()]
+        text = render(header, body, receive, send)
+        return NodeProgram(node_id, role, text, shape, inbox, outbox, self)
 
     def instantiate_all(self) -> dict[str, NodeProgram]:
         """Every node's program (re-run after a directive change: `recompile`)."""

@@ -117,6 +117,7 @@ class RoleShape:
     optimizes_location: bool
     chooses_route: bool
     optimizes_rate: bool
+    receives_links: bool = True  # runs the price update of the links it receives
 
 
 def _drop_zero_sums(expr: sp.Expr) -> sp.Expr:
@@ -185,7 +186,7 @@ def program_body(dec: Decomposition, shape: RoleShape | None, bases: tuple[str, 
             lines.append(_constraint_line(fam, expr))
     updates = tuple(f"  {'MSG.lambda' if name == 'sinr' else 'MSG.mu'}[j,self] := "
                     f"{to_text(expr.xreplace({sym.i: sym.j, sym.k: sym.i}))}"
-                    for name, expr in dec.price_updates.items())
+                    for name, expr in dec.price_updates.items() if shape is None or shape.receives_links)
     text = " ".join((to_text(sub), *updates, *lines))
     used = {tok.split("[")[0] for tok in re.split(r"[\s()*+/-]+", text) if tok.startswith("MSG.")}
     if "MSR.gain_grad" in text or "MSR.intf_grad" in text:
@@ -194,7 +195,8 @@ def program_body(dec: Decomposition, shape: RoleShape | None, bases: tuple[str, 
     return ProgramBody(tuple(_VAR_LINES[b] for b in keep), to_text(sub), tuple(lines), updates, tuple(used))
 
 
-def render(header: list[str], body: ProgramBody) -> str:
+def render(header: list[str], body: ProgramBody, receive: list[str] | None = None,
+           send: list[str] | None = None) -> str:
     """The program text: header, variables, objective, constraints, price updates, messages."""
     no_vars = ("  (none: the node only updates the prices of the links it receives)",)
     out = [*header, "variables:", *(body.variables or no_vars),
@@ -202,5 +204,7 @@ def render(header: list[str], body: ProgramBody) -> str:
     if body.price_updates:
         out += ["price update (for every link (j, self) this node receives, α(t) = HW.step/sqrt(HW.iteration)):",
                 *body.price_updates]
-    out += ["receive:", *(f"  {m}" for m in body.messages_in)]
+    out += ["receive:", *(receive if receive is not None else [f"  {m}" for m in body.messages_in])]
+    if send is not None:
+        out += ["send:", *(send or ["  (nothing)"])]
     return "\n".join(out) + "\n"

@@ -155,6 +155,8 @@ def test_source_a_in_hold_mode_chooses_between_c_and_d(program):
     assert prog.variables == ("p[A]", "x[A,C]", "x[A,D]")
     assert set(prog.messages_in["MSG.lambda"]) >= {"C", "D"}
     assert prog.messages_in["MSG.intf"] == ("C", "D")
+    assert "price update" not in prog.text  # A receives no link, so it updates no price
+    assert prog.messages_out["MSG.route"] == ("C", "D")
 
 
 def test_relay_c_forwards_to_e_without_routing_variables(program):
@@ -166,6 +168,11 @@ def test_relay_c_forwards_to_e_without_routing_variables(program):
     assert prog.role.fixed_next_hop == {0: 4, 1: 4} and prog.role.next_hop_candidates == {}
     assert prog.role.optimizes_location is True
     assert prog.variables == ("p[C]", "pi[C]")
+    # C prices its incoming links AC and BC: λ goes to A, B and to D, whose signal interferes at C
+    assert "MSG.lambda[j,self] :=" in prog.text
+    assert prog.messages_out["MSG.lambda"] == ("A", "B", "D")
+    assert prog.messages_out["MSG.intf"] == ("A", "B")
+    assert prog.messages_in["MSG.lambda"] == ("D", "E")
 
 
 def test_destination_e_only_updates_prices(program):
