@@ -147,6 +147,8 @@ class Directive:
                     add(f"constraints.nodes.{nid}", values, f"a mapping with keys from {CONSTRAINT_NAMES}")
                 else:
                     self._check_constraints(values, f"constraints.nodes.{nid}", add)
+        if scenario is not None:
+            self._check_against_scenario(scenario, add)
         for idx, nid in enumerate(self.hold):
             if node_ids is not None and nid not in node_ids:
                 add(f"hold[{idx}]", nid, node_ids)
@@ -184,6 +186,29 @@ class Directive:
             if name not in CUSTOM_SYMBOLS and name not in CUSTOM_FUNCTIONS:
                 add("objective", name, f"a template {OBJECTIVE_TEMPLATES}, or an expression over the symbols "
                                        f"{allowed} (unknown symbol {name!r})")
+
+    def _check_against_scenario(self, scenario: Scenario, add) -> None:
+        """Bounds that are fine alone but clash with the scenario's own node and session limits."""
+        for node in scenario.nodes:
+            lo, hi = self.constraint("p_min_dbm", node.id, node.p_min_dbm), self.constraint("p_max_dbm", node.id,
+                                                                                            node.p_max_dbm)
+            if _is_number(lo) and _is_number(hi) and lo > hi:
+                mine = self.constraints.get("nodes", {}).get(node.id, {})
+                if "p_min_dbm" in mine or ("p_min_dbm" in self.constraints and "p_max_dbm" not in mine):
+                    path = f"constraints.nodes.{node.id}.p_min_dbm" if "p_min_dbm" in mine else "constraints.p_min_dbm"
+                    add(path, lo, f"a value <= node {node.id}'s p_max_dbm ({hi})")
+                else:
+                    path = f"constraints.nodes.{node.id}.p_max_dbm" if "p_max_dbm" in mine else "constraints.p_max_dbm"
+                    add(path, hi, f"a value >= node {node.id}'s p_min_dbm ({lo})")
+                if path.startswith("constraints.p_"):
+                    break  # a network-wide bound: one report, not one per node
+        floor = self.constraints.get("min_rate_bps")
+        if _is_number(floor):
+            for sess in scenario.sessions:
+                if floor > sess.max_rate_bps:
+                    add("constraints.min_rate_bps", floor, f"a value <= session {sess.id}'s max_rate_bps "
+                                                           f"({sess.max_rate_bps})")
+                    break
 
     @staticmethod
     def _check_constraints(values: Mapping[str, Any], path: str, add) -> None:

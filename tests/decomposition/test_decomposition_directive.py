@@ -102,3 +102,14 @@ def test_from_dict_unknown_key():
         Directive.from_dict({"objective": "min_power", "layer": ["physical"]})
     assert "directive.layer" in str(info.value)
     assert "layers" in str(info.value)
+
+
+def test_bounds_that_clash_with_the_scenario(toy):
+    problems = _problems(Directive("min_power", ["physical"], constraints={
+        "min_sinr_db": 5, "p_min_dbm": 15.0, "min_rate_bps": 1e9}), toy)
+    text = "\n".join(problems)
+    assert "constraints.p_min_dbm: got 15.0; allowed: a value <= node A's p_max_dbm (10.0)" in text
+    assert "constraints.min_rate_bps: got 1000000000.0" in text and "max_rate_bps" in text
+    (msg,) = _problems(Directive("min_power", ["physical"], constraints={
+        "min_sinr_db": 5, "nodes": {"C": {"p_max_dbm": -30.0}}}), toy)
+    assert msg == "constraints.nodes.C.p_max_dbm: got -30.0; allowed: a value >= node C's p_min_dbm (-20.0)"
