@@ -6,6 +6,9 @@ Receiver part (per incoming link l, with c_l from the measured SINR by ``shannon
 
 * congestion price, multiplicative (scale-free) form: λ_l ← λ_l·exp(a·clip(load_l/c_l − 1, −1, 1)),
   started at λ_l = 1/(H·c_l) with H the hop count hint (so that the first rates are ≈ c_l/H... ≤ c);
+* floor: λ_l ≥ ε/(H·c_l), ε = ``price_floor`` (a non-bottleneck link's price stays within a factor
+  1/ε of its starting value, so it recovers in ln(1/ε)/a iterations when the link becomes a
+  bottleneck — e.g. after its transmitter lowered its power — at the cost of a rate bias ≈ ε per link);
 * power weight ψ_l = λ_l·∂c_l/∂ln SINR_l = λ_l·SINR_l·dc/dSINR (``capacity_sinr_derivative``; this
   is (W/ln 2)·λ_l·α_l with the SCALE weight α_l = SINR/(Γ + SINR), and 0 where the capacity is capped);
 * interference price m_l = ψ_l / I_l, I_l the noise plus interference the link sees;
@@ -70,7 +73,7 @@ class LogRateSolver(GuardedSolver):
                  power_step_min: float = 0.01, power_step_max: float = 0.5, step_grow: float = 1.1,
                  step_shrink: float = 0.5, max_power_ratio: float = 1.12,
                  hop_hint: int = 3, weights: dict[int, float] | None = None,
-                 rate_smoothing: float = 1.0, rate_gain: float = 0.1) -> None:
+                 rate_smoothing: float = 1.0, rate_gain: float = 0.1, price_floor: float = 1e-3) -> None:
         super().__init__(layout)
         self.params = channel
         self.gap = fit_gap(channel).gap_linear
@@ -90,6 +93,7 @@ class LogRateSolver(GuardedSolver):
         self.hop_hint = max(int(hop_hint), 1)
         self.rate_smoothing = float(rate_smoothing)
         self.rate_gain = float(rate_gain)
+        self.price_floor = float(price_floor)
         self.weights = {s: 1.0 for s in rate_sessions} if weights is None else dict(weights)
         self.lam: dict[int, float] = {}  # incoming link (by transmitter) -> λ_l
         self.path_price: dict[int, float] = {}  # session -> q_i^s
@@ -107,7 +111,8 @@ class LogRateSolver(GuardedSolver):
                 lam = 1.0 / (self.hop_hint * cap) if self.utility == "log" else 1.0 / self.hop_hint
             else:
                 lam *= math.exp(self.price_gain * min(max(link.load_bps / cap - 1.0, -1.0), 1.0))
-            lam = min(max(lam, LAMBDA_FLOOR), LAMBDA_CEIL)
+            floor = self.price_floor / (self.hop_hint * cap) if self.utility == "log" else self.price_floor
+            lam = min(max(lam, floor, LAMBDA_FLOOR), LAMBDA_CEIL)
             self.lam[link.tx] = lam
             psi = lam * link.sinr * float(capacity_sinr_derivative(link.sinr, self.gap, self.params))
             slots[k] = (link.tx, link.channel, lam, psi, psi / link.interference_w)
