@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import sympy as sp
 
 from decomposition import symbols as sym
-from decomposition.directive import CUSTOM_FUNCTIONS, Directive, split_objective
+from decomposition.directive import Directive, split_objective
 
 # index sets a family ranges over (instantiated by detection.IndexSets)
 DOMAINS = {
@@ -126,7 +126,6 @@ def parse_custom(text: str) -> sp.Expr:
         "Sum": _sum, "log": sp.log, "log2": lambda e: sp.log(e, 2), "exp": sp.exp, "sqrt": sp.sqrt,
         "Abs": sp.Abs, "Min": sp.Min, "Max": sp.Max,
     }
-    assert set(CUSTOM_FUNCTIONS) <= set(scope)
     code = compile(text, "<objective>", "eval")
     return sp.sympify(eval(code, {"__builtins__": {}}, scope))
 

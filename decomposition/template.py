@@ -106,7 +106,7 @@ class KeywordPrinter(StrPrinter):
 
 
 def to_text(expr: sp.Expr) -> str:
-    return KeywordPrinter().doprint(expr)
+    return KeywordPrinter({"order": "none"}).doprint(expr)  # args order: canonical, no costly sorting
 
 
 @dataclass(frozen=True)
