@@ -67,6 +67,8 @@ KEYWORDS: dict[str, Keyword] = {
                 "next-hop candidates: neighbors in range that are one hop closer to the destination"),
         Keyword("NET.destination", "register", "x_t[self,k]=1", "network",
                 "the fixed next hop of a node that does not choose (e.g. a relay forwarding to the sink)"),
+        Keyword("NET.nextHop", "register", "x_t[self,k]=1", "network",
+                "the fixed next hop of a session at a node that does not choose (not the destination)"),
         Keyword("NET.nextHop.isRouteActive", "register", "x_t[self,k]", "network", "current next-hop indicators"),
         Keyword("NET.sessions", "register", "y[s,self]", "network", "sessions routed through the node"),
         Keyword("NET.own_sessions", "register", "o[s,self]", "transport", "sessions the node is the source of"),

@@ -138,6 +138,17 @@ def test_template_is_node_independent(program):
     assert all(kw.resolves_to for kw in KEYWORDS.values())
 
 
+def test_every_keyword_of_every_node_program_is_documented(program):
+    s1 = compile_directive(Directive("max_log_rate", ["physical", "transport", "network"]), "s1")
+    texts = [p.text for p in program.instantiate_all().values()] + [p.text for p in s1.instantiate_all().values()]
+    used = set()
+    for text in texts:
+        used |= set(re.findall(r"\b(?:opt_var|HW|MSR|NET|MSG)\.[A-Za-z_.]+[A-Za-z_]", text))
+    assert {"NET.destination", "MSG.mu", "opt_var.rate"} <= used
+    for name in used:
+        keyword(name)
+
+
 def _section(text: str, start: str, end: str) -> str:
     return text.split(start, 1)[1].split(end, 1)[0]
 
