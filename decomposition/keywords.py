@@ -75,6 +75,8 @@ KEYWORDS: dict[str, Keyword] = {
         Keyword("NET.rate", "register", "r_t[s]", "transport", "current session rates"),
         Keyword("NET.min_rate", "register", "r_min[s]", "transport", "QoS floor of a session (bit/s)"),
         Keyword("NET.max_rate", "register", "r_max[s]", "transport", "maximum rate of a session (bit/s)"),
+        Keyword("NET.path_links", "register", "(j,k): y[q,j] x[j,k] = 1", "network",
+                "the links of a session's current route (their μ, received hop by hop, sum to the path price)"),
         Keyword("NET.neighbors", "register", "k: a[self,k] or k hears self", "network", "nodes within radio range"),
         Keyword("MSG.lambda", "message", "lambda[i,k]", None,
                 "price of the SINR constraint of link (i,k), computed and sent by its receiver k"),
@@ -87,7 +89,6 @@ KEYWORDS: dict[str, Keyword] = {
         Keyword("MSG.power", "message", "p_t[j]", "physical", "a neighbor's current transmit power, sent by it"),
         Keyword("MSG.location", "message", "pi_t[j]", "motion", "a neighbor's current location, sent by it"),
         Keyword("MSG.route", "message", "x_t[j,k]", "network", "a neighbor's current next-hop indicators"),
-        Keyword("MSG.rate", "message", "r_t[s]", "transport", "a session's current rate, sent along its path"),
     )
 }
 

@@ -59,7 +59,6 @@ MESSAGE_SPECS = {
                              "current next-hop indicators x_jk (receivers' dual update)"),
     "MSG.location": MessageSpec("MSG.location", "node j in range", "nodes within radio range",
                                 "current location π_j (gain gradients, separation)"),
-    "MSG.rate": MessageSpec("MSG.rate", "source of session s", "the nodes on s's route", "current rate r_s"),
 }
 
 
@@ -245,7 +244,7 @@ class ControlProgram:
         senders = {"MSG.lambda": priced, "MSG.mu": priced,
                    "MSG.intf": next_hops, "MSG.intf_grad": next_hops, "MSG.power": powered,
                    "MSG.route": sorted(set(upstream).union(*(sets.upstream[k] for k in heard_at))),
-                   "MSG.location": near, "MSG.rate": upstream}
+                   "MSG.location": near}
         return {kw: tuple(ids[b] for b in senders.get(kw, ()) if b != a) for kw in body.messages_in}
 
     def _messages_out(self, a: int) -> dict[str, tuple[str, ...]]:
@@ -263,7 +262,6 @@ class ControlProgram:
             "MSG.power": near if a in sets.transmitter_set else set(),
             "MSG.route": next_hops,
             "MSG.location": near,
-            "MSG.rate": next_hops if self._own_sessions(a) else set(),
         }
         used = self._body(None).messages_in
         return {kw: tuple(ids[b] for b in sorted(targets[kw] - {a})) for kw in used if targets.get(kw)}

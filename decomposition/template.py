@@ -35,7 +35,7 @@ _VARIABLE_KW = {"p": "opt_var.phy", "x": "opt_var.net.nextHop.isRouteActive", "p
                 "r": "opt_var.rate"}
 _OWN_REGISTER = {"p_t": "HW.power", "x_t": "NET.nextHop.isRouteActive", "pi_t": "HW.location",
                  "p_min": "HW.p_min", "p_max": "HW.p_max", "pi_prev": "HW.location", "a": "NET.candidates"}
-_OTHER_MESSAGE = {"p_t": "MSG.power", "x_t": "MSG.route", "pi_t": "MSG.location", "r_t": "MSG.rate"}
+_OTHER_MESSAGE = {"p_t": "MSG.power", "x_t": "MSG.route", "pi_t": "MSG.location"}
 _INDEXED_KW = {"lambda": "MSG.lambda", "mu": "MSG.mu", "chi": "MSR.intf_weight", "y": "NET.sessions",
                "r_t": "NET.rate", "r_min": "NET.min_rate", "r_max": "NET.max_rate"}
 
@@ -98,6 +98,10 @@ class KeywordPrinter(StrPrinter):
             where = "MSR" if rx == sym.i else "MSG"
             name = "intf_grad" if body.has(sp.Derivative) else "intf"
             inner = f"{where}.{name}[{self._idx(tx)},{self._idx(rx)}]"
+        elif dummy == sym.j and rest and rest[0][0] == sym.k and body.has(sym.y):
+            # Σ_{(j,k)} μ_jk x_jk y_qj: the links that carry session q, i.e. its path price
+            inner = f"sum({self._print(body)} for (j,k) in NET.path_links[q])"
+            rest = rest[1:]
         else:
             inner = f"sum({self._print(body)} for {self._idx(dummy)} in {_SUM_RANGES.get(dummy, dummy)})"
         for lim in rest:
