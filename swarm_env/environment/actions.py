@@ -114,18 +114,22 @@ def gather_commands(
     source_index: np.ndarray,
     rule: str,
     bounds: dict[str, tuple] | None = None,
+    required: list[str] | None = None,
 ) -> Commands:
-    """Validate every live agent's action and stack them into `Commands`.
+    """Validate every agent's action and stack them into `Commands` (one row per agent of ``agents``).
+
+    ``required`` (default: all of ``agents``) are the agents that must have sent an action.
 
     The checks run on each field stacked over all agents; where one fails, `check_value` on that
     agent's action produces the error, so the messages are the same as for a single agent.
     """
     if not isinstance(actions, Mapping):
         raise field_error("actions", type(actions).__name__, "a mapping agent -> action", ActionError)
+    required = agents if required is None else required
     unknown = [a for a in actions if a not in agents]
     if unknown:
-        raise field_error("actions", unknown[0], f"live agents {agents}", ActionError)
-    missing = [a for a in agents if a not in actions]
+        raise field_error("actions", unknown[0], f"live agents {required}", ActionError)
+    missing = [a for a in required if a not in actions]
     if missing:
         raise field_error(f"actions[{missing[0]!r}]", "<missing>", "an action for every live agent", ActionError)
     first = action_spaces[agents[0]]

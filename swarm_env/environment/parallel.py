@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any, ClassVar
 
 import numpy as np
@@ -16,6 +17,7 @@ from swarm_env.environment.rewards import split_rewards
 from swarm_env.environment.snapshot import Snapshot
 from swarm_env.environment.spaces import POSITION_MARGIN_M, Layout, action_space, observation_space
 from swarm_env.environment.world import SwarmWorld
+from swarm_env.errors import ScenarioError
 from swarm_env.scenario import Scenario
 from swarm_env.scenarios import get as get_scenario
 
@@ -77,9 +79,15 @@ class SwarmParallelEnv(ParallelEnv):
             raise RuntimeError("step() called before reset()")
         if not self.agents:
             return {}, {}, {}, {}, {}
-        commands = gather_commands(actions, self.agents, self._action_spaces, self._world.sources,
-                                   self.config.action_out_of_bounds, self._action_bounds)
         world = self._world
+        failed_now = [a for a in self.agents if world.failed[self._index[a]]]
+        required = [a for a in self.agents if a not in failed_now]
+        # every node has a row in the command arrays: failed or departed nodes keep still
+        full = {a: self.keep_action(a) for a in self.possible_agents if a not in required}
+        full.update({a: v for a, v in actions.items() if a not in failed_now})
+        commands = gather_commands(full, self.possible_agents, self._action_spaces, world.sources,
+                                   self.config.action_out_of_bounds, self._action_bounds,
+                                   required=required)
         world.step(commands)
         rewards_arr = split_rewards(
             self.config.objective, self.config.reward_split, world.throughput_bps, world.session_active,
@@ -88,14 +96,28 @@ class SwarmParallelEnv(ParallelEnv):
         obs = self._observations()
         rewards = {a: float(rewards_arr[self._index[a]]) for a in self.agents}
         truncated = world.step_count >= self.max_periods
-        terminations = dict.fromkeys(self.agents, False)
+        terminations = {a: a in failed_now for a in self.agents}
         truncations = dict.fromkeys(self.agents, truncated)
-        infos = {a: {} for a in self.agents}
-        if truncated:
-            self.agents = []
+        infos = {a: ({"failed": True} if a in failed_now else {}) for a in self.agents}
+        self.agents = [] if truncated else [a for a in self.agents if a not in failed_now]
         if self.render_mode == "human":
             self.render()
         return obs, rewards, terminations, truncations, infos
+
+    def fail_node(self, agent: str) -> None:
+        """Knock a node out from the next step on: its radio goes silent, it forwards and relays
+        nothing, its queued bits are lost and it hovers where it is. Its agent terminates at that
+        step. Sessions from or to it stop. (For robustness experiments.)"""
+        if agent not in self.possible_agents:
+            raise ScenarioError(f"agent: got {agent!r}; allowed: {', '.join(self.possible_agents)}")
+        if not self._has_reset:
+            raise RuntimeError("fail_node() called before reset()")
+        self._world.fail(self._index[agent])
+
+    def set_objective(self, objective: str) -> None:
+        """Score the episode with another objective from the next step on (live objective switching)."""
+        self.config = replace(self.config, objective=objective)
+        self._world.config = self.config
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:

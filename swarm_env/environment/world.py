@@ -7,7 +7,8 @@ One `step` is one control period Δt of the scenario:
 3. the radio model evaluates gains, SINR and GMSK goodput at the new positions. The SINR matrix
    counts every node that transmitted last period as on the air; on the links that carry traffic
    the goodput is the expectation over which interferers are on the air, each for the fraction of
-   the previous period it spent transmitting (`swarm_env.radio.collisions`);
+   the period it spends transmitting (`swarm_env.radio.collisions`), made consistent with the data
+   plane's airtimes by damped fixed-point passes (step 4);
 4. the fluid data plane moves traffic along the routes over the goodput matrix;
 5. AIMD updates the rates of sessions no controller drives; messages are delivered.
 """
@@ -40,6 +41,7 @@ from swarm_env.units import dbm_to_w
 
 # the data plane needs at least one sub-step per hop to cross the network within a period
 FLOW_SUBSTEPS = 4
+AIRTIME_FIXED_POINT_PASSES = 3
 
 
 class SwarmWorld:
@@ -84,6 +86,7 @@ class SwarmWorld:
         flight_seq, radio_seq, fading_seq, message_seq = seq.spawn(4)
         self.step_count = 0
         self.time_s = 0.0
+        self.failed = np.zeros(self.n, dtype=bool)
         self.fading_rng = np.random.default_rng(fading_seq)
         state = self.flight.reset(self.scenario.initial_positions_m(), np.random.default_rng(flight_seq))
         self.radio.reset(self.n, np.random.default_rng(radio_seq))
@@ -117,6 +120,7 @@ class SwarmWorld:
         self.tx_power_dbm = np.clip(commands.tx_power_dbm, self.p_min_dbm, self.p_max_dbm)
         next_hop = commands.next_hop.copy()
         next_hop[np.arange(self.num_sessions), self.destinations] = -1
+        next_hop[:, self.failed] = -1
         self.next_hop = next_hop
         controller_rates = np.clip(commands.source_rate_bps, self.min_rate_bps, self.max_rate_bps)
         self.source_rate_bps = np.where(commands.set_rate, controller_rates, self.aimd_rate_bps)
@@ -127,11 +131,19 @@ class SwarmWorld:
         self._evaluate_radio()
         offered = np.where(self.session_active, self.source_rate_bps, 0.0)
         longest = max((len(p) - 1 for p in self.paths() if p), default=1)
-        flow = advance_flow(
-            self.queues_bits, self.next_hop, self.link_goodput_bps, offered, self.sources,
-            self.destinations, self.session_active, sc.network.buffer_bits, dt,
-            n_substeps=max(FLOW_SUBSTEPS, longest + 1),
-        )
+        # Collisions this period depend on this period's airtimes, which depend on the goodputs:
+        # a few damped fixed-point passes make the two consistent (one pass with last period's
+        # airtimes makes the shared band oscillate between all-on and all-off).
+        activity = self.airtime
+        for fixed_point_pass in range(AIRTIME_FIXED_POINT_PASSES):
+            flow = advance_flow(
+                self.queues_bits, self.next_hop, self.link_goodput_bps, offered, self.sources,
+                self.destinations, self.session_active, sc.network.buffer_bits, dt,
+                n_substeps=max(FLOW_SUBSTEPS, longest + 1),
+            )
+            if fixed_point_pass + 1 < AIRTIME_FIXED_POINT_PASSES:
+                activity = 0.5 * (activity + np.asarray(flow.airtime))
+                self.link_goodput_bps = self._link_goodput(activity)
         self.queues_bits = np.array(flow.queues_bits)
         self.throughput_bps = np.array(flow.throughput_bps)
         self.forwarded_bps = flow.transmitted_bits / dt
@@ -149,14 +161,24 @@ class SwarmWorld:
         self.radio.close()
 
     # --- pieces ---------------------------------------------------------------------------
+    def fail(self, index: int) -> None:
+        """Node ``index`` is out from now on: silent, forwards nothing, its queued bits are lost."""
+        self.failed[index] = True
+        self.queues_bits[:, index] = 0.0
+        self.airtime[index] = 0.0
+        self.hover_target_m[index] = self.positions_m[index]
+
     def _active_sessions(self, time_s: float) -> np.ndarray:
-        return np.array([s.active_at(time_s) for s in self.scenario.sessions], dtype=bool)
+        scheduled = np.array([s.active_at(time_s) for s in self.scenario.sessions], dtype=bool)
+        return scheduled & ~self.failed[self.sources] & ~self.failed[self.destinations]
 
     def _reachable(self, gain: np.ndarray) -> np.ndarray:
         """Radio range: [i, k] when k decodes i at i's maximum power above `neighbor_snr_db`."""
         snr = gain * self.p_max_w[:, None] / self.noise_w
         reach = snr >= 10.0 ** (self.config.neighbor_snr_db / 10.0)
         np.fill_diagonal(reach, False)
+        reach[self.failed, :] = False
+        reach[:, self.failed] = False
         return reach
 
     def _route_members_transmitting(self) -> np.ndarray:
@@ -175,18 +197,20 @@ class SwarmWorld:
 
     def _evaluate_radio(self) -> None:
         self.channel = self._channels()
-        self.tx_power_w = dbm_to_w(self.tx_power_dbm)
+        self.tx_power_w = np.where(self.failed, 0.0, dbm_to_w(self.tx_power_dbm))
         self.radio_state = self.radio.evaluate(
             self.positions_m, self.tx_power_w, self.airtime, self.channel, rng=self.fading_rng,
         )
         active_power = self.tx_power_w * self.airtime
         self.received_interference_w = active_power @ self.radio_state.gain
-        self.link_goodput_bps = self._link_goodput()
+        self.link_goodput_bps = self._link_goodput(self.airtime)
 
-    def _link_goodput(self) -> np.ndarray:
+    def _link_goodput(self, activity: np.ndarray) -> np.ndarray:
         """The goodput matrix the data plane uses: collision-averaged on the links of every route
         (a stopped session's route still drains its queued bits)."""
         goodput = np.array(self.radio_state.goodput_bps, dtype=float)
+        goodput[self.failed, :] = 0.0
+        goodput[:, self.failed] = 0.0
         links = sorted({
             (int(path[h]), int(path[h + 1]))
             for path in self.paths() if path
@@ -196,13 +220,13 @@ class SwarmWorld:
             arr = np.array(links, dtype=np.int64)
             rs = self.radio_state
             goodput[arr[:, 0], arr[:, 1]] = expected_link_goodput_bps(
-                rs.gain, self.tx_power_w, self.airtime, self.channel, arr, rs.noise_w, self.scenario.channel,
+                rs.gain, self.tx_power_w, activity, self.channel, arr, rs.noise_w, self.scenario.channel,
             )
         return goodput
 
     def _setpoints(self, commands: Commands) -> FlightSetpoints:
         mode = commands.motion_mode.copy()
-        mode[self.fixed] = MOTION_HOVER
+        mode[self.fixed | self.failed] = MOTION_HOVER
         starts_hover = (mode == MOTION_HOVER) & (self.motion_mode != MOTION_HOVER)
         self.hover_target_m[starts_hover] = self.positions_m[starts_hover]
         self.motion_mode = mode

@@ -175,3 +175,37 @@ def test_neighbor_positions_are_known_only_within_radio_range():
                 assert np.all(net["neighbor_position_m"][slot] == 0) and net["neighbor_distance_m"][slot] == 0
                 seen_out += 1
     assert seen_in > 0 and seen_out > 0  # s3 has both near and far pairs
+
+
+def test_a_failed_relay_goes_silent_and_its_agent_terminates():
+    env = _env()
+    for _ in range(5):
+        env.step({a: env.keep_action(a) for a in env.agents})
+    assert env.snapshot().paths[0] == (0, 2, 4)  # A -> C -> E
+    env.fail_node("C")
+    actions = {a: env.keep_action(a) for a in env.agents if a != "C"}
+    _, _, terms, _, infos = env.step(actions)
+    assert terms["C"] and infos["C"] == {"failed": True} and not terms["A"]
+    assert "C" not in env.agents
+    snap = env.snapshot()
+    assert snap.tx_power_w[2] == 0.0 and snap.paths[0] is None and snap.queues_bits[:, 2].sum() == 0.0
+    assert np.all(snap.goodput_bps[2] == 0.0) and np.all(snap.goodput_bps[:, 2] == 0.0)
+    # re-routing A through D restores session A-E
+    for _ in range(8):
+        actions = {a: env.keep_action(a) for a in env.agents}
+        actions["A"]["next_hop"] = np.array([3, 5])
+        env.step(actions)
+    snap = env.snapshot()
+    assert snap.paths[0] == (0, 3, 4) and snap.goodput_bps[0, 3] > 0 and snap.forwarded_bps[0, 3] > 0
+
+
+def test_objective_switch_changes_the_reward_from_the_next_step():
+    env = _env(objective="max_log_rate")
+    env.step({a: env.keep_action(a) for a in env.agents})
+    env.set_objective("min_power")
+    _, rewards, *_ = env.step({a: env.keep_action(a) for a in env.agents})
+    snap = env.snapshot()
+    assert snap.objective == "min_power"
+    assert sum(rewards.values()) == pytest.approx(snap.objective_value)
+    with pytest.raises(ScenarioError, match="objective"):
+        env.set_objective("max_joy")
