@@ -7,8 +7,9 @@ forced route, a node that never transmits).
 
 Next-hop candidates of node i for session s: the nodes k within radio range of i (SNR at i's
 full power, without interference, at least the directive's min SINR, else the environment's 12 dB
-range rule) that are one hop closer to s's destination (hop counts over the same range graph).
-Sources carry their own sessions; relays carry any session. A node with exactly one candidate,
+range rule) that are one hop closer to s's destination (hop counts over the same range graph) and
+that carry s on (relays, or s's destination itself; never s's source). Sources carry their own
+sessions; relays carry any session. A node with exactly one candidate,
 or named in the directive's ``fixed_next_hop``, has a fixed next hop: its x is a parameter.
 """
 
@@ -73,6 +74,8 @@ class IndexSets:
         carrier = is_relay[None, :] | (np.arange(n)[None, :] == src[:, None])  # (S, N)
         carrier &= np.arange(n)[None, :] != dst[:, None]
         closer = (hops[:, e_rx] == hops[:, e_tx] - 1) & carrier[:, e_tx] & np.isfinite(hops[:, e_tx])
+        # a next hop carries the session on (a relay) or is its destination; never its own source
+        closer &= (carrier[:, e_rx] | (e_rx[None, :] == dst[:, None])) & (e_rx[None, :] != src[:, None])
         for a in forced:  # the operator's fixed next hop replaces the candidates
             closer[:, e_tx == a] = False
         sess_of, edge_of = np.nonzero(closer)
