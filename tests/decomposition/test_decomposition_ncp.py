@@ -99,3 +99,20 @@ def test_compile_and_instantiate_scale():
     elapsed = time.perf_counter() - start
     assert len(programs) == 200
     assert elapsed < 5.0  # generous: ~0.1 s on the dev machine, the benchmark reports the real figure
+
+
+def test_next_hop_candidates_carry_the_session_and_get_closer():
+    prog = compile_directive(Directive("max_log_rate", ["physical", "transport", "network"]), "s1")
+    sets = prog.sets
+    for a, per in sets.candidates.items():
+        for s, cands in per.items():
+            for b in cands:
+                assert sets.reach[a, b]
+                assert sets.hops[s, b] == sets.hops[s, a] - 1
+                assert b != sets.sources[s]
+                assert sets.roles[b] == "relay" or b == sets.destinations[s]
+    # a relay's routing variables exist only where it has a choice
+    for name, inst in prog.variables.items():
+        if inst.base == "x":
+            a = sets.index[inst.index[0]]
+            assert sets.index[inst.index[1]] in sets.choice_links(a), name
