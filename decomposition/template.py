@@ -196,7 +196,8 @@ def program_body(dec: Decomposition, shape: RoleShape | None, bases: tuple[str, 
     if "MSR.gain_grad" in text or "MSR.intf_grad" in text:
         used.add("MSG.location")  # the gain gradient needs the other end's location
     used = sorted(used)
-    return ProgramBody(tuple(_VAR_LINES[b] for b in keep), to_text(sub), tuple(lines), updates, tuple(used))
+    objective = to_text(sub) if keep else "(nothing: the node optimizes no variable)"
+    return ProgramBody(tuple(_VAR_LINES[b] for b in keep), objective, tuple(lines), updates, tuple(used))
 
 
 def render(header: list[str], body: ProgramBody, receive: list[str] | None = None,

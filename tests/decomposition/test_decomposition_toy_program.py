@@ -190,6 +190,7 @@ def test_destination_e_only_updates_prices(program):
     prog = program.instantiate("E")
     assert "opt_var" not in prog.text.split("variables:", 1)[1].split("price update", 1)[0]
     assert "MSG.lambda[j,self] :=" in prog.text
+    assert "(nothing: the node optimizes no variable)" in prog.text
 
 
 def test_subproblem_of_a_is_in_a_variables_only(program):
