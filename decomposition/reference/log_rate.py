@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from dataclasses import dataclass
 
 import cvxpy as cp
@@ -27,9 +28,9 @@ from swarm_env.radio.capacity import fit_gap
 from swarm_env.scenario import Scenario
 
 LN2 = math.log(2.0)
-# tighter than Clarabel's 1e-8 defaults: rates are ~1e-3 in units of W, so the defaults leave ~1e-6
-# relative slack in U; these keep the surrogate solve well below the 1e-6 SCALE stopping rule
-CLARABEL_OPTIONS = {"tol_gap_abs": 1e-11, "tol_gap_rel": 1e-11, "tol_feas": 1e-11}
+# tighter than Clarabel's 1e-8 defaults (rates are ~1e-3 in units of W, so those leave ~1e-6
+# relative slack in U); 1e-10 and below make Clarabel report "inaccurate" on 30+ link instances
+CLARABEL_OPTIONS = {"tol_gap_abs": 1e-9, "tol_gap_rel": 1e-9, "tol_feas": 1e-9}
 
 
 @dataclass(frozen=True)
@@ -125,6 +126,19 @@ class ScaleProblem:
         r = r_hat * self.norm.width
         return float(np.sum(np.log(r))) if self.objective == "max_log_rate" else float(np.sum(r))
 
+    def _solve_surrogate(self) -> str:
+        """Clarabel with tight tolerances; on a solver failure or an inaccurate answer, its defaults."""
+        for options in (CLARABEL_OPTIONS, {}):
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", UserWarning)  # "solution may be inaccurate": handled here
+                    self.problem.solve(solver=cp.CLARABEL, **options)
+            except cp.error.SolverError:
+                continue
+            if self.problem.status == cp.OPTIMAL:
+                return cp.OPTIMAL
+        return self.problem.status if self.problem.status is not None else "solver_error"
+
     def solve(self, y0: np.ndarray, tol: float = 1e-6, max_iter: int = 200) -> RateSolution:
         y = np.clip(y0, self.norm.y_lo, self.norm.y_hi)
         history: list[float] = []
@@ -132,9 +146,9 @@ class ScaleProblem:
         r_hat = np.zeros(self.links.routing.shape[1])
         for _ in range(max_iter):
             self.alpha.value, self.beta.value = scale_weights(self.norm.z(y))
-            self.problem.solve(solver=cp.CLARABEL, **CLARABEL_OPTIONS)
-            if self.problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
-                status = self.problem.status
+            status_now = self._solve_surrogate()
+            if status_now not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
+                status = status_now if not history else f"stopped ({status_now}) after {len(history)} iterations"
                 break
             y = np.clip(self.y.value, self.norm.y_lo, self.norm.y_hi)
             r_hat = np.maximum(self.r.value, 1e-300)

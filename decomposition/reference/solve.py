@@ -4,7 +4,7 @@ Layer by layer: fixed routes and positions give a convex (min_power: LP) or SCAL
 (max_log_rate, max_sum_rate) problem; "network" adds enumeration over candidate route combinations
 (exact within the candidates); "motion" adds multi-start local search over free nodes' positions
 (best known, not certified). Past ``LARGE_LINKS`` links the SCALE surrogates are solved by
-L-BFGS-B on a penalty form instead of cvxpy (see `decomposition.reference.large`).
+an augmented Lagrangian with L-BFGS-B instead of cvxpy (see `decomposition.reference.large`).
 """
 
 from __future__ import annotations
@@ -66,16 +66,28 @@ def _fixed(directive: Directive, scenario: Scenario, state: NetworkState, starts
     if links.num_links > large_links:
         sol, info = solve_rates_penalty(links, scenario, p_lo, p_hi, r_lo, r_hi, directive.objective,
                                         starts=starts, seed=seed, tol=tol)
-        method = "SCALE, each surrogate by L-BFGS-B on a quadratic-penalty form (large instance)"
+        method = "SCALE, surrogates by augmented Lagrangian/L-BFGS-B (large instance)"
     else:
         sol, info = solve_rates_scale(links, scenario, p_lo, p_hi, r_lo, r_hi, directive.objective,
                                       starts=starts, seed=seed, tol=tol)
         method = "SCALE, exp-cone surrogates in cvxpy/Clarabel (DPP, compiled once)"
+        # Clarabel can stall (InsufficientProgress) deep in the low-SINR regime: fall back, unless infeasible
+        if not np.isfinite(sol.value) and "infeasible" not in sol.status:
+            failed = sol.status
+            sol, info = solve_rates_penalty(links, scenario, p_lo, p_hi, r_lo, r_hi, directive.objective,
+                                            starts=starts, seed=seed, tol=tol)
+            method = f"SCALE, surrogates by augmented Lagrangian/L-BFGS-B (Clarabel failed: {failed})"
     if not np.isfinite(sol.value):
         raise InfeasibleDirective(f"no start found rates ≥ min_rate_bps on links {', '.join(names)} ({sol.status})",
                                   links=names, constraint="min_rate_bps", value=float(r_lo.max()))
     cap = exact_capacity_bps(links, sol.power_w, scenario)
     rates, overload = feasible_rates(links, sol.rate_bps, cap)
+    short = np.flatnonzero(rates < r_lo * (1 - 1e-6))
+    if short.size:  # only the penalty path gets here: it returns a point even when the floors are infeasible
+        bad = tuple(names[i] for i in np.flatnonzero(links.routing[:, short].sum(axis=1) > 0))
+        raise InfeasibleDirective(f"min_rate_bps not met on the exact model for sessions "
+                                  f"{', '.join(scenario.sessions[i].id for i in short)} (links {', '.join(bad)})",
+                                  links=bad, constraint="min_rate_bps", value=float(r_lo.max()))
     value = float(np.sum(np.log(rates))) if directive.objective == "max_log_rate" else float(np.sum(rates))
     info = {**info, "surrogate_value": sol.value, "history": sol.history}
     return CentralizedSolution(directive.objective, value, sol.power_w, rates, sinr=links.sinr(sol.power_w),

@@ -14,6 +14,7 @@ from scipy.optimize import minimize
 import swarm_env.scenarios as scenarios
 from decomposition.directive import Directive
 from decomposition.reference import InfeasibleDirective, solve_centralized
+from decomposition.reference.large import solve_rates_penalty
 from decomposition.reference.log_rate import solve_rates_scale
 from decomposition.reference.routes import candidate_next_hops
 from decomposition.state import LinkSet, NetworkState
@@ -78,7 +79,7 @@ def test_two_sessions_share_one_link_equally():
     # KKT: 1/r1 = 1/r2 = λ ⇒ r = c/2 each; U is flat to second order there, so the split is looser than U
     assert sol.rate_bps.sum() == pytest.approx(c, rel=1e-7)
     np.testing.assert_allclose(sol.rate_bps, [c / 2, c / 2], rtol=1e-5)
-    assert np.sum(np.log(sol.rate_bps)) == pytest.approx(2 * np.log(c / 2), abs=1e-8)
+    assert np.sum(np.log(sol.rate_bps)) == pytest.approx(2 * np.log(c / 2), abs=1e-7)
 
 
 def test_two_hop_session_balances_its_hops():
@@ -115,7 +116,8 @@ def test_scale_beats_random_feasible_points(g0, g1, f0, f1):
     rng = np.random.default_rng(7)
     samples = rng.uniform(-20, 10, size=(4000, 2))
     samples = np.vstack([samples, [[10, 10], [10, -20], [-20, 10], [-20, -20]]])
-    assert u >= two_link_u(links, samples, "max_log_rate").max() - 1e-7
+    # within the solver's tolerance: 1e-6 in U is a 1 ppm geometric-mean rate
+    assert u >= two_link_u(links, samples, "max_log_rate").max() - 1e-6
 
 
 @pytest.mark.parametrize("objective", ["max_log_rate", "max_sum_rate"])
@@ -165,6 +167,17 @@ def test_s3_fixed_routes_converges_and_is_exactly_feasible():
           f"powers = {np.round(p_dbm, 3)} dBm, iterations = {sol.iterations}, {elapsed:.2f} s, links {sol.link_names}")
 
 
+def test_augmented_lagrangian_agrees_with_cvxpy_on_two_links():
+    links = two_links((2e-12, 2e-12), (1e-11, 1e-11))
+    n, s = 4, 2
+    args = (links, SC, np.full(n, P_LO), np.full(n, P_HI), np.full(s, 1.0), np.full(s, RB), "max_log_rate")
+    ref, _ = solve_rates_scale(*args, starts=1)
+    big, _ = solve_rates_penalty(*args, starts=1)
+    assert big.status == "converged"
+    assert exact_u(big, links) == pytest.approx(exact_u(ref, links), abs=1e-5)
+
+
+@pytest.mark.slow
 def test_s3_penalty_solver_agrees_with_cvxpy():
     sc = scenarios.get("s3")
     state = NetworkState.from_scenario(sc, seed=0)
