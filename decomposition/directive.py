@@ -126,6 +126,9 @@ class Directive:
             out.append(str(field_error(path, value, allowed)))
 
         self._check_objective(add)
+        if self.objective == "min_power" and self.constraint("min_sinr_db") is None:
+            add("constraints.min_sinr_db", "<missing>", "a number of dB: min_power minimizes power subject to "
+                                                       "SINR >= γ, so it needs the minimum SINR γ")
         for idx, layer in enumerate(self.layers):
             if layer not in LAYERS:
                 add(f"layers[{idx}]", layer, LAYERS)

@@ -113,3 +113,8 @@ def test_bounds_that_clash_with_the_scenario(toy):
     (msg,) = _problems(Directive("min_power", ["physical"], constraints={
         "min_sinr_db": 5, "nodes": {"C": {"p_max_dbm": -30.0}}}), toy)
     assert msg == "constraints.nodes.C.p_max_dbm: got -30.0; allowed: a value >= node C's p_min_dbm (-20.0)"
+
+
+def test_min_power_needs_the_minimum_sinr(toy):
+    (msg,) = _problems(Directive("min_power", ["physical"]), toy)
+    assert msg.startswith("constraints.min_sinr_db: got '<missing>'")
