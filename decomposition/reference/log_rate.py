@@ -31,6 +31,9 @@ LN2 = math.log(2.0)
 # tighter than Clarabel's 1e-8 defaults (rates are ~1e-3 in units of W, so those leave ~1e-6
 # relative slack in U); 1e-10 and below make Clarabel report "inaccurate" on 30+ link instances
 CLARABEL_OPTIONS = {"tol_gap_abs": 1e-9, "tol_gap_rel": 1e-9, "tol_feas": 1e-9}
+# deep in the low-SINR regime (z ≈ 0.01, α ≈ 0.01) Clarabel can stop with InsufficientProgress; a
+# shorter maximum step fraction gets through (seen on a 100-node, 78-link swarm from full power)
+CLARABEL_RETRIES = (CLARABEL_OPTIONS, {**CLARABEL_OPTIONS, "max_step_fraction": 0.9}, {"max_step_fraction": 0.8})
 
 
 @dataclass(frozen=True)
@@ -127,8 +130,8 @@ class ScaleProblem:
         return float(np.sum(np.log(r))) if self.objective == "max_log_rate" else float(np.sum(r))
 
     def _solve_surrogate(self) -> str:
-        """Clarabel with tight tolerances; on a solver failure or an inaccurate answer, its defaults."""
-        for options in (CLARABEL_OPTIONS, {}):
+        """Clarabel with tight tolerances; on a failure or an inaccurate answer, the retry settings."""
+        for options in CLARABEL_RETRIES:
             try:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore", UserWarning)  # "solution may be inaccurate": handled here
