@@ -6,8 +6,9 @@ or a parameter (measured, fixed, a variable of an excluded layer, a held node's 
 forced route, a node that never transmits).
 
 Next-hop candidates of node i for session s: the nodes k within radio range of i (SNR at i's
-full power, without interference, at least the directive's min SINR, else the environment's 12 dB
-range rule) that are one hop closer to s's destination (hop counts over the same range graph) and
+full power, without interference, at least the environment's range rule of 12 dB and at least the
+directive's min SINR, which no weaker link could ever meet) that are one hop closer to s's
+destination (hop counts over the same range graph) and
 that carry s on (relays, or s's destination itself; never s's source). Sources carry their own
 sessions; relays carry any session. A node with exactly one candidate,
 or named in the directive's ``fixed_next_hop``, has a fixed next hop: its x is a parameter.
@@ -58,7 +59,7 @@ class IndexSets:
         src = np.array([index[se.source] for se in scenario.sessions], dtype=int)
         dst = np.array([index[se.destination] for se in scenario.sessions], dtype=int)
         _, p_max_dbm = scenario.power_limits_dbm()
-        threshold_db = directive.constraint("min_sinr_db", default=RANGE_SNR_DB)
+        threshold_db = max(float(directive.constraint("min_sinr_db", default=RANGE_SNR_DB)), RANGE_SNR_DB)
         reach = state.gain * dbm_to_w(p_max_dbm)[:, None] / state.noise_w >= 10.0 ** (float(threshold_db) / 10.0)
         np.fill_diagonal(reach, False)
         hops = np.atleast_2d(shortest_path(csr_matrix(reach.T.astype(float)), directed=True, indices=dst,

@@ -16,12 +16,13 @@ import numpy as np
 from swarm_env.network import fdm_channels, min_hop_routes, trace_path
 from swarm_env.radio.model import RadioModel
 from swarm_env.radio.noise import noise_w
+from swarm_env.radio.params import NEIGHBOR_SNR_DB
 from swarm_env.radio.sinr import channel_leakage_matrix
 from swarm_env.scenario import Scenario
 from swarm_env.units import dbm_to_w
 
 # the env's radio range rule: a link exists where the SNR at full power reaches this
-RANGE_SNR_DB = 12.0
+RANGE_SNR_DB = NEIGHBOR_SNR_DB
 
 
 @dataclass(frozen=True)

@@ -7,6 +7,7 @@ from dataclasses import dataclass, fields
 from typing import Any
 
 from swarm_env.errors import ScenarioError, field_error
+from swarm_env.radio.params import NEIGHBOR_SNR_DB
 
 OBJECTIVES = ("max_log_rate", "min_power", "max_sum_rate")
 REWARD_SPLITS = ("shared", "local")
@@ -30,7 +31,7 @@ class EnvConfig:
     message_loss: float = 0.0
     message_delay_steps: int = 1
     max_neighbors: int = 16
-    neighbor_snr_db: float = 12.0  # radio range: SNR at the sender's maximum power (GMSK PER < 1 %)
+    neighbor_snr_db: float = NEIGHBOR_SNR_DB  # radio range: SNR at the sender's maximum power
     action_out_of_bounds: str = "clip"
     render_mode: str | None = None
     battery_autonomy_s: float = 1200.0  # Intel Aero: about 20 minutes of flight

@@ -13,6 +13,9 @@ from typing import Any
 from swarm_env.errors import ScenarioError, field_error
 
 FADING_MODELS = ("none", "rician")
+# Radio range: k is i's neighbor when the SNR of i -> k at i's full power (no interference) reaches
+# this; 1024-byte GMSK packets then fail less than 1 % of the time (PER 1 % at 11.7 dB, MATH.md §1).
+NEIGHBOR_SNR_DB = 12.0
 INTERFERER_SETS = ("active", "all")
 
 

@@ -23,17 +23,18 @@ _FDM3 = {"num_channels": 3}
 def toy() -> Scenario:
     """The §II-D toy network: sources A and B reach the sink E only through relays C or D.
 
-    Open sky, free-space propagation (n = 2). A, B and E are in hold mode (fixed by the operator);
-    C and D are free. The calibration attenuation puts A→E and B→E (12 m) below the GMSK threshold
-    at full power while the 6–7 m hops through C or D are well above it, so each source must pick
-    a relay — the x_AC/x_AD choice of the paper's example. One shared band (K = 1), as in eq. (1).
+    Open sky, free-space propagation (n = 2), one shared band (K = 1) as in eq. (1). A, B and E are
+    in hold mode (fixed by the operator); C and D are free. The relays sit between the sources and E
+    so that every source–relay and relay–E link is inside radio range at full power (13–15 dB SNR
+    over the 12 dB range rule) while A→E and B→E (12.4 m) are not (8.6 dB): each source must pick a
+    relay — the x_AC/x_AD choice of the paper's example.
     """
-    channel = ChannelParams(path_loss_exponent=2.0, extra_attenuation_db=50.0)
+    channel = ChannelParams(path_loss_exponent=2.0, extra_attenuation_db=48.5)
     nodes = (
         Node("A", "source", (0.0, 0.0, 3.0), hold=True),
         Node("B", "source", (0.0, 6.0, 3.0), hold=True),
-        Node("C", "relay", (6.0, 1.0, 3.0)),
-        Node("D", "relay", (6.0, 5.0, 3.0)),
+        Node("C", "relay", (6.0, 1.5, 3.0)),
+        Node("D", "relay", (6.0, 4.5, 3.0)),
         Node("E", "destination", (12.0, 3.0, 3.0), hold=True),
     )
     sessions = (Session("A-E", "A", "E"), Session("B-E", "B", "E"))
