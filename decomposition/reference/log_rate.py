@@ -146,10 +146,12 @@ class ScaleProblem:
         y = np.clip(y0, self.norm.y_lo, self.norm.y_hi)
         history: list[float] = []
         status = "max_iter"
+        inaccurate = 0
         r_hat = np.zeros(self.links.routing.shape[1])
         for _ in range(max_iter):
             self.alpha.value, self.beta.value = scale_weights(self.norm.z(y))
             status_now = self._solve_surrogate()
+            inaccurate += status_now == cp.OPTIMAL_INACCURATE
             if status_now not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
                 status = status_now if not history else f"stopped ({status_now}) after {len(history)} iterations"
                 break
@@ -161,6 +163,8 @@ class ScaleProblem:
             if len(history) > 1 and abs(history[-1] - history[-2]) <= tol * scale:
                 status = "converged"
                 break
+        if inaccurate:
+            status += f" ({inaccurate} inaccurate surrogate solves)"
         power = np.zeros(self.links.cross_gain.shape[1])
         power[self.norm.t_nodes] = np.exp(y) * self.norm.p_ref
         return RateSolution(power, r_hat * self.norm.width, history[-1] if history else -math.inf,

@@ -71,12 +71,16 @@ def _fixed(directive: Directive, scenario: Scenario, state: NetworkState, starts
         sol, info = solve_rates_scale(links, scenario, p_lo, p_hi, r_lo, r_hi, directive.objective,
                                       starts=starts, seed=seed, tol=tol)
         method = "SCALE, exp-cone surrogates in cvxpy/Clarabel (DPP, compiled once)"
-        # Clarabel can stall (InsufficientProgress) deep in the low-SINR regime: fall back, unless infeasible
-        if not np.isfinite(sol.value) and "infeasible" not in sol.status:
-            failed = sol.status
-            sol, info = solve_rates_penalty(links, scenario, p_lo, p_hi, r_lo, r_hi, directive.objective,
-                                            starts=starts, seed=seed, tol=tol)
-            method = f"SCALE, surrogates by augmented Lagrangian/L-BFGS-B (Clarabel failed: {failed})"
+        # Clarabel can stall (InsufficientProgress) or answer inaccurately deep in the low-SINR regime; a
+        # stalled SCALE run then "converges" early. Then the augmented-Lagrangian path runs too, and the
+        # better point is kept (unless cvxpy proved the floors infeasible).
+        failed = not np.isfinite(sol.value) and "infeasible" not in sol.status
+        if failed or "inaccurate" in sol.status:
+            alt, alt_info = solve_rates_penalty(links, scenario, p_lo, p_hi, r_lo, r_hi, directive.objective,
+                                                starts=starts, seed=seed, tol=tol)
+            if alt.value > sol.value:
+                method = f"SCALE, surrogates by augmented Lagrangian/L-BFGS-B (Clarabel: {sol.status})"
+                sol, info = alt, alt_info
     if not np.isfinite(sol.value):
         raise InfeasibleDirective(f"no start found rates ≥ min_rate_bps on links {', '.join(names)} ({sol.status})",
                                   links=names, constraint="min_rate_bps", value=float(r_lo.max()))
