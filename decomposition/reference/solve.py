@@ -5,6 +5,12 @@ Layer by layer: fixed routes and positions give a convex (min_power: LP) or SCAL
 (exact within the candidates); "motion" adds multi-start local search over free nodes' positions
 (best known, not certified). Past ``LARGE_LINKS`` links the SCALE surrogates are solved by
 an augmented Lagrangian with L-BFGS-B instead of cvxpy (see `decomposition.reference.large`).
+
+Measured (max_log_rate, fixed min-hop routes, one start, 2 shared CPU cores, `swarm(n, S)`):
+8 nodes / 4 links 0.06 s (cvxpy) vs 0.4 s (AL); 36 / 35 links 0.7 s vs 5.3 s, same U to 1e-6;
+100 / 78 links 7.2 s vs 15.8 s, same U to 2e-6 (Clarabel needed the shorter-step retry);
+200 / 136 links cvxpy 33 s stops after 3 inaccurate solves at U = 124.852, AL 8.6 s reaches 125.332;
+300 / 228 links cvxpy 23 s, 2 inaccurate solves, U = 177.856, AL 11.5 s reaches 183.327.
 """
 
 from __future__ import annotations

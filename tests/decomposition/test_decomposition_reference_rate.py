@@ -197,3 +197,20 @@ def test_toy_max_log_rate_over_routes_is_best_of_combinations():
                                 NetworkState(state.positions_m, state.gain, state.noise_w, t, state.session_active),
                                 starts=1).value for t in candidate_next_hops(d, sc, state)]
     assert sol.value == pytest.approx(max(values), abs=1e-9)
+
+
+def test_s3_route_enumeration_never_loses_to_the_min_hop_routes():
+    sc = scenarios.get("s3")
+    state = NetworkState.from_scenario(sc, seed=0)
+    d = Directive(objective="max_log_rate", layers=["physical", "transport", "network"])
+    tables = [state.next_hop, *candidate_next_hops(d, sc, state, k=3)]
+    fixed = solve_centralized(Directive(objective="max_log_rate"), sc, state, starts=1)
+    best = solve_centralized(d, sc, state, starts=1, route_candidates=tables)
+    assert best.value >= fixed.value - 1e-9
+    assert f"best of {len(tables)} route combinations" in best.method
+    src, dst = sc.session_endpoints()
+    for s in range(2):  # the chosen table routes every session from its source to its destination
+        node, hops = int(src[s]), 0
+        while node != dst[s]:
+            node, hops = int(best.next_hop[s, node]), hops + 1
+            assert node >= 0 and hops <= 4
