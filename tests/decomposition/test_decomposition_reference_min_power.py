@@ -11,6 +11,7 @@ import pytest
 import swarm_env.scenarios as scenarios
 from decomposition.directive import Directive
 from decomposition.reference import InfeasibleDirective, solve_centralized, solve_min_power_lp
+from decomposition.reference.motion import GainModel
 from decomposition.reference.routes import candidate_next_hops
 from decomposition.state import LinkSet, NetworkState
 from swarm_env.network.routing import trace_session_paths
@@ -198,3 +199,29 @@ def test_toy_motion_improves_and_respects_region():
     assert dists.min() >= 1.0 - 1e-6
     assert "best known" in moved.method
     assert np.all(moved.sinr >= 10 ** -0.6 * (1 - 1e-6))
+
+
+def test_link_too_weak_even_without_interference_is_named():
+    links = hand_links([1e-9, 1e-14], np.array([[0, 1e-13], [1e-13, 0]]))  # link 1: SNR at 1 W is −10 dB
+    with pytest.raises(InfeasibleDirective) as err:
+        solve_min_power_lp(links, np.array([2.0, 2.0]), np.full(4, 1e-12), np.full(4, 1.0), names(2), node_ids(2))
+    assert err.value.links == ("T1->R1",)
+    assert "without interference" in str(err.value)
+
+
+def test_motion_gain_model_keeps_the_states_shadowing():
+    """A state drawn with another shadowing seed: the gain model rescales the state's own gains by the
+    distance law, so at the state's positions it reproduces them exactly."""
+    sc = scenarios.get("s3")  # σ = 2 dB shadowing
+    state = NetworkState.from_scenario(sc, seed=5)
+    model = GainModel(sc, state, seed=0)
+    assert model.model is None  # the seed-0 radio model does not reproduce seed-5 gains
+    np.testing.assert_allclose(model.gain(state.positions_m), state.gain, rtol=1e-6)
+    moved = state.positions_m.copy()
+    moved[2, 0] += 3.0  # R1 3 m further from S1 (13 → 16 m): G ∝ d^−2.2
+    ratio = model.gain(moved)[0, 2] / state.gain[0, 2]
+    d0, d1 = np.linalg.norm(state.positions_m[2] - state.positions_m[0]), np.linalg.norm(moved[2] - moved[0])
+    assert ratio == pytest.approx((d1 / d0) ** -2.2, rel=1e-5)
+    same = GainModel(sc, NetworkState.from_scenario(sc, seed=0), seed=0)
+    assert same.model is not None
+    same.close()
