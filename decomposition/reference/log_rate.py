@@ -96,7 +96,12 @@ def scale_weights(z0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 class ScaleProblem:
-    """The SCALE surrogate compiled once; `solve` runs the SCALE loop from one start."""
+    """The SCALE surrogate compiled once; `solve` runs the SCALE loop from one start.
+
+    Parameters: α, the offset α∘ln G̃ + β (one parameter, so that α·ln G̃ is not a DPP product of two
+    parameters) and ln F̃. New gains with the same interference pattern (the motion layer) only
+    need `set_gains`, no recompilation.
+    """
 
     def __init__(self, links: LinkSet, norm: _Normalised, r_lo_bps: np.ndarray, r_hi_bps: np.ndarray,
                  objective: str) -> None:
@@ -106,23 +111,35 @@ class ScaleProblem:
         self.t = cp.Variable(n_l)
         self.r = cp.Variable(n_s)
         self.alpha = cp.Parameter(n_l, nonneg=True)
-        self.beta = cp.Parameter(n_l)
+        self.offset = cp.Parameter(n_l)
         n_p = len(norm.pair_l)
+        self.log_f = cp.Parameter(n_p)
+        self.log_f.value = norm.log_f
         sel_tx = sp.csr_matrix((np.ones(n_l), (np.arange(n_l), norm.tx_col)), shape=(n_l, n_t))
         cons = [self.y >= norm.y_lo, self.y <= norm.y_hi,
                 self.r >= r_lo_bps / norm.width, self.r <= r_hi_bps / norm.width]
         if n_p:
             sel_m = sp.csr_matrix((np.ones(n_p), (np.arange(n_p), norm.pair_m)), shape=(n_p, n_t))
             sel_l = sp.csr_matrix((np.ones(n_p), (np.arange(n_p), norm.pair_l)), shape=(n_p, n_l))
-            cons.append(sel_l.T @ cp.exp(norm.log_f + sel_m @ self.y - sel_l @ self.t) + cp.exp(-self.t) <= 1)
+            cons.append(sel_l.T @ cp.exp(self.log_f + sel_m @ self.y - sel_l @ self.t) + cp.exp(-self.t) <= 1)
         else:
             cons.append(self.t >= 0)
         routing = sp.csr_matrix(links.routing)
-        log_z = norm.log_g + sel_tx @ self.y - self.t
-        cons.append(routing @ self.r <= (cp.multiply(self.alpha, log_z) + self.beta) / LN2)
+        log_z_var = sel_tx @ self.y - self.t  # ln z − ln G̃
+        cons.append(routing @ self.r <= (cp.multiply(self.alpha, log_z_var) + self.offset) / LN2)
         cons.append(routing @ self.r <= norm.cap)
         goal = cp.sum(cp.log(self.r)) if objective == "max_log_rate" else cp.sum(self.r)
         self.problem = cp.Problem(cp.Maximize(goal), cons)
+
+    def structure(self) -> tuple[bytes, ...]:
+        return structure_key(self.links, self.norm)
+
+    def set_gains(self, links: LinkSet, norm: _Normalised) -> None:
+        """New gains for the same links and interference pattern (checked)."""
+        if structure_key(links, norm) != self.structure():
+            raise ValueError("set_gains needs the same links and interference pairs")
+        self.links, self.norm = links, norm
+        self.log_f.value = norm.log_f
 
     def _value_bps(self, r_hat: np.ndarray) -> float:
         """The objective in bit/s units: Σ ln r_s, or Σ r_s."""
@@ -149,7 +166,8 @@ class ScaleProblem:
         inaccurate = 0
         r_hat = np.zeros(self.links.routing.shape[1])
         for _ in range(max_iter):
-            self.alpha.value, self.beta.value = scale_weights(self.norm.z(y))
+            alpha, beta = scale_weights(self.norm.z(y))
+            self.alpha.value, self.offset.value = alpha, alpha * self.norm.log_g + beta
             status_now = self._solve_surrogate()
             inaccurate += status_now == cp.OPTIMAL_INACCURATE
             if status_now not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
@@ -169,6 +187,12 @@ class ScaleProblem:
         power[self.norm.t_nodes] = np.exp(y) * self.norm.p_ref
         return RateSolution(power, r_hat * self.norm.width, history[-1] if history else -math.inf,
                             len(history), status, tuple(history))
+
+
+def structure_key(links: LinkSet, norm: _Normalised) -> tuple[bytes, ...]:
+    """What a compiled `ScaleProblem` depends on besides the gains."""
+    return (links.tx.tobytes(), links.rx.tobytes(), links.routing.tobytes(), norm.pair_l.tobytes(),
+            norm.pair_m.tobytes(), norm.y_lo.tobytes(), norm.y_hi.tobytes())
 
 
 def initial_log_powers(norm: _Normalised, starts: int, seed: int) -> list[np.ndarray]:

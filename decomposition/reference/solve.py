@@ -32,7 +32,7 @@ from decomposition.reference.common import (
     power_box_w,
 )
 from decomposition.reference.large import solve_rates_penalty
-from decomposition.reference.log_rate import solve_rates_scale
+from decomposition.reference.log_rate import ScaleProblem, normalise, solve_rates_scale, structure_key
 from decomposition.reference.min_power import sinr_targets, solve_min_power_lp
 from decomposition.reference.motion import GainModel, MotionRegion, optimize_positions
 from decomposition.reference.routes import candidate_next_hops
@@ -172,6 +172,28 @@ def solve_centralized(directive: Directive, scenario: Scenario, state: NetworkSt
         return replace(best, wall_time_s=time.perf_counter() - t0, method=best.method + "; no free node to move")
     gains = GainModel(scenario, state, seed)
     evals = 0
+    compiled: dict[tuple[bytes, ...], ScaleProblem] = {}
+    p_lo, p_hi = power_box_w(directive, scenario)
+    r_lo, r_hi = _rate_box(directive, scenario)
+
+    def rate_value(st: NetworkState) -> float:
+        """Exact U at a layout: one SCALE run from full power on a problem compiled once per route
+        table (only ln F̃ and the offsets change with positions), then the exact-model rates."""
+        links = LinkSet.from_state(st, scenario)
+        norm = normalise(links, scenario, p_lo, p_hi, drop_below=0.0)  # fixed pattern across layouts
+        key = structure_key(links, norm)
+        if key not in compiled:
+            compiled[key] = ScaleProblem(links, norm, r_lo, r_hi, directive.objective)
+        prob = compiled[key]
+        prob.set_gains(links, norm)
+        sol = prob.solve(norm.y_hi, tol=max(tol, 1e-5))
+        if not np.isfinite(sol.value):
+            raise InfeasibleDirective("rate floors infeasible at this layout", constraint="min_rate_bps")
+        rates, _ = feasible_rates(links, sol.rate_bps, exact_capacity_bps(links, sol.power_w, scenario))
+        if np.any(rates < r_lo * (1 - 1e-6)):
+            raise InfeasibleDirective("rate floors not met at this layout", constraint="min_rate_bps")
+        return float(np.sum(np.log(rates))) if directive.objective == "max_log_rate" else float(np.sum(rates))
+
     try:
         for _ in range(motion_rounds):
             routes = best.next_hop
@@ -179,10 +201,11 @@ def solve_centralized(directive: Directive, scenario: Scenario, state: NetworkSt
             def cost(pos: np.ndarray, routes: np.ndarray = routes) -> float:
                 st = replace(state, positions_m=pos, gain=gains.gain(pos), next_hop=routes)
                 try:
-                    sol = _fixed(directive, scenario, st, 1, seed, max(tol, 1e-5), large_links)
+                    if directive.objective == "min_power":
+                        return _fixed(directive, scenario, st, 1, seed, tol, large_links).value
+                    return -rate_value(st)
                 except InfeasibleDirective:
                     return _infeasibility_measure(directive, scenario, st)
-                return sol.value if directive.objective == "min_power" else -sol.value
 
             pos, _, n_evals = optimize_positions(cost, best.positions_m, region,
                                                  starts=8 if starts is None else int(starts), seed=seed)

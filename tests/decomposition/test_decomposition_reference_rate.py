@@ -214,3 +214,19 @@ def test_s3_route_enumeration_never_loses_to_the_min_hop_routes():
         while node != dst[s]:
             node, hops = int(best.next_hop[s, node]), hops + 1
             assert node >= 0 and hops <= 4
+
+
+def test_toy_max_log_rate_motion_never_loses_and_holds_the_held():
+    sc = scenarios.get("toy")
+    state = NetworkState.from_scenario(sc, seed=0)
+    fixed = solve_centralized(Directive(objective="max_log_rate"), sc, state, starts=1)
+    d = Directive(objective="max_log_rate", layers=["physical", "transport", "motion"], hold=["A", "B", "E"])
+    moved = solve_centralized(d, sc, state, starts=1, motion_rounds=1)
+    assert moved.value >= fixed.value - 1e-6
+    np.testing.assert_array_equal(moved.positions_m[[0, 1, 4]], state.positions_m[[0, 1, 4]])
+    # the reported point is exact-model feasible at the reported positions
+    links = LinkSet.from_state(NetworkState.from_scenario(sc, seed=0, positions_m=moved.positions_m,
+                                                          next_hop=moved.next_hop), sc)
+    c = cap(links.sinr(moved.power_w))
+    assert np.all(links.routing @ moved.rate_bps <= c * (1 + 1e-9))
+    assert moved.value == pytest.approx(np.sum(np.log(moved.rate_bps)))
