@@ -90,3 +90,16 @@ def feasible_rates(links: LinkSet, rates_bps: np.ndarray, capacity_bps: np.ndarr
 
 
 InfeasibleDirective = InfeasibleDirectiveError  # the short name the framework's other parts use
+
+
+def rate_gap(reference: CentralizedSolution, delivered_rate_bps: np.ndarray) -> float:
+    """δ = exp((U* − U(r̂))/S) − 1 (MATH.md §3.5): the geometric-mean shortfall of delivered rates r̂
+    against the reference's Σ log r*; 0 at the reference, 0.01 for a 1 % shortfall per session."""
+    if reference.objective != "max_log_rate":
+        raise ValueError("rate_gap compares Σ log r values: the reference must be a max_log_rate solution")
+    r = np.asarray(delivered_rate_bps, dtype=float)
+    if r.shape != reference.rate_bps.shape:
+        raise ValueError(f"delivered_rate_bps must have shape {reference.rate_bps.shape}; got {r.shape}")
+    with np.errstate(divide="ignore"):
+        u = float(np.sum(np.log(r)))
+    return float(np.expm1((reference.value - u) / r.size))

@@ -13,7 +13,7 @@ from scipy.optimize import minimize
 
 import swarm_env.scenarios as scenarios
 from decomposition.directive import Directive
-from decomposition.reference import InfeasibleDirective, solve_centralized
+from decomposition.reference import InfeasibleDirective, rate_gap, solve_centralized
 from decomposition.reference.large import solve_rates_penalty
 from decomposition.reference.log_rate import solve_rates_scale
 from decomposition.reference.routes import candidate_next_hops
@@ -230,3 +230,11 @@ def test_toy_max_log_rate_motion_never_loses_and_holds_the_held():
     c = cap(links.sinr(moved.power_w))
     assert np.all(links.routing @ moved.rate_bps <= c * (1 + 1e-9))
     assert moved.value == pytest.approx(np.sum(np.log(moved.rate_bps)))
+
+
+def test_rate_gap_is_the_geometric_mean_shortfall():
+    sc = scenarios.get("s3")
+    ref = solve_centralized(Directive(objective="max_log_rate"), sc, NetworkState.from_scenario(sc, seed=0), starts=1)
+    assert rate_gap(ref, ref.rate_bps) == pytest.approx(0.0, abs=1e-12)
+    assert rate_gap(ref, ref.rate_bps / 1.02) == pytest.approx(0.02, rel=1e-9)
+    assert rate_gap(ref, ref.rate_bps * np.array([1 / 1.21, 1.0])) == pytest.approx(0.1, rel=1e-9)  # √1.21 − 1
