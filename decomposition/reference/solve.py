@@ -34,9 +34,10 @@ from decomposition.reference.common import (
 from decomposition.reference.large import solve_rates_penalty
 from decomposition.reference.log_rate import ScaleProblem, normalise, solve_rates_scale, structure_key
 from decomposition.reference.min_power import sinr_targets, solve_min_power_lp
-from decomposition.reference.motion import GainModel, MotionRegion, optimize_positions
+from decomposition.reference.motion import GainModel, MotionRegion, optimize_positions, separation_violation
 from decomposition.reference.routes import candidate_next_hops
 from decomposition.state import LinkSet, NetworkState
+from swarm_env.network.routing import trace_session_paths
 from swarm_env.scenario import Scenario
 
 LARGE_LINKS = 150  # cvxpy's compile dominates beyond this (MATH.md §3.1, §6)
@@ -210,6 +211,7 @@ def solve_centralized(directive: Directive, scenario: Scenario, state: NetworkSt
             pos, _, n_evals = optimize_positions(cost, best.positions_m, region,
                                                  starts=8 if starts is None else int(starts), seed=seed)
             evals += n_evals
+            pos = _park_idle_nodes(pos, best.positions_m, routes, scenario, region)
             moved = replace(state, positions_m=pos, gain=gains.gain(pos), next_hop=routes)
             try:
                 tables = tables_at(moved)
@@ -225,6 +227,25 @@ def solve_centralized(directive: Directive, scenario: Scenario, state: NetworkSt
         gains.close()
     return replace(best, wall_time_s=time.perf_counter() - t0, iterations=best.iterations + evals,
                    method=best.method + f"; motion: multi-start Nelder–Mead ({evals} evaluations), best known")
+
+
+def _park_idle_nodes(pos: np.ndarray, before: np.ndarray, routes: np.ndarray, scenario: Scenario,
+                     region: MotionRegion) -> np.ndarray:
+    """Free nodes on no route do not enter the objective, so a random start leaves them anywhere;
+    put them back where they were when that keeps the separation."""
+    src, dst = scenario.session_endpoints()
+    on_route = set()
+    for path in trace_session_paths(routes, src, dst):
+        on_route.update(path or [])
+    out = pos.copy()
+    for i in region.free:
+        if int(i) not in on_route:
+            trial = out.copy()
+            trial[i] = before[i]
+            sep = region.min_separation_m
+            if separation_violation(trial, sep) <= separation_violation(out, sep):
+                out = trial
+    return out
 
 
 def _infeasibility_measure(directive: Directive, scenario: Scenario, state: NetworkState) -> float:
