@@ -69,7 +69,11 @@ def _fixed(directive: Directive, scenario: Scenario, state: NetworkState, starts
             "min_power", float(p.sum()), p, rates, sinr=links.sinr(p), capacity_bps=cap, iterations=1,
             status="optimal", method="LP (HiGHS): g_l·p_tx − γ_l·F_l·p ≥ γ_l·N over the power box",
             wall_time_s=time.perf_counter() - t0, details={"gamma_linear": gamma}, **common)
-    r_lo, r_hi = _rate_box(directive, scenario)
+    # only active sessions carry traffic and enter U; inactive ones get rate 0
+    active = np.asarray(state.session_active, dtype=bool)
+    all_links, links = links, replace(links, routing=links.routing[:, active])
+    r_lo_all, r_hi_all = _rate_box(directive, scenario)
+    r_lo, r_hi = r_lo_all[active], r_hi_all[active]
     if links.num_links > large_links:
         sol, info = solve_rates_penalty(links, scenario, p_lo, p_hi, r_lo, r_hi, directive.objective,
                                         starts=starts, seed=seed, tol=tol)
@@ -93,15 +97,17 @@ def _fixed(directive: Directive, scenario: Scenario, state: NetworkState, starts
                                   links=names, constraint="min_rate_bps", value=float(r_lo.max()))
     cap = exact_capacity_bps(links, sol.power_w, scenario)
     rates, overload = feasible_rates(links, sol.rate_bps, cap)
-    short = np.flatnonzero(rates < r_lo * (1 - 1e-6))
+    short = np.flatnonzero(active)[rates < r_lo * (1 - 1e-6)]
     if short.size:  # only the penalty path gets here: it returns a point even when the floors are infeasible
-        bad = tuple(names[i] for i in np.flatnonzero(links.routing[:, short].sum(axis=1) > 0))
+        bad = tuple(names[i] for i in np.flatnonzero(all_links.routing[:, short].sum(axis=1) > 0))
         raise InfeasibleDirective(f"min_rate_bps not met on the exact model for sessions "
                                   f"{', '.join(scenario.sessions[i].id for i in short)} (links {', '.join(bad)})",
                                   links=bad, constraint="min_rate_bps", value=float(r_lo.max()))
     value = float(np.sum(np.log(rates))) if directive.objective == "max_log_rate" else float(np.sum(rates))
     info = {**info, "surrogate_value": sol.value, "history": sol.history}
-    return CentralizedSolution(directive.objective, value, sol.power_w, rates, sinr=links.sinr(sol.power_w),
+    full_rates = np.zeros(len(active))
+    full_rates[active] = rates
+    return CentralizedSolution(directive.objective, value, sol.power_w, full_rates, sinr=links.sinr(sol.power_w),
                                capacity_bps=cap, iterations=sol.iterations, status=sol.status, method=method,
                                wall_time_s=time.perf_counter() - t0, max_overload=overload, details=info, **common)
 
@@ -180,18 +186,20 @@ def solve_centralized(directive: Directive, scenario: Scenario, state: NetworkSt
     def rate_value(st: NetworkState) -> float:
         """Exact U at a layout: one SCALE run from full power on a problem compiled once per route
         table (only ln F̃ and the offsets change with positions), then the exact-model rates."""
+        active = np.asarray(st.session_active, dtype=bool)
         links = LinkSet.from_state(st, scenario)
+        links = replace(links, routing=links.routing[:, active])
         norm = normalise(links, scenario, p_lo, p_hi, drop_below=0.0)  # fixed pattern across layouts
         key = structure_key(links, norm)
         if key not in compiled:
-            compiled[key] = ScaleProblem(links, norm, r_lo, r_hi, directive.objective)
+            compiled[key] = ScaleProblem(links, norm, r_lo[active], r_hi[active], directive.objective)
         prob = compiled[key]
         prob.set_gains(links, norm)
         sol = prob.solve(norm.y_hi, tol=max(tol, 1e-5))
         if not np.isfinite(sol.value):
             raise InfeasibleDirective("rate floors infeasible at this layout", constraint="min_rate_bps")
         rates, _ = feasible_rates(links, sol.rate_bps, exact_capacity_bps(links, sol.power_w, scenario))
-        if np.any(rates < r_lo * (1 - 1e-6)):
+        if np.any(rates < r_lo[active] * (1 - 1e-6)):
             raise InfeasibleDirective("rate floors not met at this layout", constraint="min_rate_bps")
         return float(np.sum(np.log(rates))) if directive.objective == "max_log_rate" else float(np.sum(rates))
 

@@ -238,3 +238,14 @@ def test_rate_gap_is_the_geometric_mean_shortfall():
     assert rate_gap(ref, ref.rate_bps) == pytest.approx(0.0, abs=1e-12)
     assert rate_gap(ref, ref.rate_bps / 1.02) == pytest.approx(0.02, rel=1e-9)
     assert rate_gap(ref, ref.rate_bps * np.array([1 / 1.21, 1.0])) == pytest.approx(0.1, rel=1e-9)  # √1.21 − 1
+
+
+def test_inactive_session_gets_no_rate_and_stays_out_of_u():
+    sc = scenarios.get("s3")
+    both = NetworkState.from_scenario(sc, seed=0)
+    one = NetworkState(both.positions_m, both.gain, both.noise_w, both.next_hop, np.array([True, False]))
+    sol = solve_centralized(Directive(objective="max_log_rate"), sc, one, starts=1)
+    assert sol.rate_bps[1] == 0.0
+    assert sol.value == pytest.approx(np.log(sol.rate_bps[0]))
+    links = LinkSet.from_state(one, sc)
+    assert sol.rate_bps[0] == pytest.approx(cap(links.sinr(sol.power_w)).min(), rel=1e-5)  # alone: its bottleneck
