@@ -75,10 +75,14 @@ def _lp(links: LinkSet, gamma: np.ndarray, lo: np.ndarray, hi: np.ndarray | None
     col = {int(n): k for k, n in enumerate(t_nodes)}
     p_ref = float(np.max(hi[t_nodes])) if hi is not None else float(np.max(lo[t_nodes]) * 1e6)
     a = -links.cross_gain[:, t_nodes] * p_ref / links.noise_w
+    with np.errstate(divide="ignore"):
+        signal = links.direct_gain * p_ref / (gamma * links.noise_w)
     for l_idx, t in enumerate(links.tx):
-        a[l_idx, col[int(t)]] += links.direct_gain[l_idx] * p_ref / (gamma[l_idx] * links.noise_w)
+        a[l_idx, col[int(t)]] += signal[l_idx]
     bounds = [(lo[n] / p_ref, None if hi is None else hi[n] / p_ref) for n in t_nodes]
-    res = linprog(np.ones(len(t_nodes)), A_ub=-a, b_ub=-np.ones(links.num_links), bounds=bounds, method="highs")
+    rows = gamma > 0  # a link without a floor (γ = 0) constrains nothing
+    res = linprog(np.ones(len(t_nodes)), A_ub=-a[rows], b_ub=-np.ones(int(rows.sum())), bounds=bounds,
+                  method="highs")
     return res, p_ref
 
 
@@ -86,7 +90,8 @@ def _diagnose(links: LinkSet, gamma: np.ndarray, lo: np.ndarray, hi: np.ndarray,
               node_ids: tuple[str, ...]) -> InfeasibleDirective:
     """Why the box LP is infeasible: a link short even without interference, no power level at all
     (ρ(DF) ≥ 1 / the unboxed LP infeasible), or the least solution above p_max at some nodes."""
-    gamma_db = 10.0 * np.log10(gamma)
+    with np.errstate(divide="ignore"):
+        gamma_db = 10.0 * np.log10(gamma)
     snr_max = links.direct_gain * hi[links.tx] / links.noise_w
     weak = np.flatnonzero(snr_max < gamma * (1 - 1e-9))
     if weak.size:

@@ -225,3 +225,12 @@ def test_motion_gain_model_keeps_the_states_shadowing():
     same = GainModel(sc, NetworkState.from_scenario(sc, seed=0), seed=0)
     assert same.model is not None
     same.close()
+
+
+def test_link_without_floor_is_unconstrained():
+    """γ only on link 0: link 1's transmitter sits at p_min and link 0 meets its floor against it."""
+    links = hand_links([1e-9, 2e-9], np.array([[0, 1e-10], [3e-10, 0]]))
+    lo = np.full(4, 1e-6)
+    p = solve_min_power_lp(links, np.array([4.0, 0.0]), lo, np.full(4, 1.0), names(2), node_ids(2))
+    assert p[1] == pytest.approx(1e-6, rel=1e-9)
+    assert links.sinr(p)[0] == pytest.approx(4.0, rel=1e-7)
