@@ -8,7 +8,9 @@
     program.instantiate("A").text      # specialized for A's role
     solver = program.instantiate("A").solver()   # the node's numerical sub-problem solver
 
-`solve_centralized` solves the same problem centrally (the reference for optimality gaps);
+`solve_centralized` solves the same problem centrally (the reference for optimality gaps; on the
+toy's single shared band two co-channel links into one receiver cannot both reach γ ≥ 0 dB, so
+the 5 dB example compiles but is reported infeasible: use γ < 0 dB there);
 `run_distributed` runs the node programs against each other, exchanging only messages.
 """
 
