@@ -40,8 +40,9 @@ from swarm_env.scenario import Scenario
 from swarm_env.units import dbm_to_w
 
 # the data plane needs at least one sub-step per hop to cross the network within a period
-FLOW_SUBSTEPS = 4
+FLOW_SUBSTEPS = 3
 AIRTIME_FIXED_POINT_PASSES = 3
+AIRTIME_TOLERANCE = 0.01  # stop the passes once the airtimes move less than this
 
 
 class SwarmWorld:
@@ -141,9 +142,13 @@ class SwarmWorld:
                 self.destinations, self.session_active, sc.network.buffer_bits, dt,
                 n_substeps=max(FLOW_SUBSTEPS, longest + 1),
             )
-            if fixed_point_pass + 1 < AIRTIME_FIXED_POINT_PASSES:
-                activity = 0.5 * (activity + np.asarray(flow.airtime))
-                self.link_goodput_bps = self._link_goodput(activity)
+            airtime = np.asarray(flow.airtime)
+            if fixed_point_pass + 1 == AIRTIME_FIXED_POINT_PASSES or np.max(
+                np.abs(airtime - activity), initial=0.0
+            ) <= AIRTIME_TOLERANCE:
+                break
+            activity = 0.5 * (activity + airtime)
+            self.link_goodput_bps = self._link_goodput(activity)
         self.queues_bits = np.array(flow.queues_bits)
         self.throughput_bps = np.array(flow.throughput_bps)
         self.forwarded_bps = flow.transmitted_bits / dt

@@ -64,6 +64,9 @@ from swarm_env.flight.safety import DEFAULT_WALL_MARGIN_M, SafetyFilter
 DEFAULT_SEPARATION_BUFFER_M = 0.1
 # the cascade's rate; physics stays at FlightConfig.physics_hz (240 Hz) underneath
 DEFAULT_CONTROL_HZ = 120.0
+# the outer position loop and safety filter: 40 Hz (PX4 runs position control at ~50 Hz); at 1 m/s a
+# command is at most 2.5 cm old, well inside the 0.5 m wall margin and the separation buffer
+DEFAULT_GUIDANCE_HZ = 40.0
 _ZERO3 = (0.0, 0.0, 0.0)
 
 
@@ -79,6 +82,7 @@ class PyBulletBackend:
         separation_buffer_m: float = DEFAULT_SEPARATION_BUFFER_M,
         urdf_path: str | None = None,
         control_hz: float = DEFAULT_CONTROL_HZ,
+        guidance_hz: float = DEFAULT_GUIDANCE_HZ,
     ) -> None:
         self.config = config
         ratio = config.physics_hz / control_hz if control_hz > 0 else 0.0
@@ -89,6 +93,13 @@ class PyBulletBackend:
             raise field_error("control_hz", control_hz, allowed)
         self.control_hz = float(control_hz)
         self._substeps_per_control = round(ratio)
+        if not 0 < guidance_hz <= control_hz:
+            from swarm_env.errors import field_error
+
+            raise field_error("guidance_hz", guidance_hz, f"a rate in (0, control_hz = {control_hz:g}] Hz")
+        self._control_per_guidance = max(1, round(control_hz / guidance_hz))
+        self._guidance_countdown = 0
+        self._command = np.zeros((0, 3))
         self.urdf_path = str(urdf_path or default_urdf_path())
         self.params = QuadrotorParams.from_urdf(self.urdf_path)
         # Bullet's multibody damping force is m d (1 + |v|) v: our drag law with d = c / m
@@ -163,6 +174,7 @@ class PyBulletBackend:
         self._clock.reset()
         self.safety.reset()
         self.controller.reset()
+        self._guidance_countdown = 0
         self._read_state()
         self._ready = True
         return self.state()
@@ -170,6 +182,7 @@ class PyBulletBackend:
     def apply(self, setpoints: FlightSetpoints) -> None:
         self._require_reset()
         self.position_loop.set_targets(*pinned_targets(setpoints, self.safety, self.config, self._home))
+        self._guidance_countdown = 0  # follow a new setpoint from the next control step
 
     def advance(self, dt_s: float) -> FlightState:
         self._require_reset()
@@ -234,12 +247,16 @@ class PyBulletBackend:
             self._positions[self._fly_index] = self._rows[:, 0:3]
 
     def _substep(self) -> None:
-        positions = self._positions
-        command = self.position_loop.velocity_command(positions)
-        self.safety.filter_velocity(positions, command)
-        if not self._all_fly:
-            command = command[self._fly_index]
-        wrench = self.controller.update(self._rows, command)
+        if self._guidance_countdown == 0:
+            # the outer loop (position P + safety filter) runs at guidance_hz, like PX4's position
+            # controller; the velocity/attitude/rate cascade below runs at every control step
+            positions = self._positions
+            command = self.position_loop.velocity_command(positions)
+            self.safety.filter_velocity(positions, command)
+            self._command = command if self._all_fly else command[self._fly_index]
+            self._guidance_countdown = self._control_per_guidance
+        self._guidance_countdown -= 1
+        wrench = self.controller.update(self._rows, self._command)
 
         c = self._client
         apply_force = p.applyExternalForce
