@@ -1,6 +1,7 @@
 """PyBullet flight backend: quadrotor rigid bodies driven by rotor thrusts at ``physics_hz``.
 
-Per control step (1/120 s by default), for all flying nodes at once:
+Per control step (1/120 s by default), for all flying nodes at once (steps 1–2, the outer loop, run
+at ``guidance_hz``, 40 Hz by default, like PX4's position controller; the command is held between):
 
 1. velocity command from the setpoints: the shared position P loop
    (:class:`~swarm_env.flight.guidance.PositionLoop`) for position setpoints and hold nodes, the
