@@ -1,15 +1,13 @@
 """Drawing the swarm: a top-down and a side view with obstacles, links coloured by SINR and routes.
 
-Uses matplotlib's Agg canvas, so ``rgb_array`` needs no display; ``human`` shows the same figure
-in a window where a display exists.
+``rgb_array`` draws on a figure with its own Agg canvas (no pyplot, no display, and the user's
+matplotlib backend untouched); ``human`` shows the same drawing in a pyplot window where a display
+exists.
 """
 
 from __future__ import annotations
 
 import matplotlib
-
-matplotlib.use("Agg", force=False)
-import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection
@@ -50,7 +48,7 @@ def draw(scenario: Scenario, snap: Snapshot, fig: Figure | None = None) -> Figur
     top, side = fig.subplots(1, 2, gridspec_kw={"width_ratios": [1.3, 1.0]})
     lo, hi = np.asarray(scenario.bounds.min_m), np.asarray(scenario.bounds.max_m)
     links, sinr_db = _links(snap)
-    cmap = plt.get_cmap("viridis")
+    cmap = matplotlib.colormaps["viridis"]
     norm = matplotlib.colors.Normalize(*SINR_RANGE_DB)
     for ax, (a, b), label in ((top, (0, 1), "y [m]"), (side, (0, 2), "z [m]")):
         ax.set_xlim(lo[a], hi[a])
