@@ -1,0 +1,32 @@
+"""The end-to-end benchmark runs on s3 with a few iterations and prints every table row and column."""
+
+from __future__ import annotations
+
+from decomposition import benchmark
+
+
+def test_benchmark_prints_the_tables_on_the_smallest_case(capsys):
+    text = benchmark.main(["--sizes", "8", "--iterations", "5", "20", "--max-seconds", "60"])
+    assert capsys.readouterr().out.strip() == text.strip()
+    lines = text.splitlines()
+    timing = next(i for i, line in enumerate(lines) if "ready cold" in line)
+    for column in ("nodes", "links", "sess", "ready warm", "paper", "target", "met c/w", "node solve med",
+                   "iteration med", "node solves/it", "iters"):
+        assert column in lines[timing]
+    row = lines[timing + 2].split()
+    assert row[:4] == ["s3", "8", "5", "2"] and row[-1] == "20"
+    assert "< 3 s" in lines[timing + 2] and "< 0.1 s" in lines[timing + 2]
+    gap = next(i for i, line in enumerate(lines) if "U delivered" in line)
+    for column in ("iters", "U nominal", "violation", "U* (ref)", "δ", "goal", "met"):
+        assert column in lines[gap]
+    rows = lines[gap + 2: gap + 4]
+    assert [r.split()[:2] for r in rows] == [["s3", "5"], ["s3", "20"]]
+    assert all(" %" in r and "n/a" not in r for r in rows)  # a measured gap
+    assert any(line.startswith("first iteration with δ ≤ 1 %: s3 ") for line in lines)
+    assert any(line.strip().startswith("s3: U* = ") for line in lines)
+
+
+def test_a_budget_too_small_for_the_checkpoints_prints_na(monkeypatch):
+    monkeypatch.setattr(benchmark, "BUDGET_MARGIN", 1e-9)  # no iteration fits after the probe
+    text = benchmark.main(["--sizes", "8", "--iterations", "5", "--max-seconds", "60"])
+    assert "n/a (budget)" in text and "distributed run cut by the budget" in text
