@@ -7,19 +7,25 @@
 
 from controllers.base import Policy, PolicySpec, SessionInfo, hover_action, spec_for
 from controllers.best_response import BestResponse
+from controllers.jotp import JOTPPolicy
 from controllers.no_control import NoControl
 from controllers.registry import make_policies, policy_names, register_policy
 from controllers.runner import Trace, run_episode
+from controllers.swarmcontrol import SwarmControlPolicy
 
 register_policy("no_control", NoControl)
 register_policy("best_response", BestResponse)
+register_policy("swarmcontrol", SwarmControlPolicy)
+register_policy("jotp", JOTPPolicy)
 
 __all__ = [
     "BestResponse",
+    "JOTPPolicy",
     "NoControl",
     "Policy",
     "PolicySpec",
     "SessionInfo",
+    "SwarmControlPolicy",
     "Trace",
     "hover_action",
     "make_policies",

@@ -1,0 +1,195 @@
+"""SwarmControl (SC): each node runs its instance of the compiled control program (MATH.md §4).
+
+At reset the policy compiles the operator's directive (default: ``max_log_rate`` over the physical
+and transport layers) for the scenario, instantiates the node program of its own agent
+(``program.instantiate(agent)``) and builds its numerical solver (``.solver()``). Every control
+period it
+
+1. builds `NodeInputs` from its own observation and the messages it received
+   (`controllers.observation_inputs`: no other state of the network reaches it);
+2. runs one iteration of the node program, ``solver.step``. For ``max_log_rate`` that is the
+   `decomposition.solvers.log_rate` program:
+
+   * receiver of link l: congestion price λ_l ← λ_l·exp(a·clip(load_l/c_l − 1, −1, 1)),
+     c_l = W·log2(1 + SINR_l/Γ); power weight ψ_l = λ_l·SINR_l·∂c_l/∂SINR_l; interference price
+     m_l = ψ_l/I_l;
+   * transmitter i: p̂_i = Σ_{own l} ψ_l / Σ_{other l} m_l·ζ(c_i, c_l)·G_{i,rx(l)}, relaxed step
+     in y = ln p, projected on [p_min, p_max];
+   * source of s: q_s = λ_{(i, nh)} + q_nh^s, r_s = clip(1/q_s, r_min, r_max);
+
+3. maps the `NodeSolution` to an env action: ``tx_power_dbm``, ``set_rate = 1`` and
+   ``source_rate_bps`` for the sessions whose rate it optimizes, ``next_hop`` where the program
+   chooses routes (``network`` layer) and a position setpoint where it optimizes its location
+   (``motion`` layer, free nodes only), and the outgoing message.
+
+Messages (one vector per node per period; `decomposition.solvers.base.MessageLayout` then the
+route trailer of `controllers.observation_inputs`): position, power, sub-channel, the path price
+q_i^s and out price per session, the received power per sub-channel, one slot per incoming link
+(tx, c_l, λ_l, ψ_l, m_l), then the next hop and the carried rate per session. The env's
+``message_size`` must hold all of it; `reset` raises with the size to pass to ``parallel_env``.
+
+Static configuration. Compiling needs the scenario (the node table, the sessions, the initial
+radio map that defines next-hop candidates and which nodes transmit), which `PolicySpec` does not
+carry: pass it as the ``scenario`` option, ``make_policies("swarmcontrol", env,
+scenario=env.scenario)``. It is the mission configuration the operator compiles the directive
+for, like the spec — never the state of the episode, which the policy reads only from its
+observation.
+
+Failures: if the solver raises (or returns a non-finite value) the policy keeps its last power,
+rates, routes and message and reports it in `status()`, which `controllers.run_episode` records.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from controllers.base import Action, Observation, PolicySpec, hover_action
+from controllers.observation_inputs import ObservationCodec, w_to_dbm
+from decomposition.compile import compile_directive
+from decomposition.directive import Directive
+from decomposition.solvers.base import NodeInputs, NodeSolution
+from swarm_env.environment.actions import MOTION_POSITION
+from swarm_env.scenario import Scenario
+
+DEFAULT_DIRECTIVE = Directive(objective="max_log_rate", layers=("physical", "transport"))
+
+
+class SwarmControlPolicy:
+    """One node's SwarmControl program, fed from its observation only (see the module docstring)."""
+
+    scheme = "swarmcontrol"
+
+    def __init__(self, directive: Directive | None = None, scenario: Scenario | str | None = None,
+                 compile_seed: int = 0, **solver_options: Any) -> None:
+        self.directive = DEFAULT_DIRECTIVE if directive is None else directive
+        self.scenario = scenario
+        self.compile_seed = int(compile_seed)
+        self.solver_options = dict(solver_options)
+        self._status: dict[str, Any] = {"ok": True, "status": "not reset"}
+
+    # -- configuration ---------------------------------------------------------------------------
+    def reset(self, agent: str, spec: PolicySpec) -> None:
+        if self.scenario is None:
+            raise ValueError(
+                f"scenario: got None; allowed: the env's scenario (static configuration to compile the directive "
+                f"for): make_policies({self.scheme!r}, env, scenario=env.scenario)")
+        self.agent = agent
+        self.spec = spec
+        self._program_for(self.directive)
+        self._step = 0
+        self._last: Action | None = None
+        self._routes: np.ndarray | None = None
+        self._failures = 0
+
+    def _program_for(self, directive: Directive) -> None:
+        """Compile ``directive``, instantiate this node's program and solver, check the message size."""
+        spec = self.spec
+        program = compile_directive(directive, self.scenario, seed=self.compile_seed)
+        if tuple(program.scenario.node_ids) != tuple(spec.node_ids):
+            raise ValueError(f"scenario: its nodes {program.scenario.node_ids} are not the env's {spec.node_ids}")
+        node = program.instantiate(self.agent)
+        solver = node.solver(**self.solver_options)
+        lo = float(directive.constraint("p_min_dbm", self.agent, spec.p_min_dbm))
+        hi = float(directive.constraint("p_max_dbm", self.agent, spec.p_max_dbm))
+        codec = ObservationCodec(spec, solver.layout, (lo, hi), scheme=self.scheme)  # raises on a small message
+        self.program, self.node_program, self.role, self.solver, self.codec = program, node, node.role, solver, codec
+        self.directive = directive
+
+    def set_directive(self, directive: Directive) -> None:
+        """Live re-programming: recompile, re-instantiate; the current power and rates are the start point.
+
+        The new solver starts from what the node observes (its current power and rates); prices of
+        the old program are carried over when both programs keep them (``lam``, ``path_price``).
+        """
+        old = getattr(self, "solver", None)
+        self._program_for(directive)
+        for name in ("lam", "path_price"):
+            if old is not None and isinstance(getattr(old, name, None), dict) and hasattr(self.solver, name):
+                setattr(self.solver, name, dict(getattr(old, name)))
+        self._status = {"ok": True, "status": f"reprogrammed: {directive.objective} {directive.layers}"}
+
+    def status(self) -> dict[str, Any]:
+        return dict(self._status)
+
+    # -- control ---------------------------------------------------------------------------------
+    def act(self, observation: Observation) -> Action:
+        if self._routes is None:  # start-up routes: what a scheme that does not route keeps
+            self._routes = np.asarray(observation["L3_network"]["next_hop"], dtype=np.int64).copy()
+        inbox = self.codec.inbox(observation)
+        try:
+            inputs = self.codec.build(observation, inbox, self._step)
+            solution, message = self.solver.step(inputs)
+        except Exception as exc:  # a broken node program must not bring the node down
+            solution, message = None, None
+            failure = f"failed: {type(exc).__name__}: {exc}"
+        else:
+            failure = solution.status if solution.failed else None
+        self._step += 1
+        if solution is None or (solution.failed and self._last is not None):
+            self._failures += 1
+            self._status = {"ok": False, "status": failure, "failures": self._failures, "step": self._step}
+            return self._keep_last(observation)
+        action = self._to_action(observation, solution, message, inputs, inbox)
+        if solution.failed:
+            self._failures += 1
+            self._status = {"ok": False, "status": failure, "failures": self._failures, "step": self._step}
+        else:
+            self._status = {"ok": True, "status": solution.status, "failures": self._failures, "step": self._step,
+                            "clipped_message_values": self.codec.clipped}
+        self._last = {k: (np.copy(v) if isinstance(v, np.ndarray) else v) for k, v in action.items()}
+        return action
+
+    def _keep_last(self, observation: Observation) -> Action:
+        """The last good action, with a hover instead of a stale motion setpoint."""
+        action = hover_action(self.spec, observation)
+        if self._last is None:  # nothing decided yet: keep what the radio is doing
+            action["next_hop"] = self._routes.copy()
+            return action
+        for key in ("tx_power_dbm", "next_hop", "set_rate", "source_rate_bps", "message"):
+            action[key] = np.copy(self._last[key])
+        return action
+
+    def _next_hops(self, observation: Observation, solution: NodeSolution) -> np.ndarray:
+        """The observed next hops, replaced where the program chooses the route."""
+        hops = np.asarray(observation["L3_network"]["next_hop"], dtype=np.int64).copy()
+        n = self.spec.num_nodes
+        for s, nh in solution.next_hop.items():
+            if s in self.role.next_hop_candidates and 0 <= int(nh) <= n:
+                hops[s] = int(nh)
+        return hops
+
+    def _to_action(self, observation: Observation, solution: NodeSolution, message: np.ndarray,
+                   inputs: NodeInputs, inbox: dict[int, np.ndarray]) -> Action:
+        spec = self.spec
+        space = spec.action_space
+        action = hover_action(spec, observation)
+        power = np.float32(np.clip(w_to_dbm(solution.power_w), self.codec.p_min_dbm, self.codec.p_max_dbm))
+        action["tx_power_dbm"] = np.clip(np.array([power], dtype=np.float32), space["tx_power_dbm"].low,
+                                         space["tx_power_dbm"].high)
+        set_rate = np.zeros(spec.num_sessions, dtype=np.int8)
+        rates = np.asarray(action["source_rate_bps"], dtype=np.float32).copy()
+        for s, r in solution.rates_bps.items():
+            if np.isfinite(r):
+                set_rate[s] = 1
+                rates[s] = r
+        action["set_rate"] = set_rate
+        action["source_rate_bps"] = np.clip(rates, space["source_rate_bps"].low, space["source_rate_bps"].high)
+        action["next_hop"] = self._next_hops(observation, solution)
+        if (self.role.optimizes_location and not spec.hold and solution.position_setpoint_m is not None
+                and np.all(np.isfinite(solution.position_setpoint_m))):
+            action["motion_mode"] = MOTION_POSITION
+            action["position_m"] = np.clip(np.asarray(solution.position_setpoint_m, dtype=np.float32),
+                                           space["position_m"].low, space["position_m"].high)
+        n = spec.num_nodes
+        forwarded = {s: int(nh) for s, nh in enumerate(action["next_hop"])
+                     if s in inputs.next_hop and 0 <= nh < n and nh != spec.index}
+        carried = self.codec.carried_rates(observation, self.codec.upstream(observation, inbox),
+                                           {s: float(action["source_rate_bps"][s]) if set_rate[s] else r
+                                            for s, r in inputs.source_rate_bps.items()})
+        action["message"] = self.codec.encode(message, forwarded, carried)
+        return action
+
+
+__all__ = ["DEFAULT_DIRECTIVE", "SwarmControlPolicy"]

@@ -1,0 +1,181 @@
+"""SwarmControl policy: action space, information locality, throughput on s3, failures, re-programming."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+
+import controllers
+import swarm_env
+from controllers.observation_inputs import ObservationCodec
+from controllers.swarmcontrol import SwarmControlPolicy
+from decomposition.directive import Directive
+
+MESSAGE_SIZE = 32  # s3: 22 floats of the layout (2 sessions, 3 sub-channels) + 4 of the route trailer
+
+
+def _env(name: str = "s3", periods: int = 30, message_size: int = MESSAGE_SIZE):
+    return swarm_env.parallel_env(name, physics="kinematic", max_periods=periods, message_size=message_size)
+
+
+def _reset(env, seed: int = 0, **options):
+    obs, _ = env.reset(seed=seed)
+    policies = controllers.make_policies("swarmcontrol", env, scenario=env.scenario, **options)
+    for agent, policy in policies.items():
+        policy.reset(agent, controllers.spec_for(env, agent))
+    return obs, policies
+
+
+def _in_space(env, agent, action) -> bool:
+    space = env.action_space(agent)
+    return space.contains({k: (np.asarray(v, dtype=space[k].dtype) if k != "motion_mode" else v)
+                           for k, v in action.items()})
+
+
+def test_actions_stay_inside_the_action_space_over_30_steps():
+    env = _env(periods=30)
+    policies = controllers.make_policies("swarmcontrol", env, scenario=env.scenario)
+    trace = controllers.run_episode(env, policies, seed=0)
+    assert len(trace.actions) == 30
+    for actions in trace.actions:
+        for agent, action in actions.items():
+            assert _in_space(env, agent, action), agent
+            assert all(np.all(np.isfinite(np.asarray(v, dtype=float))) for v in action.values())
+    assert all(report["ok"] for step in trace.status for report in step.values())
+
+
+def test_a_small_message_size_is_rejected_at_reset_with_the_size_to_use():
+    env = _env(message_size=8)
+    env.reset(seed=0)
+    policy = SwarmControlPolicy(scenario=env.scenario)
+    with pytest.raises(ValueError, match=r"message_size=26"):
+        policy.reset("S1", controllers.spec_for(env, "S1"))
+
+
+def test_the_scenario_option_is_required():
+    env = _env()
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"scenario=env\.scenario"):
+        SwarmControlPolicy().reset("S1", controllers.spec_for(env, "S1"))
+
+
+def test_inputs_built_from_the_observation_match_the_true_links():
+    env = _env()
+    obs, policies = _reset(env)
+    for _ in range(4):
+        obs, *_ = env.step({a: policies[a].act(obs[a]) for a in env.agents})
+    world = env._world
+    upstream = {int(p[h + 1]): set() for p in world.paths() if p for h in range(len(p) - 1)}
+    for p in world.paths():
+        for h in range(len(p) - 1):
+            upstream[int(p[h + 1])].add(int(p[h]))
+    for i, agent in enumerate(env.possible_agents):
+        codec = policies[agent].codec
+        inputs = codec.build(obs[agent], codec.inbox(obs[agent]), 4)
+        assert inputs.channel == int(world.channel[i])
+        assert {link.tx for link in inputs.in_links} == upstream.get(i, set())
+        for link in inputs.in_links:
+            assert link.sinr == pytest.approx(world.radio_state.sinr[link.tx, i], rel=1e-3)
+            assert link.gain == pytest.approx(world.radio_state.gain[link.tx, i], rel=1e-3)
+        assert inputs.tx_power_w == pytest.approx(world.tx_power_w[i], rel=1e-4)
+
+
+def test_an_action_depends_only_on_the_observation():
+    env = _env()
+    obs, policies = _reset(env)
+    for _ in range(5):
+        obs, *_ = env.step({a: policies[a].act(obs[a]) for a in env.agents})
+    agent = "R1"
+    twin = copy.deepcopy(policies[agent])
+    expected = twin.act(obs[agent])
+    world = env._world
+    others = [i for i, a in enumerate(env.possible_agents) if a != agent]
+    world.positions_m[others] += 3.0
+    world.tx_power_dbm[others] = -20.0
+    world.tx_power_w[others] = 1e-5
+    world.queues_bits[:, others] = 1e5
+    world.source_rate_bps[:] = 1e3
+    world.radio_state = None  # nothing of the true radio state may be read either
+    got = policies[agent].act(obs[agent])
+    for key, value in expected.items():
+        assert np.array_equal(np.asarray(got[key]), np.asarray(value)), key
+
+
+def test_s3_delivered_throughput_beside_best_response_and_no_control():
+    """Reported, not ranked: mean network throughput over the last 20 of 60 periods, seed 0."""
+    results = {}
+    for scheme in ("swarmcontrol", "jotp", "best_response", "no_control"):
+        env = _env(periods=60)
+        options = {"scenario": env.scenario} if scheme in ("swarmcontrol", "jotp") else {}
+        trace = controllers.run_episode(env, controllers.make_policies(scheme, env, **options), seed=0)
+        results[scheme] = float(trace.network_throughput_bps()[-20:].mean())
+    print("s3 network throughput, last 20 of 60 periods (kbit/s): "
+          + ", ".join(f"{k}={v / 1e3:.1f}" for k, v in results.items()))
+    assert results["swarmcontrol"] > 0.0
+    assert results["jotp"] > 0.0
+
+
+def test_a_solver_failure_keeps_the_last_power_and_is_reported(monkeypatch):
+    env = _env()
+    obs, policies = _reset(env)
+    for _ in range(5):
+        actions = {a: policies[a].act(obs[a]) for a in env.agents}
+        obs, *_ = env.step(actions)
+    agent = "S1"
+    policy = policies[agent]
+    last = actions[agent]
+
+    def broken(inputs):
+        raise RuntimeError("solver crashed")
+
+    monkeypatch.setattr(policy.solver, "step", broken)
+    action = policy.act(obs[agent])
+    assert action["tx_power_dbm"][0] == last["tx_power_dbm"][0]
+    assert np.array_equal(action["source_rate_bps"], last["source_rate_bps"])
+    assert np.array_equal(action["message"], last["message"])
+    assert _in_space(env, agent, action)
+    report = policy.status()
+    assert report["ok"] is False and "solver crashed" in report["status"]
+    monkeypatch.undo()
+    policy.act(obs[agent])
+    assert policy.status()["ok"] is True
+
+
+def test_set_directive_reprograms_live_from_the_current_power():
+    env = _env()
+    obs, policies = _reset(env)
+    for _ in range(8):
+        obs, *_ = env.step({a: policies[a].act(obs[a]) for a in env.agents})
+    agent = "S1"
+    policy = policies[agent]
+    prices = dict(policy.solver.lam)
+    power = float(obs[agent]["L1_physical"]["tx_power_dbm"][0])
+    policy.set_directive(Directive(objective="max_log_rate", layers=("physical", "transport", "network")))
+    assert policy.directive.optimizes("network") and policy.solver.lam == prices
+    assert "reprogrammed" in policy.status()["status"]
+    action = policy.act(obs[agent])
+    assert abs(float(action["tx_power_dbm"][0]) - power) <= 0.5 + 1e-3  # one relaxed step from the current power
+    assert _in_space(env, agent, action)
+
+
+def test_the_wire_format_round_trips_the_interference_prices():
+    env = _env()
+    env.reset(seed=0)
+    policy = SwarmControlPolicy(scenario=env.scenario)
+    policy.reset("R3", controllers.spec_for(env, "R3"))
+    codec: ObservationCodec = policy.codec
+    lay = codec.layout
+    msg = lay.empty()
+    msg[lay.received] = 3e-14
+    slots = lay.slots(msg)
+    slots[0] = (2, 1, 1e-5, 3.0, 3.0 / 5e-14)
+    msg[lay.slots_start:lay.size] = slots.ravel()
+    wire = codec.encode(msg, {0: 6}, {0: 2e4})
+    assert np.all(np.abs(wire) <= 1e6) and wire.shape == (MESSAGE_SIZE,)
+    back = codec.decode(wire.astype(float))
+    assert lay.slots(back)[0, 4] == pytest.approx(3.0 / 5e-14, rel=1e-5)
+    assert back[lay.received][0] == pytest.approx(3e-14, rel=1e-5)
+    hops, rates = codec.trailer_of(back)
+    assert hops.tolist() == [6, -1] and rates[0] == pytest.approx(2e4)
