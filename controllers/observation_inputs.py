@@ -36,8 +36,10 @@ inbox                       ``messages.values`` of valid slots, keyed by ``neigh
 ==========================  =======================================================================
 
 Wire format. The first ``layout.size`` floats are the node program's `MessageLayout`; the policy
-appends a route trailer of 2·S floats: the sender's next hop per session (−1 where it forwards
-none) and the nominal rate r_s it carries on that hop (the WNOS "session rate" message). The
+appends a route trailer of 3·S floats: the sender's next hop per session (−1 where it forwards
+none), the nominal rate r_s it carries on that hop (the WNOS "session rate" message) and its
+route distance D_i^s to the session's destination (SwarmControl's price-based Bellman–Ford,
+−1 unknown; 0 at the destination). The
 interference prices m_l = ψ_l/I_l (1/W, about 10¹⁴ at indoor noise levels) go on the air as m_l·N
 and ``received`` as received/N (N the configured effective noise, known to every node), so every
 value fits the message box of ±1e6; anything still outside it is clipped and counted.
@@ -56,6 +58,7 @@ from swarm_env.radio.noise import noise_w as effective_noise_w
 from swarm_env.radio.sinr import channel_leakage_matrix
 
 M_SLOT_COLUMN = 4  # (tx, channel, lambda, psi, m): m is scaled by N on the air
+TRAILER_PER_SESSION = 3  # next hop, carried rate, route distance
 
 
 def dbm_to_w(dbm: float | np.ndarray) -> np.ndarray:
@@ -80,8 +83,9 @@ class ObservationCodec:
         if spec.message_size < self.required_message_size:
             raise ValueError(
                 f"message_size: got {spec.message_size}; allowed: >= {self.required_message_size} for {scheme} "
-                f"({layout.size} floats of the node program's message layout + {2 * spec.num_sessions} of the "
-                f"route trailer); create the env with swarm_env.parallel_env(..., "
+                f"({layout.size} floats of the node program's message layout + "
+                f"{TRAILER_PER_SESSION * spec.num_sessions} of the route trailer); create the env with "
+                f"swarm_env.parallel_env(..., "
                 f"message_size={self.required_message_size})")
         lo, hi = (spec.p_min_dbm, spec.p_max_dbm) if p_limits_dbm is None else p_limits_dbm
         self.p_min_dbm = float(max(lo, spec.p_min_dbm))
@@ -93,14 +97,11 @@ class ObservationCodec:
 
     @property
     def required_message_size(self) -> int:
-        return self.layout.size + 2 * self.num_sessions
-
-    @property
-    def trailer(self) -> slice:
-        return slice(self.layout.size, self.layout.size + 2 * self.num_sessions)
+        return self.layout.size + TRAILER_PER_SESSION * self.num_sessions
 
     # -- wire format -----------------------------------------------------------------------------
-    def encode(self, message: np.ndarray, next_hop: Mapping[int, int], rates: Mapping[int, float]) -> np.ndarray:
+    def encode(self, message: np.ndarray, next_hop: Mapping[int, int], rates: Mapping[int, float],
+               distance: np.ndarray | None = None) -> np.ndarray:
         """The env's message vector: scaled layout fields, the route trailer, zero padding, clipped."""
         lay, s_count = self.layout, self.num_sessions
         out = np.zeros(self.spec.message_size, dtype=float)
@@ -116,6 +117,7 @@ class ObservationCodec:
             carried[s] = float(rates.get(s, 0.0))
         out[lay.size:lay.size + s_count] = hops
         out[lay.size + s_count:lay.size + 2 * s_count] = carried
+        out[lay.size + 2 * s_count:lay.size + 3 * s_count] = -1.0 if distance is None else distance
         out = np.where(np.isfinite(out), out, 0.0)
         outside = np.abs(out) > MESSAGE_ABS_MAX
         self.clipped += int(np.count_nonzero(outside))
@@ -145,6 +147,11 @@ class ObservationCodec:
         s_count = self.num_sessions
         t = message[self.layout.size:self.layout.size + 2 * s_count]
         return np.round(t[:s_count]).astype(int), t[s_count:]
+
+    def distance_of(self, message: np.ndarray) -> np.ndarray:
+        """The sender's route distance D^s per session (−1: unknown) of a decoded message."""
+        start = self.layout.size + 2 * self.num_sessions
+        return message[start:start + self.num_sessions]
 
     # -- what the node knows ---------------------------------------------------------------------
     def channel_of(self, observation: Observation) -> int:
@@ -255,4 +262,4 @@ class ObservationCodec:
         )
 
 
-__all__ = ["NO_PRICE", "ObservationCodec", "dbm_to_w", "w_to_dbm"]
+__all__ = ["NO_PRICE", "TRAILER_PER_SESSION", "ObservationCodec", "dbm_to_w", "w_to_dbm"]

@@ -17,15 +17,24 @@ period it
      in y = ln p, projected on [p_min, p_max];
    * source of s: q_s = λ_{(i, nh)} + q_nh^s, r_s = clip(1/q_s, r_min, r_max);
 
-3. maps the `NodeSolution` to an env action: ``tx_power_dbm``, ``set_rate = 1`` and
-   ``source_rate_bps`` for the sessions whose rate it optimizes, ``next_hop`` where the program
-   chooses routes (``network`` layer) and a position setpoint where it optimizes its location
-   (``motion`` layer, free nodes only), and the outgoing message.
+3. routing (``network`` layer, sessions with a choice of next hop): price-based Bellman–Ford,
+   D_i^s = min_k [w_ik + D_k^s] over the compiled next-hop candidates k, with w_ik = λ_ik (the
+   price k's message reports for the link) on the link it uses and κ/ĉ_ik elsewhere, ĉ_ik the
+   capacity of the SINR k feeds back and κ the mean λ·c of its priced links (1/3 before any);
+   it switches only to a route ≥ 10 % cheaper and at most every 5 periods (hysteresis; the
+   candidates are one hop closer by hop count, so routes stay loop-free). Every node advertises
+   D_i^s (0 at the destination);
+4. maps the `NodeSolution` to an env action: ``tx_power_dbm``, ``set_rate = 1`` and
+   ``source_rate_bps`` for the sessions whose rate it optimizes, ``next_hop`` (the program's
+   choice where it chooses routes, else the observed route) and a position setpoint where the
+   program returns one for a node that optimizes its location (``motion`` layer, free nodes
+   only; the ``max_log_rate`` program returns none yet, so such nodes hover), and the message.
 
 Messages (one vector per node per period; `decomposition.solvers.base.MessageLayout` then the
 route trailer of `controllers.observation_inputs`): position, power, sub-channel, the path price
 q_i^s and out price per session, the received power per sub-channel, one slot per incoming link
-(tx, c_l, λ_l, ψ_l, m_l), then the next hop and the carried rate per session. The env's
+(tx, c_l, λ_l, ψ_l, m_l), then the next hop, the carried rate and the route distance D_i^s per
+session. The env's
 ``message_size`` must hold all of it; `reset` raises with the size to pass to ``parallel_env``.
 
 Static configuration. Compiling needs the scenario (the node table, the sessions, the initial
@@ -51,9 +60,13 @@ from decomposition.compile import compile_directive
 from decomposition.directive import Directive
 from decomposition.solvers.base import NodeInputs, NodeSolution
 from swarm_env.environment.actions import MOTION_POSITION
+from swarm_env.radio.capacity import fit_gap, shannon_capacity_bps
 from swarm_env.scenario import Scenario
 
 DEFAULT_DIRECTIVE = Directive(objective="max_log_rate", layers=("physical", "transport"))
+ROUTE_SWITCH_RATIO = 0.9  # switch only to a route at least 10 % cheaper
+ROUTE_HOLD_STEPS = 5  # at most one switch per session every 5 periods
+DEFAULT_KAPPA = 1.0 / 3.0  # λ·c of a fresh link (λ_0 = 1/(H·c) with H = 3)
 
 
 class SwarmControlPolicy:
@@ -82,6 +95,7 @@ class SwarmControlPolicy:
         self._last: Action | None = None
         self._routes: np.ndarray | None = None
         self._failures = 0
+        self._last_switch = np.full(spec.num_sessions, 0)
 
     def _program_for(self, directive: Directive) -> None:
         """Compile ``directive``, instantiate this node's program and solver, check the message size."""
@@ -95,6 +109,7 @@ class SwarmControlPolicy:
         hi = float(directive.constraint("p_max_dbm", self.agent, spec.p_max_dbm))
         codec = ObservationCodec(spec, solver.layout, (lo, hi), scheme=self.scheme)  # raises on a small message
         self.program, self.node_program, self.role, self.solver, self.codec = program, node, node.role, solver, codec
+        self.gap = fit_gap(spec.channel).gap_linear
         self.directive = directive
 
     def set_directive(self, directive: Directive) -> None:
@@ -176,7 +191,8 @@ class SwarmControlPolicy:
                 rates[s] = r
         action["set_rate"] = set_rate
         action["source_rate_bps"] = np.clip(rates, space["source_rate_bps"].low, space["source_rate_bps"].high)
-        action["next_hop"] = self._next_hops(observation, solution)
+        hops, distance = self._route(observation, self._next_hops(observation, solution), inputs, inbox)
+        action["next_hop"] = hops
         if (self.role.optimizes_location and not spec.hold and solution.position_setpoint_m is not None
                 and np.all(np.isfinite(solution.position_setpoint_m))):
             action["motion_mode"] = MOTION_POSITION
@@ -188,8 +204,67 @@ class SwarmControlPolicy:
         carried = self.codec.carried_rates(observation, self.codec.upstream(observation, inbox),
                                            {s: float(action["source_rate_bps"][s]) if set_rate[s] else r
                                             for s, r in inputs.source_rate_bps.items()})
-        action["message"] = self.codec.encode(message, forwarded, carried)
+        action["message"] = self.codec.encode(message, forwarded, carried, distance)
         return action
+
+    def _route(self, observation: Observation, hops: np.ndarray, inputs: NodeInputs,
+               inbox: dict[int, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """Price-based Bellman–Ford (module docstring): the next hops after switching, and D_i^s."""
+        spec, me, codec = self.spec, self.spec.index, self.codec
+        s_count, n = spec.num_sessions, spec.num_nodes
+        distance = np.full(s_count, -1.0)
+        net, phys = observation["L3_network"], observation["L1_physical"]
+        active = np.asarray(observation["L4_transport"]["session_active"], dtype=bool)
+        ids = np.asarray(net["neighbor_id"], dtype=int)
+        slot_of = {int(j): k for k, j in enumerate(ids) if 0 <= j < n}
+        sinr_out = 10.0 ** (np.asarray(phys["sinr_out_db"], dtype=float) / 10.0)
+        cap = np.maximum(np.asarray(shannon_capacity_bps(sinr_out, self.gap, spec.channel), dtype=float), 1e-3)
+        lay = codec.layout
+
+        def price_from(k: int) -> float | None:  # λ of link (me, k), as k's message reports it
+            msg = inbox.get(k)
+            if msg is None:
+                return None
+            for tx, _c, lam, _psi, _m in lay.slots(msg):
+                if round(tx) == me and lam > 0.0:
+                    return float(lam)
+            return None
+
+        priced = {k: price_from(k) for k in set(inputs.next_hop.values())}
+        products = [lam * cap[slot_of[k]] for k, lam in priced.items() if lam is not None and k in slot_of]
+        kappa = float(np.mean(products)) if products else DEFAULT_KAPPA
+        static = self.program.sets.candidates.get(me, {})
+        for s in range(s_count):
+            if not active[s]:
+                continue
+            if bool(net["is_destination"][s]):
+                distance[s] = 0.0
+                continue
+            current = int(hops[s]) if s in inputs.next_hop else None
+            options = set(static.get(s, ())) | ({current} if current is not None else set())
+            values: dict[int, float] = {}
+            for k in options:
+                msg, slot = inbox.get(k), slot_of.get(k)
+                if msg is None or slot is None:
+                    continue
+                downstream = float(codec.distance_of(msg)[s])
+                if downstream < 0.0:
+                    continue
+                lam = priced.get(k) if k == current else None
+                values[k] = (lam if lam is not None else kappa / cap[slot]) + downstream
+            if not values:
+                continue
+            best = min(values, key=values.get)
+            chosen = current if current in values else best
+            if (s in self.role.next_hop_candidates and current is not None and best != current
+                    and best in self.role.next_hop_candidates[s]
+                    and (current not in values or values[best] < ROUTE_SWITCH_RATIO * values[current])
+                    and self._step - self._last_switch[s] >= ROUTE_HOLD_STEPS):
+                hops[s] = best
+                chosen = best
+                self._last_switch[s] = self._step
+            distance[s] = values[chosen] if current is not None else values[best]
+        return hops, distance
 
 
 __all__ = ["DEFAULT_DIRECTIVE", "SwarmControlPolicy"]

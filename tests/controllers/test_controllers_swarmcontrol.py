@@ -13,7 +13,7 @@ from controllers.observation_inputs import ObservationCodec
 from controllers.swarmcontrol import SwarmControlPolicy
 from decomposition.directive import Directive
 
-MESSAGE_SIZE = 32  # s3: 22 floats of the layout (2 sessions, 3 sub-channels) + 4 of the route trailer
+MESSAGE_SIZE = 32  # s3: 22 floats of the layout (2 sessions, 3 sub-channels) + 6 of the route trailer
 
 
 def _env(name: str = "s3", periods: int = 30, message_size: int = MESSAGE_SIZE):
@@ -50,7 +50,7 @@ def test_a_small_message_size_is_rejected_at_reset_with_the_size_to_use():
     env = _env(message_size=8)
     env.reset(seed=0)
     policy = SwarmControlPolicy(scenario=env.scenario)
-    with pytest.raises(ValueError, match=r"message_size=26"):
+    with pytest.raises(ValueError, match=r"message_size=28"):
         policy.reset("S1", controllers.spec_for(env, "S1"))
 
 
@@ -179,3 +179,25 @@ def test_the_wire_format_round_trips_the_interference_prices():
     assert back[lay.received][0] == pytest.approx(3e-14, rel=1e-5)
     hops, rates = codec.trailer_of(back)
     assert hops.tolist() == [6, -1] and rates[0] == pytest.approx(2e4)
+
+
+def test_price_based_routing_switches_only_among_candidates_with_hysteresis():
+    env = _env(periods=40)
+    directive = Directive(objective="max_log_rate", layers=("physical", "transport", "network"))
+    policies = controllers.make_policies("swarmcontrol", env, directive=directive, scenario=env.scenario)
+    trace = controllers.run_episode(env, policies, seed=0)
+    candidates = policies["S1"].program.sets.candidates
+    switches: dict[tuple[int, int], list[int]] = {}
+    previous = trace.snapshots[0].routes
+    for t, snap in enumerate(trace.snapshots):
+        assert all(path is not None for path in snap.paths)  # loop-free, never broken
+        for s, i in zip(*np.nonzero(snap.routes != previous), strict=True):
+            if i in candidates and s in candidates[i]:
+                assert snap.routes[s, i] in candidates[i][s]
+                switches.setdefault((int(s), int(i)), []).append(t)
+        previous = snap.routes
+    assert switches  # it does re-route on s3
+    for times in switches.values():
+        assert np.all(np.diff(times) >= 5)
+    distances = policies["D1"].codec.distance_of(policies["D1"].codec.decode(trace.actions[-1]["D1"]["message"]))
+    assert distances[0] == 0.0
