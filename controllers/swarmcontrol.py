@@ -21,8 +21,11 @@ period it
    D_i^s = min_k [w_ik + D_k^s] over the compiled next-hop candidates k, with w_ik = λ_ik (the
    price k's message reports for the link) on the link it uses and κ/ĉ_ik elsewhere, ĉ_ik the
    capacity of the SINR k feeds back and κ the mean λ·c of its priced links (1/3 before any);
-   it switches only to a route ≥ 10 % cheaper and at most every 5 periods (hysteresis; the
-   candidates are one hop closer by hop count, so routes stay loop-free). Every node advertises
+   it switches only to a route ≥ 10 % cheaper, at most every 5 periods, and only in its own
+   phase of that cycle (period + node index ≡ 0 mod 5, so neighbors do not all jump onto the same
+   relay at once); a next hop outside the candidates (a start-up route) is replaced at once,
+   unless it is the destination. The
+   candidates are one hop closer by hop count, so routes stay loop-free. Every node advertises
    D_i^s (0 at the destination);
 4. maps the `NodeSolution` to an env action: ``tx_power_dbm``, ``set_rate = 1`` and
    ``source_rate_bps`` for the sessions whose rate it optimizes, ``next_hop`` (the program's
@@ -256,10 +259,14 @@ class SwarmControlPolicy:
                 continue
             best = min(values, key=values.get)
             chosen = current if current in values else best
-            if (s in self.role.next_hop_candidates and current is not None and best != current
-                    and best in self.role.next_hop_candidates[s]
-                    and (current not in values or values[best] < ROUTE_SWITCH_RATIO * values[current])
-                    and self._step - self._last_switch[s] >= ROUTE_HOLD_STEPS):
+            choices = self.role.next_hop_candidates.get(s, ())
+            # a next hop outside the candidates (e.g. a start-up route) is replaced at once, unless it
+            # is the destination itself (a direct link the compile-time radio map did not show)
+            outside = current is not None and current not in choices and current != spec.sessions[s].destination
+            if (choices and current is not None and best != current and best in choices
+                    and (outside or ((current not in values or values[best] < ROUTE_SWITCH_RATIO * values[current])
+                                     and self._step - self._last_switch[s] >= ROUTE_HOLD_STEPS
+                                     and (self._step + me) % ROUTE_HOLD_STEPS == 0))):
                 hops[s] = best
                 chosen = best
                 self._last_switch[s] = self._step
