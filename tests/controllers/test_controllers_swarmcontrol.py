@@ -80,6 +80,13 @@ def test_inputs_built_from_the_observation_match_the_true_links():
             assert link.sinr == pytest.approx(world.radio_state.sinr[link.tx, i], rel=1e-3)
             assert link.gain == pytest.approx(world.radio_state.gain[link.tx, i], rel=1e-3)
         assert inputs.tx_power_w == pytest.approx(world.tx_power_w[i], rel=1e-4)
+        downstream = {int(p[h + 1]) for p in world.paths() if p for h in range(len(p) - 1) if p[h] == i}
+        assert {link.rx for link in inputs.out_links} == downstream
+        for link in inputs.out_links:
+            assert link.sinr == pytest.approx(world.radio_state.sinr[i, link.rx], rel=1e-3)
+        for j, g in inputs.neighbor_gain.items():
+            assert g == pytest.approx(world.radio_state.gain[j, i], rel=1e-3)
+        assert inputs.noise_w == pytest.approx(world.radio_state.noise_w, rel=1e-4)
 
 
 def test_an_action_depends_only_on_the_observation():
