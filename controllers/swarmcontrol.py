@@ -31,7 +31,18 @@ period it
    ``source_rate_bps`` for the sessions whose rate it optimizes, ``next_hop`` (the program's
    choice where it chooses routes, else the observed route) and a position setpoint where the
    program returns one for a node that optimizes its location (``motion`` layer, free nodes
-   only; the ``max_log_rate`` program returns none yet, so such nodes hover), and the message.
+   only), and the message.
+5. motion (``motion`` layer, free nodes, when the node program returns no setpoint — the
+   ``max_log_rate`` program does not): projected Lagrangian ascent on π_i,
+
+       ∇_{π_i}L = Σ_{l: tx=i} ψ_l·∇ln G_{i,rx(l)} + Σ_{l: rx=i} ψ_l·[∇ln G_{tx(l),i}
+                  − Σ_j (ζ·G_{j,i}·p_j/I_l)·∇ln G_{j,i}] − Σ_{l∌i} m_l·ζ·G_{i,rx(l)}·p_i·∇ln G_{i,rx(l)},
+
+   ∇_{π_i} ln G_{i,k} = η(π_k − π_i)/d² (0 inside 1 m). ψ of its own out-links and m_l of the
+   links its neighbors receive come from their messages, ψ of its in-links from its own program,
+   positions from the messages (else the beacons). It moves toward π_i + 5 m²·∇L/Σψ, at most
+   v_max·Δt, projected on the room box shrunk by 1 m at 1–6 m altitude and pushed apart
+   (pairwise, in turn) to the separation distance from every neighbor;
 
 Messages (one vector per node per period; `decomposition.solvers.base.MessageLayout` then the
 route trailer of `controllers.observation_inputs`): position, power, sub-channel, the path price
@@ -70,6 +81,9 @@ DEFAULT_DIRECTIVE = Directive(objective="max_log_rate", layers=("physical", "tra
 ROUTE_SWITCH_RATIO = 0.9  # switch only to a route at least 10 % cheaper
 ROUTE_HOLD_STEPS = 5  # at most one switch per session every 5 periods
 DEFAULT_KAPPA = 1.0 / 3.0  # λ·c of a fresh link (λ_0 = 1/(H·c) with H = 3)
+MOTION_GAIN_M2 = 5.0  # step length = gain × |∇L|/Σψ (1/m), capped at v_max·Δt
+MOTION_MARGIN_M = 1.0  # free nodes stay in the room box shrunk by 1 m
+MOTION_ALTITUDE_M = (1.0, 6.0)
 
 
 class SwarmControlPolicy:
@@ -196,11 +210,14 @@ class SwarmControlPolicy:
         action["source_rate_bps"] = np.clip(rates, space["source_rate_bps"].low, space["source_rate_bps"].high)
         hops, distance = self._route(observation, self._next_hops(observation, solution), inputs, inbox)
         action["next_hop"] = hops
-        if (self.role.optimizes_location and not spec.hold and solution.position_setpoint_m is not None
-                and np.all(np.isfinite(solution.position_setpoint_m))):
-            action["motion_mode"] = MOTION_POSITION
-            action["position_m"] = np.clip(np.asarray(solution.position_setpoint_m, dtype=np.float32),
-                                           space["position_m"].low, space["position_m"].high)
+        if self.role.optimizes_location and not spec.hold:
+            target = solution.position_setpoint_m
+            if target is None or not np.all(np.isfinite(target)):
+                target = self._motion(observation, inputs, inbox, message)
+            if target is not None and np.all(np.isfinite(target)):
+                action["motion_mode"] = MOTION_POSITION
+                action["position_m"] = np.clip(np.asarray(target, dtype=np.float32),
+                                               space["position_m"].low, space["position_m"].high)
         n = spec.num_nodes
         forwarded = {s: int(nh) for s, nh in enumerate(action["next_hop"])
                      if s in inputs.next_hop and 0 <= nh < n and nh != spec.index}
@@ -209,6 +226,78 @@ class SwarmControlPolicy:
                                             for s, r in inputs.source_rate_bps.items()})
         action["message"] = self.codec.encode(message, forwarded, carried, distance)
         return action
+
+    def _motion(self, observation: Observation, inputs: NodeInputs, inbox: dict[int, np.ndarray],
+                message: np.ndarray) -> np.ndarray | None:
+        """Projected Lagrangian ascent on the node's position (module docstring), or None with no gradient."""
+        spec, me, lay = self.spec, self.spec.index, self.codec.layout
+        eta = float(spec.channel.path_loss_exponent)
+        here = np.asarray(inputs.position_m, dtype=float)
+        net = observation["L3_network"]
+        ids = np.asarray(net["neighbor_id"], dtype=int)
+        in_range = np.asarray(net["neighbor_in_range"], dtype=bool)
+        seen = np.asarray(net["neighbor_position_m"], dtype=float)
+        where = {int(j): seen[k] for k, j in enumerate(ids) if in_range[k] and 0 <= j < spec.num_nodes}
+        where.update({j: np.asarray(msg[lay.position], dtype=float) for j, msg in inbox.items()})
+
+        def grad_ln_gain(j: int) -> np.ndarray:  # ∇_{π_me} ln G(me, j) = η(π_j − π_me)/d² beyond d_0 = 1 m
+            delta = where[j] - here
+            d2 = float(delta @ delta)
+            return eta * delta / d2 if d2 > 1.0 else np.zeros(3)
+
+        grad = np.zeros(3)
+        weight = 0.0
+        for j, msg in inbox.items():  # the links it transmits on, and the other links its neighbors receive
+            if j not in where:
+                continue
+            for tx, ch, _lam, psi, m in lay.slots(msg):
+                if tx < 0:
+                    continue
+                if round(tx) == me:
+                    grad += psi * grad_ln_gain(j)
+                    weight += abs(psi)
+                elif inputs.tx_power_w > 0.0 and inputs.out_links:
+                    zeta = self.codec.zeta[inputs.channel, int(np.clip(round(ch), 0, self.codec.num_channels - 1))]
+                    grad -= m * zeta * inputs.neighbor_gain.get(j, 0.0) * inputs.tx_power_w * grad_ln_gain(j)
+        own = {round(row[0]): float(row[3]) for row in lay.slots(message) if row[0] >= 0}
+        for link in inputs.in_links:  # the links it receives: toward the transmitter, away from interferers
+            psi = own.get(link.tx, 0.0)
+            if psi <= 0.0 or link.tx not in where:
+                continue
+            term = grad_ln_gain(link.tx)
+            for j, msg in inbox.items():
+                p_j = float(msg[lay.power])
+                if j == link.tx or j not in where or not p_j > 0.0:
+                    continue
+                zeta = self.codec.zeta[int(np.clip(round(float(msg[lay.channel])), 0, self.codec.num_channels - 1)),
+                                       link.channel]
+                term = term - zeta * inputs.neighbor_gain.get(j, 0.0) * p_j / link.interference_w * grad_ln_gain(j)
+            grad += psi * term
+            weight += psi
+        if weight <= 0.0 or not np.all(np.isfinite(grad)):
+            return None
+        scaled = grad / weight  # 1/m: a single unbalanced link at d metres gives η/d
+        reach = spec.flight.max_speed_mps * spec.control_period_s
+        length = float(np.linalg.norm(scaled)) * MOTION_GAIN_M2
+        if length <= 0.0:
+            return None
+        target = here + scaled / np.linalg.norm(scaled) * min(reach, length)
+        lo = np.asarray(spec.bounds_min_m, dtype=float) + MOTION_MARGIN_M
+        hi = np.asarray(spec.bounds_max_m, dtype=float) - MOTION_MARGIN_M
+        lo[2], hi[2] = max(lo[2], MOTION_ALTITUDE_M[0]), min(hi[2], MOTION_ALTITUDE_M[1])
+        hi = np.maximum(hi, lo)
+        target = np.clip(target, lo, hi)
+        d_safe = float(spec.flight.min_separation_m)
+        for j in sorted(where):  # sequential pairwise push-apart
+            delta = target - where[j]
+            d = float(np.linalg.norm(delta))
+            if d < d_safe:
+                away = delta / d if d > 1e-9 else np.array([0.0, 0.0, 1.0])
+                target = np.clip(where[j] + d_safe * away, lo, hi)
+        step = target - here
+        if float(np.linalg.norm(step)) > reach:  # the push-apart must not exceed the speed limit either
+            target = np.clip(here + step * (reach / float(np.linalg.norm(step))), lo, hi)
+        return target
 
     def _route(self, observation: Observation, hops: np.ndarray, inputs: NodeInputs,
                inbox: dict[int, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:

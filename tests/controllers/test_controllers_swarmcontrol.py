@@ -208,3 +208,29 @@ def test_price_based_routing_switches_only_among_candidates_with_hysteresis():
         assert np.all(np.diff(times) >= 5)
     distances = policies["D1"].codec.distance_of(policies["D1"].codec.decode(trace.actions[-1]["D1"]["message"]))
     assert distances[0] == 0.0
+
+
+def test_motion_moves_free_relays_within_limits_and_never_moves_held_nodes():
+    env = _env("s5", periods=25, message_size=40)
+    directive = Directive(objective="max_log_rate", layers=("physical", "transport", "motion"))
+    policies = controllers.make_policies("swarmcontrol", env, directive=directive, scenario=env.scenario)
+    trace = controllers.run_episode(env, policies, seed=0)
+    fixed = np.array([not node.movable for node in env.scenario.nodes])
+    positions = np.array([s.positions_m for s in trace.snapshots])
+    assert np.allclose(positions[:, fixed], positions[0, fixed])
+    assert np.abs(positions[-1, ~fixed] - positions[0, ~fixed]).max() > 0.5  # free relays do move
+    lo, hi = np.asarray(env.scenario.bounds.min_m), np.asarray(env.scenario.bounds.max_m)
+    for actions in trace.actions:
+        for agent, action in actions.items():
+            assert _in_space(env, agent, action)
+            i = env.possible_agents.index(agent)
+            if action["motion_mode"] == 2:
+                assert not fixed[i]
+                target = np.asarray(action["position_m"])
+                assert np.all(target >= lo + 1.0 - 1e-4) and np.all(target <= hi - 1.0 + 1e-4)
+    for t, actions in enumerate(trace.actions[1:], start=1):
+        for agent, action in actions.items():
+            if action["motion_mode"] == 2:
+                i = env.possible_agents.index(agent)
+                step = np.linalg.norm(action["position_m"] - trace.snapshots[t - 1].positions_m[i])
+                assert step <= env.scenario.flight.max_speed_mps * env.scenario.control_period_s + 1e-3
