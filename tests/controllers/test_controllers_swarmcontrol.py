@@ -113,15 +113,32 @@ def test_an_action_depends_only_on_the_observation():
 def test_s3_delivered_throughput_beside_best_response_and_no_control():
     """Reported, not ranked: mean network throughput over the last 20 of 60 periods, seed 0."""
     results = {}
-    for scheme in ("swarmcontrol", "jotp", "best_response", "no_control"):
+    routed = Directive(objective="max_log_rate", layers=("physical", "transport", "network"))
+    for label, scheme in (("swarmcontrol", "swarmcontrol"), ("swarmcontrol+network", "swarmcontrol"),
+                          ("jotp", "jotp"), ("best_response", "best_response"), ("no_control", "no_control")):
         env = _env(periods=60)
         options = {"scenario": env.scenario} if scheme in ("swarmcontrol", "jotp") else {}
+        if label == "swarmcontrol+network":
+            options["directive"] = routed
         trace = controllers.run_episode(env, controllers.make_policies(scheme, env, **options), seed=0)
-        results[scheme] = float(trace.network_throughput_bps()[-20:].mean())
+        results[label] = float(trace.network_throughput_bps()[-20:].mean())
     print("s3 network throughput, last 20 of 60 periods (kbit/s): "
           + ", ".join(f"{k}={v / 1e3:.1f}" for k, v in results.items()))
-    assert results["swarmcontrol"] > 0.0
+    assert results["swarmcontrol"] > 0.0 and results["swarmcontrol+network"] > 0.0
     assert results["jotp"] > 0.0
+
+
+def test_lost_and_late_messages_keep_actions_valid():
+    env = swarm_env.parallel_env("s3", physics="kinematic", max_periods=30, message_size=MESSAGE_SIZE,
+                                 message_loss=0.3, message_delay_steps=2)
+    directive = Directive(objective="max_log_rate", layers=("physical", "transport", "network"))
+    trace = controllers.run_episode(
+        env, controllers.make_policies("swarmcontrol", env, directive=directive, scenario=env.scenario), seed=4)
+    for actions in trace.actions:
+        for agent, action in actions.items():
+            assert _in_space(env, agent, action), agent
+    assert all(path is not None for path in trace.snapshots[-1].paths)
+    assert all(report["ok"] for step in trace.status for report in step.values())
 
 
 def test_a_solver_failure_keeps_the_last_power_and_is_reported(monkeypatch):
