@@ -24,9 +24,8 @@ period it
    it switches only to a route ≥ 10 % cheaper, at most every 5 periods, and only in its own
    phase of that cycle (period + node index ≡ 0 mod 5, so neighbors do not all jump onto the same
    relay at once); a next hop outside the candidates (a start-up route) is replaced at once,
-   unless it is the destination. The
-   candidates are one hop closer by hop count, so routes stay loop-free. Every node advertises
-   D_i^s (0 at the destination);
+   unless it is the destination. The candidates are one hop closer by hop count, so routes stay
+   loop-free. Every node advertises D_i^s (0 at the destination);
 4. maps the `NodeSolution` to an env action: ``tx_power_dbm``, ``set_rate = 1`` and
    ``source_rate_bps`` for the sessions whose rate it optimizes, ``next_hop`` (the program's
    choice where it chooses routes, else the observed route) and a position setpoint where the
@@ -48,8 +47,8 @@ Messages (one vector per node per period; `decomposition.solvers.base.MessageLay
 route trailer of `controllers.observation_inputs`): position, power, sub-channel, the path price
 q_i^s and out price per session, the received power per sub-channel, one slot per incoming link
 (tx, c_l, λ_l, ψ_l, m_l), then the next hop, the carried rate and the route distance D_i^s per
-session. The env's
-``message_size`` must hold all of it; `reset` raises with the size to pass to ``parallel_env``.
+session: 5 + 2·S + K + 5·S + 3·S floats (28 on Scenario 3). The env's ``message_size`` must hold
+all of it; `reset` raises with the size to pass to ``parallel_env``.
 
 Static configuration. Compiling needs the scenario (the node table, the sessions, the initial
 radio map that defines next-hop candidates and which nodes transmit), which `PolicySpec` does not
@@ -150,20 +149,21 @@ class SwarmControlPolicy:
         if self._routes is None:  # start-up routes: what a scheme that does not route keeps
             self._routes = np.asarray(observation["L3_network"]["next_hop"], dtype=np.int64).copy()
         inbox = self.codec.inbox(observation)
+        action = None
         try:
             inputs = self.codec.build(observation, inbox, self._step)
             solution, message = self.solver.step(inputs)
-        except Exception as exc:  # a broken node program must not bring the node down
-            solution, message = None, None
-            failure = f"failed: {type(exc).__name__}: {exc}"
-        else:
             failure = solution.status if solution.failed else None
+            if not (solution.failed and self._last is not None):
+                action = self._to_action(observation, solution, message, inputs, inbox)
+        except Exception as exc:  # a broken node program must not bring the node down
+            solution, action = None, None
+            failure = f"failed: {type(exc).__name__}: {exc}"
         self._step += 1
-        if solution is None or (solution.failed and self._last is not None):
+        if action is None:
             self._failures += 1
             self._status = {"ok": False, "status": failure, "failures": self._failures, "step": self._step}
             return self._keep_last(observation)
-        action = self._to_action(observation, solution, message, inputs, inbox)
         if solution.failed:
             self._failures += 1
             self._status = {"ok": False, "status": failure, "failures": self._failures, "step": self._step}
