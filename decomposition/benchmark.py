@@ -253,12 +253,15 @@ def report(results: Sequence[SizeResult], checkpoints: Sequence[int], seed: int)
     lines += [head, "-" * len(head)]
     for r in results:
         goal_it = GAP_GOAL_ITERATIONS.get(r.nodes)
-        for c in checkpoints:
+        rows = list(checkpoints)
+        if 0 < r.iterations_run < rows[-1] and r.iterations_run not in rows:  # the last iteration the budget allowed
+            rows = sorted([*rows, r.iterations_run])
+        for c in rows:
             goal = "—" if goal_it is None or c != goal_it else f"≤ 1 % by {goal_it}"
             if r.trace is None or c > r.iterations_run:
                 lines.append(f"{r.name:>10} {c:>6} | {'n/a (budget)':>11} {'':>10} {'':>10} | "
                              f"{'' if r.ref.value is None else f'{r.ref.value:.4f}':>10} {'n/a':>12} | "
-                             f"{goal:>14} {'NO' if goal != '—' else '—':>4}")
+                             f"{goal:>14} {'n/a' if goal != '—' else '—':>4}")
                 continue
             u, nominal, viol = (float(a[c - 1]) for a in (r.trace.delivered_objective, r.trace.objective,
                                                             r.trace.violation))

@@ -30,3 +30,12 @@ def test_a_budget_too_small_for_the_checkpoints_prints_na(monkeypatch):
     monkeypatch.setattr(benchmark, "BUDGET_MARGIN", 1e-9)  # no iteration fits after the probe
     text = benchmark.main(["--sizes", "8", "--iterations", "5", "--max-seconds", "60"])
     assert "n/a (budget)" in text and "distributed run cut by the budget" in text
+
+
+def test_a_run_cut_by_the_budget_reports_its_last_iteration():
+    text = benchmark.main(["--sizes", "8", "--iterations", "5", "1000000", "--max-seconds", "6"])
+    run = int(next(line for line in text.splitlines() if line.split()[:1] == ["s3"]).split()[-1])
+    assert 5 <= run < 1000000
+    gap_rows = [line.split() for line in text.splitlines() if line.split()[:2] == ["s3", str(run)]]
+    assert gap_rows and "%" in gap_rows[0]
+    assert "n/a (budget)" in text and f"-> {run} of 1000000 iterations" in text
