@@ -88,6 +88,8 @@ class SwarmWorld:
         self.step_count = 0
         self.time_s = 0.0
         self.failed = np.zeros(self.n, dtype=bool)
+        self._paths_of: np.ndarray | None = None  # the next-hop table self._paths was traced from
+        self._paths: tuple[tuple[int, ...] | None, ...] = ()
         self.fading_rng = np.random.default_rng(fading_seq)
         state = self.flight.reset(self.scenario.initial_positions_m(), np.random.default_rng(flight_seq))
         self.radio.reset(self.n, np.random.default_rng(radio_seq))
@@ -188,11 +190,8 @@ class SwarmWorld:
 
     def _route_members_transmitting(self) -> np.ndarray:
         airtime = np.zeros(self.n)
-        for s in range(self.num_sessions):
-            if not self.session_active[s]:
-                continue
-            path = trace_path(self.next_hop[s], self.sources[s], self.destinations[s])
-            if path:
+        for active, path in zip(self.session_active, self.paths(), strict=True):
+            if active and path:
                 airtime[list(path[:-1])] = 1.0
         return airtime
 
@@ -243,11 +242,14 @@ class SwarmWorld:
 
     # --- read-outs ------------------------------------------------------------------------
     def paths(self) -> tuple[tuple[int, ...] | None, ...]:
-        out = []
-        for s in range(self.num_sessions):
-            path = trace_path(self.next_hop[s], self.sources[s], self.destinations[s])
-            out.append(tuple(int(i) for i in path) if path else None)
-        return tuple(out)
+        """Each session's route (source..destination), None when broken; traced once per routing table."""
+        if self._paths_of is not self.next_hop:
+            out = []
+            for s in range(self.num_sessions):
+                path = trace_path(self.next_hop[s], self.sources[s], self.destinations[s])
+                out.append(tuple(int(i) for i in path) if path else None)
+            self._paths, self._paths_of = tuple(out), self.next_hop
+        return self._paths
 
     def battery_fraction(self) -> np.ndarray:
         drained = self.time_s / self.config.battery_autonomy_s
