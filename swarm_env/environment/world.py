@@ -11,6 +11,13 @@ One `step` is one control period Δt of the scenario:
    plane's airtimes by damped fixed-point passes (step 4);
 4. the fluid data plane moves traffic along the routes over the goodput matrix;
 5. AIMD updates the rates of sessions no controller drives; messages are delivered.
+
+Known limitation (to be fixed with a MAC model): the radios are work-conserving and have no backoff,
+so a node with a backlog transmits all the time. Where co-channel neighbours are all backlogged the
+airtime fixed point is degenerate (every packet collides: the exact fixed point is collapse), and the
+three damped passes stop short of it, leaving such links near R_b/4 (e.g. Best Response on s3 settles
+at 62.5 kbit/s per session whatever the seed). Carrier sense or collision backoff in the data plane is
+the planned fix; results on saturated shared bands should be read with this in mind.
 """
 
 from __future__ import annotations
