@@ -12,12 +12,11 @@ One `step` is one control period Δt of the scenario:
 4. the fluid data plane moves traffic along the routes over the goodput matrix;
 5. AIMD updates the rates of sessions no controller drives; messages are delivered.
 
-Known limitation (to be fixed with a MAC model): the radios are work-conserving and have no backoff,
-so a node with a backlog transmits all the time. Where co-channel neighbours are all backlogged the
-airtime fixed point is degenerate (every packet collides: the exact fixed point is collapse), and the
-three damped passes stop short of it, leaving such links near R_b/4 (e.g. Best Response on s3 settles
-at 62.5 kbit/s per session whatever the seed). Carrier sense or collision backoff in the data plane is
-the planned fix; results on saturated shared bands should be read with this in mind.
+The radios have a fluid MAC (`swarm_env.network.mac`): each limits the fraction of the period it
+may transmit, halving it after a period in which most of its packets collided and raising it
+additively otherwise (binary exponential backoff in fluid form). Without it, backlogged co-channel
+radios transmit all the time and a saturated shared band collapses for good (every packet collides).
+Like real backoff it is not fair: on a saturated band one session can capture the channel.
 """
 
 from __future__ import annotations
@@ -40,7 +39,9 @@ from swarm_env.network import (
     trace_path,
 )
 from swarm_env.network.channels import fdm_channels
+from swarm_env.network.mac import backoff_cap
 from swarm_env.radio.collisions import expected_link_goodput_bps
+from swarm_env.radio.gmsk import gmsk_goodput_bps
 from swarm_env.radio.model import RadioModel
 from swarm_env.radio.noise import noise_w as effective_noise_w
 from swarm_env.scenario import Scenario
@@ -95,6 +96,8 @@ class SwarmWorld:
         self.step_count = 0
         self.time_s = 0.0
         self.failed = np.zeros(self.n, dtype=bool)
+        self.mac_cap = np.ones(self.n)  # each radio's attempt limit (swarm_env.network.mac)
+        self.collision_success = np.ones(self.n)
         self._paths_of: np.ndarray | None = None  # the next-hop table self._paths was traced from
         self._paths: tuple[tuple[int, ...] | None, ...] = ()
         self.fading_rng = np.random.default_rng(fading_seq)
@@ -149,7 +152,7 @@ class SwarmWorld:
             flow = advance_flow(
                 self.queues_bits, self.next_hop, self.link_goodput_bps, offered, self.sources,
                 self.destinations, self.session_active, sc.network.buffer_bits, dt,
-                n_substeps=max(FLOW_SUBSTEPS, longest + 1),
+                n_substeps=max(FLOW_SUBSTEPS, longest + 1), airtime_cap=self.mac_cap,
             )
             airtime = np.asarray(flow.airtime)
             if fixed_point_pass + 1 == AIRTIME_FIXED_POINT_PASSES or np.max(
@@ -163,6 +166,7 @@ class SwarmWorld:
         self.forwarded_bps = flow.transmitted_bits / dt
         self.dropped_bps = flow.dropped_bits / dt
         self.airtime = np.array(flow.airtime)
+        self.mac_cap = backoff_cap(self.mac_cap, self.collision_success, self.airtime > 0)
         self.aimd_rate_bps = next_source_rates(self.source_rate_bps, flow, self.sources, self.aimd)
         self.in_range = self._reachable(self.radio_state.gain)
         self.messages.send(commands.messages, self.in_range)
@@ -218,21 +222,28 @@ class SwarmWorld:
 
     def _link_goodput(self, activity: np.ndarray) -> np.ndarray:
         """The goodput matrix the data plane uses: collision-averaged on the links of every route
-        (a stopped session's route still drains its queued bits)."""
+        (a stopped session's route still drains its queued bits). Also records, per transmitter, the
+        fraction of its interference-free goodput its links kept (the MAC's collision measure)."""
         goodput = np.array(self.radio_state.goodput_bps, dtype=float)
         goodput[self.failed, :] = 0.0
         goodput[:, self.failed] = 0.0
-        links = sorted({
-            (int(path[h]), int(path[h + 1]))
-            for path in self.paths() if path
-            for h in range(len(path) - 1)
-        })
+        links = sorted({(int(path[h]), int(path[h + 1])) for path in self.paths() if path
+                        for h in range(len(path) - 1)})
+        self.collision_success = np.ones(self.n)
         if links:
             arr = np.array(links, dtype=np.int64)
             rs = self.radio_state
-            goodput[arr[:, 0], arr[:, 1]] = expected_link_goodput_bps(
+            tx, rx = arr[:, 0], arr[:, 1]
+            expected = expected_link_goodput_bps(
                 rs.gain, self.tx_power_w, activity, self.channel, arr, rs.noise_w, self.scenario.channel,
             )
+            expected[self.failed[tx] | self.failed[rx]] = 0.0
+            goodput[tx, rx] = expected
+            alone = gmsk_goodput_bps(np.asarray(rs.gain, dtype=float)[tx, rx] * self.tx_power_w[tx] / rs.noise_w,
+                                     self.scenario.channel)
+            kept = np.bincount(tx, weights=expected, minlength=self.n)
+            possible = np.bincount(tx, weights=alone, minlength=self.n)
+            self.collision_success = np.where(possible > 0, kept / np.maximum(possible, 1e-300), 1.0)
         return goodput
 
     def _setpoints(self, commands: Commands) -> FlightSetpoints:

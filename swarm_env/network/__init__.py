@@ -15,6 +15,7 @@ from swarm_env.network.flow import (
     link_load_bps,
     weighted_max_min_share,
 )
+from swarm_env.network.mac import backoff_cap
 from swarm_env.network.routing import (
     NO_HOP,
     hop_indices,
@@ -45,6 +46,7 @@ __all__ = [
     "FlowStepResult",
     "advance_flow",
     "aimd_update",
+    "backoff_cap",
     "controller_rate_mask",
     "fdm_channels",
     "fluid_delivered_rate_bps",

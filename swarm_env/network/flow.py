@@ -113,12 +113,15 @@ def advance_flow(
     *,
     n_substeps: int = 10,
     airtime_rule: str = "proportional",
+    airtime_cap: ArrayLike | None = None,
 ) -> FlowStepResult:
     """Advance the fluid data plane by one control period. See the module docstring for the model.
 
     ``link_rate_bps[i, k]`` is the goodput of link i → k while i transmits, and its diagonal is
     ignored. ``buffer_bits`` is a scalar or broadcastable to (S, N), and inf means unlimited.
     ``next_hop`` is checked like an action (``validate_next_hop``).
+    ``airtime_cap`` (N,), optional: the most airtime each radio may use this period (a MAC's attempt
+    limit, e.g. `swarm_env.network.mac.backoff_cap`); default 1 everywhere.
     """
     link_rate = square_matrix(link_rate_bps, "link_rate_bps")
     n = link_rate.shape[0]
@@ -161,6 +164,10 @@ def advance_flow(
             SwarmEnvError,
         )
 
+    # the most airtime each radio may take this period (a MAC's attempt limit; 1 = always allowed)
+    cap = np.ones(n) if airtime_cap is None else np.clip(
+        nonnegative_array(airtime_cap, (n,), "airtime_cap"), 0.0, 1.0)
+
     # What each queue can do this period: its link, that link's rate, and its weight for the radio.
     forwards = routable_mask(table, dst)
     forwards[s_idx, dst] = False
@@ -189,7 +196,7 @@ def advance_flow(
         queues[s_idx, src] += injected_bits
         offered_bits += injected_bits
         need = np.where(can_send, queues / safe_capacity_bits, 0.0)
-        share = weighted_max_min_share(need.T, weight.T).T
+        share = weighted_max_min_share(need.T, weight.T, cap).T
         # A queue granted its whole need empties exactly, so no floating-point dust is left over.
         # Nothing moves without airtime, even a subnormal backlog whose need rounds to 0.
         send = np.where(can_send & (share > 0) & (share >= need), queues, share * capacity_bits)
