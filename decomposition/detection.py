@@ -26,6 +26,7 @@ from scipy.sparse.csgraph import shortest_path
 from decomposition.directive import Directive
 from decomposition.state import RANGE_SNR_DB, NetworkState
 from decomposition.symbols import SYMBOLS
+from swarm_env.radio.range import in_radio_range
 from swarm_env.scenario import Scenario
 from swarm_env.units import dbm_to_w
 
@@ -60,8 +61,7 @@ class IndexSets:
         dst = np.array([index[se.destination] for se in scenario.sessions], dtype=int)
         _, p_max_dbm = scenario.power_limits_dbm()
         threshold_db = max(float(directive.constraint("min_sinr_db", default=RANGE_SNR_DB)), RANGE_SNR_DB)
-        reach = state.gain * dbm_to_w(p_max_dbm)[:, None] / state.noise_w >= 10.0 ** (float(threshold_db) / 10.0)
-        np.fill_diagonal(reach, False)
+        reach = in_radio_range(state.gain, dbm_to_w(p_max_dbm), state.noise_w, threshold_db)
         hops = np.atleast_2d(shortest_path(csr_matrix(reach.T.astype(float)), directed=True, indices=dst,
                                            unweighted=True))
         roles = tuple(nd.role for nd in scenario.nodes)

@@ -29,6 +29,7 @@ from decomposition.state import LinkSet, NetworkState
 from swarm_env.messages import MessageChannel
 from swarm_env.network import trace_path
 from swarm_env.radio.capacity import fit_gap, shannon_capacity_bps
+from swarm_env.radio.range import in_radio_range
 from swarm_env.radio.sinr import channel_leakage_matrix
 from swarm_env.scenario import Scenario
 from swarm_env.units import dbm_to_w
@@ -69,9 +70,7 @@ def _power_limits_w(directive: Directive, scenario: Scenario) -> tuple[np.ndarra
 
 def message_neighbors(state: NetworkState, p_max_w: np.ndarray, snr_db: float = MESSAGE_RANGE_SNR_DB) -> np.ndarray:
     """(N, N) bool: receiver k hears sender i's control broadcast (SNR at full power ≥ ``snr_db``)."""
-    reach = state.gain * p_max_w[:, None] / state.noise_w >= 10.0 ** (snr_db / 10.0)
-    np.fill_diagonal(reach, False)
-    return reach
+    return in_radio_range(state.gain, p_max_w, state.noise_w, snr_db)
 
 
 @dataclass(frozen=True)

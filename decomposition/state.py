@@ -17,6 +17,7 @@ from swarm_env.network import fdm_channels, min_hop_routes, trace_path
 from swarm_env.radio.model import RadioModel
 from swarm_env.radio.noise import noise_w
 from swarm_env.radio.params import NEIGHBOR_SNR_DB
+from swarm_env.radio.range import in_radio_range
 from swarm_env.radio.sinr import channel_leakage_matrix
 from swarm_env.scenario import Scenario
 from swarm_env.units import dbm_to_w
@@ -50,8 +51,7 @@ class NetworkState:
         noise = noise_w(scenario.channel)
         if next_hop is None:
             _, p_max = scenario.power_limits_dbm()
-            reach = gain * dbm_to_w(p_max)[:, None] / noise >= 10.0 ** (RANGE_SNR_DB / 10.0)
-            np.fill_diagonal(reach, False)
+            reach = in_radio_range(gain, dbm_to_w(p_max), noise, RANGE_SNR_DB)
             _, dst = scenario.session_endpoints()
             next_hop = min_hop_routes(reach, dst)
         active = np.ones(len(scenario.sessions), dtype=bool)

@@ -16,15 +16,14 @@ import numpy as np
 from decomposition.directive import Directive
 from decomposition.state import RANGE_SNR_DB, NetworkState
 from swarm_env.network.routing import NO_HOP
+from swarm_env.radio.range import in_radio_range
 from swarm_env.scenario import Scenario
 from swarm_env.units import dbm_to_w
 
 
 def range_graph(state: NetworkState, p_max_w: np.ndarray) -> nx.DiGraph:
     """i → k where the SNR at full power reaches the env's range rule; weight = path loss in dB."""
-    snr = state.gain * p_max_w[:, None] / state.noise_w
-    reach = snr >= 10.0 ** (RANGE_SNR_DB / 10.0)
-    np.fill_diagonal(reach, False)
+    reach = in_radio_range(state.gain, p_max_w, state.noise_w, RANGE_SNR_DB)
     g = nx.DiGraph()
     g.add_nodes_from(range(len(p_max_w)))
     for i, k in zip(*np.nonzero(reach), strict=True):

@@ -44,6 +44,7 @@ from swarm_env.radio.collisions import expected_link_goodput_bps
 from swarm_env.radio.gmsk import gmsk_goodput_bps
 from swarm_env.radio.model import RadioModel
 from swarm_env.radio.noise import noise_w as effective_noise_w
+from swarm_env.radio.range import in_radio_range
 from swarm_env.scenario import Scenario
 from swarm_env.units import dbm_to_w
 
@@ -192,9 +193,7 @@ class SwarmWorld:
 
     def _reachable(self, gain: np.ndarray) -> np.ndarray:
         """Radio range: [i, k] when k decodes i at i's maximum power above `neighbor_snr_db`."""
-        snr = gain * self.p_max_w[:, None] / self.noise_w
-        reach = snr >= 10.0 ** (self.config.neighbor_snr_db / 10.0)
-        np.fill_diagonal(reach, False)
+        reach = in_radio_range(gain, self.p_max_w, self.noise_w, self.config.neighbor_snr_db)
         reach[self.failed, :] = False
         reach[:, self.failed] = False
         return reach

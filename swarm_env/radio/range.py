@@ -1,0 +1,16 @@
+"""Radio range: who can hear whom at full power, the one rule the env and the optimizers share."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from swarm_env.radio.params import NEIGHBOR_SNR_DB
+
+
+def in_radio_range(gain: ArrayLike, p_max_w: ArrayLike, noise_w: float, snr_db: float = NEIGHBOR_SNR_DB) -> np.ndarray:
+    """(N, N) bool: [i, k] when k hears i at i's full power, without interference, with SNR ≥ ``snr_db``."""
+    g = np.asarray(gain, dtype=float)
+    reach = g * np.asarray(p_max_w, dtype=float)[:, None] / noise_w >= 10.0 ** (snr_db / 10.0)
+    np.fill_diagonal(reach, False)
+    return reach
