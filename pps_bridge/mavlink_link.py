@@ -1,0 +1,136 @@
+"""One MAVLink 2 connection over UDP, with its own pymavlink MAVLink object.
+
+pymavlink's ``mavutil.mavlink_connection(dialect=...)`` switches a process-global dialect and picks
+MAVLink 1 or 2 from the ``MAVLINK20`` environment variable. A swarm process may hold several
+connections, so each `MavlinkUdpLink` builds its own ``pymavlink.dialects.v20.ardupilotmega.MAVLink``
+(the ArduPilot dialect includes ``common``): MAVLink 2 framing always, no globals.
+
+Addressing follows pymavlink's ``udpin``/``udpout``: with ``remote`` set, packets go there
+(``udpout``); without it the link answers whoever last sent to it (``udpin``).
+
+Signing (optional): pass a 32-byte ``signing_key``; outgoing packets are signed and, with
+``require_signing``, unsigned incoming packets are dropped (the MAVLink 2 signing protocol).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import select
+import socket
+import threading
+import time
+from typing import Any
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from pps_bridge.errors import bridge_error
+
+MAVLINK_EPOCH_OFFSET_S = 1_420_070_400  # MAVLink signing timestamps count 10 µs units from 2015-01-01
+
+
+class MavlinkUdpLink:
+    """A UDP MAVLink 2 endpoint: ``send(msg)``, ``recv(timeout_s)`` → decoded messages."""
+
+    def __init__(self, local: tuple[str, int] = ("127.0.0.1", 0), remote: tuple[str, int] | None = None, *,
+                 source_system: int = 255, source_component: int = 190, signing_key: bytes | None = None,
+                 require_signing: bool = False, link_id: int = 0) -> None:
+        for name, v in (("source_system", source_system), ("source_component", source_component)):
+            if not (isinstance(v, int) and 0 < v < 256):
+                raise bridge_error(name, v, "an integer in [1, 255]")
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        self.sock.bind(local)
+        self.sock.setblocking(False)
+        self.remote = remote
+        self._send_lock = threading.Lock()
+        self.mav = mavlink2.MAVLink(self, srcSystem=source_system, srcComponent=source_component)
+        self.mav.robust_parsing = True
+        self.bad_packets = 0
+        self.received = 0
+        if signing_key is not None:
+            if not isinstance(signing_key, (bytes, bytearray)) or len(signing_key) != 32:
+                raise bridge_error("signing_key", "<hidden>", "exactly 32 bytes")
+            sg = self.mav.signing
+            sg.secret_key = bytes(signing_key)
+            sg.link_id = link_id
+            sg.sign_outgoing = True
+            sg.timestamp = int((time.time() - MAVLINK_EPOCH_OFFSET_S) * 100_000)
+            sg.allow_unsigned_callback = None if require_signing else (lambda _mav, _msgid: True)
+
+    @property
+    def local_address(self) -> tuple[str, int]:
+        return self.sock.getsockname()
+
+    # the MAVLink object writes through this "file"
+    def write(self, buf: bytes) -> None:
+        if self.remote is None:
+            return
+        with contextlib.suppress(OSError):  # nobody listening yet (ICMP unreachable): like a lost packet
+            self.sock.sendto(buf, self.remote)
+
+    def send(self, msg: Any) -> None:
+        with self._send_lock:
+            self.mav.send(msg)
+
+    def recv(self, timeout_s: float = 0.0) -> list[Any]:
+        """Every message that arrives within ``timeout_s`` of the first wait (never raises on junk)."""
+        out: list[Any] = []
+        try:
+            ready, _, _ = select.select([self.sock], [], [], max(timeout_s, 0.0))
+        except (OSError, ValueError):
+            return out
+        if not ready:
+            return out
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:
+                break
+            if self.remote is None or self._learns:
+                self.remote = addr
+            try:
+                msgs = self.mav.parse_buffer(data) or []
+            except Exception:  # pymavlink raises MAVError and struct errors on some junk
+                self.bad_packets += 1
+                msgs = []
+            for m in msgs:
+                if m.get_type() == "BAD_DATA":
+                    self.bad_packets += 1
+                else:
+                    self.received += 1
+                    out.append(m)
+        return out
+
+    _learns = False
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+def udpin(address: tuple[str, int], **kwargs: Any) -> MavlinkUdpLink:
+    """Listen on ``address`` and answer whoever talks to us (like pymavlink's ``udpin:``)."""
+    link = MavlinkUdpLink(local=address, remote=None, **kwargs)
+    link._learns = True
+    return link
+
+
+def udpout(address: tuple[str, int], **kwargs: Any) -> MavlinkUdpLink:
+    """Send to ``address`` from an ephemeral port (like pymavlink's ``udpout:``)."""
+    return MavlinkUdpLink(local=("0.0.0.0" if address[0] != "127.0.0.1" else "127.0.0.1", 0), remote=address,
+                          **kwargs)
+
+
+def parse_connection(text: str, **kwargs: Any) -> MavlinkUdpLink:
+    """``udpin:HOST:PORT`` or ``udpout:HOST:PORT`` (pymavlink's connection-string forms for UDP)."""
+    try:
+        kind, host, port = text.split(":")
+        address = (host, int(port))
+    except ValueError:
+        raise bridge_error("connection", text, "'udpin:HOST:PORT' or 'udpout:HOST:PORT'") from None
+    if kind == "udpin":
+        return udpin(address, **kwargs)
+    if kind == "udpout":
+        return udpout(address, **kwargs)
+    raise bridge_error("connection", text, "'udpin:HOST:PORT' or 'udpout:HOST:PORT'")
