@@ -10,6 +10,7 @@ from controllers.best_response import BestResponse
 from controllers.jotp import JOTPPolicy
 from controllers.no_control import NoControl
 from controllers.registry import make_policies, policy_names, register_policy
+from controllers.rl_policy import RLPolicy  # torch is imported only when a model is loaded
 from controllers.runner import Trace, run_episode
 from controllers.swarmcontrol import SwarmControlPolicy
 
@@ -17,6 +18,7 @@ register_policy("no_control", NoControl)
 register_policy("best_response", BestResponse)
 register_policy("swarmcontrol", SwarmControlPolicy)
 register_policy("jotp", JOTPPolicy)
+register_policy("rl", RLPolicy)  # make_policies("rl", env, model="run/model.zip")
 
 __all__ = [
     "BestResponse",
@@ -24,6 +26,7 @@ __all__ = [
     "NoControl",
     "Policy",
     "PolicySpec",
+    "RLPolicy",
     "SessionInfo",
     "SwarmControlPolicy",
     "Trace",

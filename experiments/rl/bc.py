@@ -1,0 +1,114 @@
+"""Behaviour cloning from SwarmControl: learn the optimizer's actions, as a warm start for RL.
+
+`collect` runs SwarmControl (or any registered scheme) in the Dict env and records, per agent and
+step, the flat observation the learner would see and the teacher's action encoded into the flat
+action box with ``FlatParallelEnv.encode_action``. `fit` regresses the SB3 policy's deterministic
+action (the Gaussian mean for PPO/A2C, the actor for SAC/TD3/DDPG) onto those targets by mean
+squared error, so the argmax fields (mode, next hops) and the setpoints all move toward the teacher.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from controllers.base import spec_for
+from experiments.rl.envs import EnvSpec
+from experiments.rl.evaluation import policies_for
+from swarm_env.wrappers import FlatParallelEnv
+
+
+@dataclass(frozen=True)
+class Demonstrations:
+    """Teacher data: (flat observation, encoded teacher action) rows."""
+
+    observations: np.ndarray  # (n, obs_dim) float32 in [-1, 1]
+    actions: np.ndarray  # (n, act_dim) float32 in [-1, 1]
+    teacher: str
+    seeds: tuple[int, ...]
+
+    def __len__(self) -> int:
+        return int(self.observations.shape[0])
+
+
+def collect(env_spec: EnvSpec, seeds: Sequence[int], teacher: str = "swarmcontrol",
+            progress: bool = False) -> Demonstrations:
+    """Record ``teacher``'s episodes on ``seeds`` as flat (observation, action) pairs."""
+    obs_rows, act_rows = [], []
+    for seed in tqdm(list(seeds), desc=f"bc: {teacher} episodes", unit="ep", disable=not progress, leave=False):
+        env = env_spec.make()
+        flat = FlatParallelEnv(env)
+        try:
+            policies = policies_for(teacher, env, int(seed))
+            observations, _ = env.reset(seed=int(seed))
+            for agent in env.possible_agents:
+                policies[agent].reset(agent, spec_for(env, agent))
+            while env.agents:
+                actions = {a: policies[a].act(observations[a]) for a in env.agents}
+                for a in env.agents:
+                    obs_rows.append(flat.flatten_observation(a, observations[a]))
+                    act_rows.append(flat.encode_action(a, actions[a]))
+                observations, *_ = env.step(actions)
+        finally:
+            env.close()
+    if not obs_rows:
+        raise ValueError(f"seeds: got {list(seeds)}; allowed: at least one seed (no demonstrations collected)")
+    return Demonstrations(np.stack(obs_rows), np.stack(act_rows), teacher, tuple(int(s) for s in seeds))
+
+
+@dataclass(frozen=True)
+class FitReport:
+    """How well the policy reproduces the teacher after fitting."""
+
+    epochs: int
+    first_loss: float
+    final_loss: float
+    samples: int
+
+
+def deterministic_action(policy: Any, obs: Any) -> Any:
+    """The policy's deterministic action as a differentiable tensor (SB3's ``_predict`` without no_grad)."""
+    return policy._predict(obs, deterministic=True)
+
+
+def fit(model: Any, demos: Demonstrations, epochs: int = 30, batch_size: int = 256, learning_rate: float = 1e-3,
+        seed: int = 0, log_std: float | None = -1.0, progress: bool = False) -> FitReport:
+    """Fit ``model.policy`` to ``demos`` by MSE; then set a Gaussian policy's log std to ``log_std``.
+
+    Lowering the log std (exploration noise) after cloning keeps the first RL rollouts close to the
+    cloned behaviour; ``None`` leaves it as it is.
+    """
+    import torch
+
+    if epochs < 1:
+        raise ValueError(f"epochs: got {epochs!r}; allowed: an integer >= 1")
+    policy = model.policy
+    device = policy.device
+    gen = torch.Generator().manual_seed(int(seed))
+    x = torch.as_tensor(demos.observations, dtype=torch.float32)
+    y = torch.as_tensor(demos.actions, dtype=torch.float32)
+    params = [p for name, p in policy.named_parameters() if "log_std" not in name and p.requires_grad]
+    optim = torch.optim.Adam(params, lr=learning_rate)
+    policy.set_training_mode(True)
+    losses = []
+    for _ in tqdm(range(epochs), desc="bc: fit", unit="epoch", disable=not progress, leave=False):
+        order = torch.randperm(len(x), generator=gen)
+        total = 0.0
+        for start in range(0, len(x), batch_size):
+            idx = order[start:start + batch_size]
+            pred = deterministic_action(policy, x[idx].to(device))
+            loss = torch.nn.functional.mse_loss(pred, y[idx].to(device))
+            optim.zero_grad()
+            loss.backward()
+            optim.step()
+            total += loss.item() * len(idx)
+        losses.append(total / len(x))
+    policy.set_training_mode(False)
+    if log_std is not None and hasattr(policy, "log_std"):
+        with torch.no_grad():
+            policy.log_std.fill_(float(log_std))
+    return FitReport(epochs, losses[0], losses[-1], len(x))

@@ -1,0 +1,118 @@
+"""Train an RL policy for the SwarmControl env: ``python -m experiments.train --scenario toy --timesteps 20000``.
+
+``--engine sb3`` (default) trains one shared SB3 policy (PPO by default, any SB3 algorithm by name)
+over SuperSuit vector envs; ``--engine rllib`` trains RLlib PPO through ``ParallelPettingZooEnv``.
+``--resume`` continues the run in ``--out`` from its newest checkpoint, with the saved config
+(``--timesteps`` may raise the target). See docs/rl.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+DEFAULTS = {
+    "scenario": "toy", "objective": "max_log_rate", "physics": "kinematic", "periods": 60, "message_size": 32,
+    "algo": "PPO", "timesteps": 20_000, "seed": 0, "out": "runs/rl", "num_envs": 2, "num_cpus": 1,
+    "eval_every": 0, "eval_seeds": "100,101,102", "checkpoint_every": 0, "bc_episodes": 0, "bc_epochs": 30,
+    "algo_kwargs": "{}", "torch_threads": 1, "iterations": 2,
+}
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m experiments.train", description=__doc__.splitlines()[0])
+    add = p.add_argument
+    add("--engine", choices=("sb3", "rllib"), default="sb3", help="sb3 (one machine) or rllib (Ray)")
+    add("--scenario", help=f"scenario name (default {DEFAULTS['scenario']})")
+    add("--objective", help="max_log_rate, min_power or max_sum_rate (default max_log_rate)")
+    add("--physics", choices=("kinematic", "pybullet"), help="flight backend (default kinematic)")
+    add("--periods", type=int, help=f"control periods per episode (default {DEFAULTS['periods']})")
+    add("--message-size", type=int, help="floats per message (default 32: enough for SwarmControl as a teacher)")
+    add("--algo", help="SB3 algorithm by name: PPO (default), A2C, SAC, TD3, DDPG, or sb3-contrib's")
+    add("--algo-kwargs", help='JSON of extra algorithm options, e.g. \'{"learning_rate": 1e-4}\'')
+    add("--timesteps", type=int, help="total SB3 timesteps = agent-steps (default 20000)")
+    add("--iterations", type=int, help="RLlib training iterations (--engine rllib; default 2)")
+    add("--seed", type=int, help="seed of the model, the env streams and behaviour cloning (default 0)")
+    add("--out", help="output folder (default runs/rl)")
+    add("--num-envs", type=int, help="env copies, each contributing all its agents to the batch (default 2)")
+    add("--num-cpus", type=int, help="1: step the copies in this process; 2: in 2 worker processes")
+    add("--eval-every", type=int, help="evaluate every N timesteps against the baselines (0: only at the end)")
+    add("--eval-seeds", help="comma-separated evaluation seeds (default 100,101,102)")
+    add("--checkpoint-every", type=int, help="checkpoint every N timesteps (0: only at the end)")
+    add("--resume", action="store_true", help="continue from the newest checkpoint in --out")
+    add("--bc-episodes", type=int, help="warm start: clone SwarmControl on N episodes first (0: off)")
+    add("--bc-epochs", type=int, help="behaviour-cloning epochs (default 30)")
+    add("--torch-threads", type=int, help="torch CPU threads of the learner (default 1)")
+    add("--quiet", action="store_true", help="no progress output")
+    return p
+
+
+def _value(args: argparse.Namespace, name: str):
+    got = getattr(args, name)
+    return DEFAULTS[name] if got is None else got
+
+
+def _config(args: argparse.Namespace):
+    from experiments.rl.envs import EnvSpec
+    from experiments.rl.sb3_train import TrainConfig
+
+    try:
+        seeds = tuple(int(s) for s in str(_value(args, "eval_seeds")).split(",") if s.strip())
+    except ValueError:
+        raise SystemExit(f"--eval-seeds: got {args.eval_seeds!r}; allowed: comma-separated integers") from None
+    try:
+        algo_kwargs = json.loads(_value(args, "algo_kwargs"))
+    except json.JSONDecodeError as err:
+        raise SystemExit(f"--algo-kwargs: got {args.algo_kwargs!r}; allowed: a JSON object ({err})") from None
+    if not isinstance(algo_kwargs, dict):
+        raise SystemExit(f"--algo-kwargs: got {args.algo_kwargs!r}; allowed: a JSON object")
+    env = EnvSpec(scenario=_value(args, "scenario"), objective=_value(args, "objective"),
+                  physics=_value(args, "physics"), max_periods=_value(args, "periods"),
+                  message_size=_value(args, "message_size"))
+    return TrainConfig(env=env, algo=_value(args, "algo"), timesteps=_value(args, "timesteps"),
+                       seed=_value(args, "seed"), out=_value(args, "out"), num_envs=_value(args, "num_envs"),
+                       num_cpus=_value(args, "num_cpus"), eval_every=_value(args, "eval_every"), eval_seeds=seeds,
+                       checkpoint_every=_value(args, "checkpoint_every"), bc_episodes=_value(args, "bc_episodes"),
+                       bc_epochs=_value(args, "bc_epochs"), algo_kwargs=algo_kwargs,
+                       torch_threads=_value(args, "torch_threads"))
+
+
+def _resumed_config(args: argparse.Namespace):
+    from experiments.rl.sb3_train import TrainConfig
+
+    path = Path(_value(args, "out")) / "config.json"
+    if not path.is_file():
+        raise SystemExit(f"--resume: no {path}; allowed: an --out folder of an earlier run")
+    config = TrainConfig.from_dict(json.loads(path.read_text()))
+    changes = {k: getattr(args, k) for k in ("timesteps", "eval_every", "checkpoint_every", "num_cpus")
+               if getattr(args, k) is not None}
+    return TrainConfig.from_dict({**config.to_dict(), **changes, "env": config.env.to_dict()})
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    try:
+        if args.engine == "rllib":
+            from experiments.rl.rllib_train import train_rllib
+
+            config = _config(args)
+            result = train_rllib(config.env, iterations=_value(args, "iterations"), seed=config.seed,
+                                 out=config.out, num_env_runners=config.num_cpus - 1, progress=not args.quiet)
+            print(json.dumps(result, indent=2))
+            return 0
+        from experiments.rl.sb3_train import train
+
+        config = _resumed_config(args) if args.resume else _config(args)
+        train(config, resume=args.resume, progress=not args.quiet)
+    except ValueError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
