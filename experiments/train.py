@@ -16,7 +16,7 @@ from pathlib import Path
 DEFAULTS = {
     "scenario": "toy", "objective": "max_log_rate", "physics": "kinematic", "periods": 60, "message_size": 32,
     "algo": "PPO", "timesteps": 20_000, "seed": 0, "out": "runs/rl", "num_envs": 2, "num_cpus": 1,
-    "eval_every": 0, "eval_seeds": "100,101,102", "checkpoint_every": 0, "bc_episodes": 0, "bc_epochs": 30,
+    "eval_every": 0, "eval_seeds": "100,101,102", "checkpoint_every": 0, "bc_episodes": 0, "bc_epochs": 100,
     "algo_kwargs": "{}", "torch_threads": 1, "iterations": 2,
 }
 
@@ -43,7 +43,7 @@ def parser() -> argparse.ArgumentParser:
     add("--checkpoint-every", type=int, help="checkpoint every N timesteps (0: only at the end)")
     add("--resume", action="store_true", help="continue from the newest checkpoint in --out")
     add("--bc-episodes", type=int, help="warm start: clone SwarmControl on N episodes first (0: off)")
-    add("--bc-epochs", type=int, help="behaviour-cloning epochs (default 30)")
+    add("--bc-epochs", type=int, help="behaviour-cloning epochs (default 100)")
     add("--torch-threads", type=int, help="torch CPU threads of the learner (default 1)")
     add("--quiet", action="store_true", help="no progress output")
     return p

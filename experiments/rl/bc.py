@@ -75,7 +75,7 @@ def deterministic_action(policy: Any, obs: Any) -> Any:
     return policy._predict(obs, deterministic=True)
 
 
-def fit(model: Any, demos: Demonstrations, epochs: int = 30, batch_size: int = 256, learning_rate: float = 1e-3,
+def fit(model: Any, demos: Demonstrations, epochs: int = 100, batch_size: int = 256, learning_rate: float = 1e-3,
         seed: int = 0, log_std: float | None = -1.0, progress: bool = False) -> FitReport:
     """Fit ``model.policy`` to ``demos`` by MSE; then set a Gaussian policy's log std to ``log_std``.
 

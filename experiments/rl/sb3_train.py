@@ -48,7 +48,7 @@ class TrainConfig:
     eval_schemes: tuple[str, ...] = DEFAULT_EVAL_SCHEMES
     checkpoint_every: int = 0  # 0: only the final checkpoint
     bc_episodes: int = 0
-    bc_epochs: int = 30
+    bc_epochs: int = 100
     bc_teacher: str = "swarmcontrol"
     algo_kwargs: dict[str, Any] = field(default_factory=dict)
     torch_threads: int = 1

@@ -1,0 +1,164 @@
+"""PNG figures for the report, drawn with matplotlib's object API (no pyplot, no display needed).
+
+Every figure has a title, axis labels with units and a legend; values are plotted in the units the
+labels say (kbit/s, dBm, s, m).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from experiments.stats import Estimate
+from experiments.store import atomic_write_bytes
+
+DPI = 110
+CONTROLLER_COLORS = {"swarmcontrol": "tab:red", "best_response": "tab:blue", "no_control": "tab:gray",
+                     "jotp": "tab:green", "rl": "tab:purple"}
+
+
+def color_for(name: str, index: int) -> str:
+    base = name.split(" ")[0]
+    return CONTROLLER_COLORS.get(base, f"C{index % 10}")
+
+
+def save(fig: Figure, path: Path) -> Path:
+    """Render ``fig`` to PNG and write it atomically."""
+    import io
+
+    FigureCanvasAgg(fig)
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=DPI, bbox_inches="tight")
+    atomic_write_bytes(path, buffer.getvalue())
+    return path
+
+
+def grouped_bars(path: Path, title: str, groups: Sequence[str], series: Mapping[str, Sequence[Estimate]],
+                 ylabel: str, scale: float = 1.0) -> Path:
+    """One group of bars per scenario, one bar per scheme, 95 % CI whiskers (Fig. 7 / Fig. 12 style)."""
+    fig = Figure(figsize=(max(6.0, 1.3 * len(groups) + 2.5), 4.2))
+    ax = fig.add_subplot(1, 1, 1)
+    names = list(series)
+    width = 0.8 / max(1, len(names))
+    x = np.arange(len(groups))
+    for i, name in enumerate(names):
+        est = series[name]
+        means = np.array([e.mean / scale for e in est])
+        errs = np.array([e.half_width / scale if np.isfinite(e.half_width) else 0.0 for e in est])
+        ax.bar(x + (i - (len(names) - 1) / 2) * width, np.nan_to_num(means), width, yerr=errs, capsize=3,
+               label=name, color=color_for(name, i), edgecolor="black", linewidth=0.5)
+    ax.set_xticks(x, groups)
+    ax.set_xlabel("scenario")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend(title="scheme", fontsize=8, ncols=min(4, len(names)))
+    return save(fig, path)
+
+
+def time_series_grid(path: Path, title: str, panels: Mapping[str, Mapping[str, tuple[np.ndarray, np.ndarray]]],
+                     xlabel: str, ylabel: str | Mapping[str, str], scale: float = 1.0,
+                     vlines: Mapping[str, float] | None = None, ncols: int = 3) -> Path:
+    """One panel per key of ``panels``, one line per series ``name -> (t, y)``; ``ylabel`` per panel or shared."""
+    keys = list(panels)
+    ncols = max(1, min(ncols, len(keys)))
+    nrows = int(np.ceil(len(keys) / ncols))
+    fig = Figure(figsize=(4.6 * ncols, 3.2 * nrows + 0.6))
+    for k, key in enumerate(keys):
+        ax = fig.add_subplot(nrows, ncols, k + 1)
+        for i, (name, (t, y)) in enumerate(panels[key].items()):
+            ax.plot(t, np.asarray(y) / scale, label=name, color=color_for(name, i), linewidth=1.2)
+        for label, at in (vlines or {}).items():
+            ax.axvline(at, color="black", linestyle="--", linewidth=0.8, label=label)
+        ax.set_title(key, fontsize=10)
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(ylabel if isinstance(ylabel, str) else ylabel[key])
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return save(fig, path)
+
+
+def node_bars(path: Path, title: str, nodes: Sequence[str], panels: Mapping[str, Mapping[str, Sequence[float]]],
+              ylabels: Mapping[str, str]) -> Path:
+    """Stacked panels of per-node bars, one bar colour per condition (Fig. 9 style)."""
+    fig = Figure(figsize=(max(6.0, 0.8 * len(nodes) + 3), 3.0 * len(panels) + 0.5))
+    x = np.arange(len(nodes))
+    for p, (panel, series) in enumerate(panels.items()):
+        ax = fig.add_subplot(len(panels), 1, p + 1)
+        width = 0.8 / max(1, len(series))
+        for i, (name, values) in enumerate(series.items()):
+            ax.bar(x + (i - (len(series) - 1) / 2) * width, values, width, label=name, color=f"C{i}",
+                   edgecolor="black", linewidth=0.5)
+        ax.set_xticks(x, nodes)
+        ax.set_xlabel("node")
+        ax.set_ylabel(ylabels[panel])
+        ax.set_title(panel, fontsize=10)
+        ax.grid(axis="y", alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return save(fig, path)
+
+
+def trajectories(path: Path, title: str, panels: Mapping[str, dict], ncols: int = 2) -> Path:
+    """Top-down (x, y) paths of every node, coloured by node; start ○, end ■ (Fig. 11 style).
+
+    Each panel is a run's ``detail``: ``positions_m`` (T+1, N, 3), ``node_ids``, ``roles``,
+    ``bounds_m``, ``final_paths``.
+    """
+    keys = list(panels)
+    ncols = max(1, min(ncols, len(keys)))
+    nrows = int(np.ceil(len(keys) / ncols))
+    fig = Figure(figsize=(5.2 * ncols, 4.8 * nrows + 0.5))
+    for k, key in enumerate(keys):
+        detail = panels[key]
+        pos = np.asarray(detail["positions_m"], dtype=float)
+        ax = fig.add_subplot(nrows, ncols, k + 1)
+        for i, node in enumerate(detail["node_ids"]):
+            color = f"C{i % 10}"
+            ax.plot(pos[:, i, 0], pos[:, i, 1], color=color, linewidth=1.2)
+            ax.plot(pos[0, i, 0], pos[0, i, 1], "o", color=color, markerfacecolor="white")
+            ax.plot(pos[-1, i, 0], pos[-1, i, 1], "s", color=color, label=f"{node} ({detail['roles'][i]})")
+        for s, route in enumerate(detail.get("final_paths") or []):
+            if route:
+                ax.plot(pos[-1, route, 0], pos[-1, route, 1], linestyle=":", color="black", linewidth=1.0,
+                        label="final routes" if s == 0 else None)
+        lo, hi = detail["bounds_m"]
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
+        ax.set_aspect("equal")
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+        ax.set_title(f"{key}: ○ start, ■ end", fontsize=10)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncols=4)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return save(fig, path)
+
+
+def scaling(path: Path, title: str, panels: Mapping[str, Mapping[str, tuple[np.ndarray, np.ndarray]]],
+            ylabels: Mapping[str, str], log_y: Sequence[str] = ()) -> Path:
+    """Metrics versus swarm size, one line per scheme, log-scaled x."""
+    fig = Figure(figsize=(5.0 * len(panels), 4.0))
+    for p, (panel, series) in enumerate(panels.items()):
+        ax = fig.add_subplot(1, len(panels), p + 1)
+        for i, (name, (n, y)) in enumerate(series.items()):
+            ax.plot(n, y, marker="o", label=name, color=color_for(name, i))
+        ax.set_xscale("log")
+        if panel in log_y:
+            ax.set_yscale("log")
+        ax.set_xlabel("swarm size (drones)")
+        ax.set_ylabel(ylabels[panel])
+        ax.set_title(panel, fontsize=10)
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return save(fig, path)

@@ -1,0 +1,93 @@
+"""Arguments every study shares, resolved against each study's own defaults."""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass
+from typing import Any
+
+from experiments.spec import UsageError, check_choice, check_scenarios, controller_names
+from swarm_env.environment.config import PHYSICS
+
+
+@dataclass(frozen=True)
+class Defaults:
+    """A study's protocol: quick (the default) and ``--full`` (the paper's)."""
+
+    scenarios: tuple[str, ...]
+    controllers: tuple[str, ...]
+    seeds: int
+    periods: int
+    full_seeds: int
+    full_periods: int
+
+
+def add_sweep_arguments(parser: argparse.ArgumentParser, defaults: Defaults) -> None:
+    parser.add_argument("--scenarios", nargs="+", default=None,
+                        help=f"scenario names (default: {' '.join(defaults.scenarios)})")
+    parser.add_argument("--controllers", nargs="+", default=None,
+                        help=f"schemes (default: {' '.join(defaults.controllers)})")
+    parser.add_argument("--seeds", type=int, default=None,
+                        help=f"seeds per configuration (default {defaults.seeds}; --full: {defaults.full_seeds})")
+    parser.add_argument("--first-seed", type=int, default=0, help="seeds run first-seed .. first-seed+seeds-1")
+    parser.add_argument("--periods", type=int, default=None,
+                        help=f"control periods per run, 1 s each (default {defaults.periods}; "
+                             f"--full: {defaults.full_periods})")
+    parser.add_argument("--window", type=int, default=None,
+                        help="final periods the metrics average over (default: a third of the periods)")
+    parser.add_argument("--full", action="store_true", help="the paper's protocol (more seeds, longer runs)")
+    parser.add_argument("--physics", default="kinematic", help=f"flight backend: {', '.join(PHYSICS)}")
+    parser.add_argument("--model", default=None, help="trained model for the 'rl' scheme (a path)")
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """Resolved sweep axes."""
+
+    scenarios: tuple[str, ...]
+    controllers: tuple[str, ...]
+    seeds: tuple[int, ...]
+    periods: int
+    window: int
+    physics: str
+    model: str | None
+
+
+def resolve(args: argparse.Namespace, defaults: Defaults) -> Sweep:
+    """Apply defaults and check every value, failing fast with the allowed values."""
+    scenarios = tuple(args.scenarios or defaults.scenarios)
+    check_scenarios(list(scenarios))
+    controllers = tuple(args.controllers or defaults.controllers)
+    check_choice("--controllers", list(controllers), controller_names(),
+                 "" if "rl" in controller_names() else " (rl: install the 'rl' extra and register its policy)")
+    seeds = args.seeds if args.seeds is not None else (defaults.full_seeds if args.full else defaults.seeds)
+    if seeds < 1:
+        raise UsageError(f"--seeds: got {seeds}; allowed: an integer >= 1")
+    periods = args.periods if args.periods is not None else (defaults.full_periods if args.full
+                                                             else defaults.periods)
+    if periods < 1:
+        raise UsageError(f"--periods: got {periods}; allowed: an integer >= 1")
+    window = args.window if args.window is not None else max(1, periods // 3)
+    if not 1 <= window <= periods:
+        raise UsageError(f"--window: got {window}; allowed: an integer in [1, {periods}] (--periods)")
+    check_choice("--physics", [args.physics], PHYSICS)
+    if "rl" in controllers and args.model is None:
+        raise UsageError("--model: got nothing; allowed: the path of a trained model (needed by the 'rl' scheme)")
+    return Sweep(scenarios, controllers, tuple(range(args.first_seed, args.first_seed + seeds)), periods, window,
+                 args.physics, args.model)
+
+
+def protocol_lines(sweep: Sweep, extra: list[str] | None = None) -> list[str]:
+    lines = [
+        f"scenarios: {', '.join(sweep.scenarios)}; schemes: {', '.join(sweep.controllers)}; "
+        f"seeds: {', '.join(map(str, sweep.seeds))}",
+        f"{sweep.periods} control periods of 1 s per run, {sweep.physics} flight backend",
+        f"throughput: mean network throughput (sum over sessions delivered to the destinations) over the "
+        f"last {sweep.window} periods; tables give mean ± 95 % CI (Student t over seeds)",
+    ]
+    return lines + (extra or [])
+
+
+def common_fields(sweep: Sweep, controller: str) -> dict[str, Any]:
+    return {"periods": sweep.periods, "physics": sweep.physics, "window": sweep.window,
+            "model": sweep.model if controller == "rl" else None}

@@ -1,0 +1,132 @@
+"""compare: scenarios × schemes × seeds under one objective — the paper's Figs. 7 and 12.
+
+The table gives each scheme's network throughput per scenario, and SwarmControl's gain over the
+second-best scheme beside the paper's (52/90/208 % on s1–s3 against BR/NC; 87/231 % on s5/s6
+against BR/NC/JOTP). The second best is taken among the paper's baselines for that scenario when
+they ran, else among every other scheme that ran.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from experiments import plots
+from experiments.paper import PAPER_BASELINES, PAPER_GAIN_PERCENT
+from experiments.report import estimate, fmt, group_summaries, markdown_table, mean_steps, pct
+from experiments.spec import RunSpec, UsageError, check_objectives
+from experiments.stats import gain_percent
+from experiments.studies.common import Defaults, Sweep, add_sweep_arguments, common_fields, protocol_lines, resolve
+
+NAME = "compare"
+TITLE = "Scheme comparison (paper Figs. 7 and 12)"
+DEFAULTS = Defaults(scenarios=("s1", "s2", "s3", "s4", "s5", "s6"),
+                    controllers=("swarmcontrol", "best_response", "jotp", "no_control"),
+                    seeds=3, periods=60, full_seeds=10, full_periods=180)
+SC = "swarmcontrol"
+KBPS = 1e3
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_sweep_arguments(parser, DEFAULTS)
+    parser.add_argument("--objective", default="max_log_rate", help="max_log_rate, min_power or max_sum_rate")
+    parser.add_argument("--min-sinr-db", type=float, default=5.0, help="SINR floor γ of min_power (dB)")
+
+
+def check_objective_schemes(objective: str, controllers: tuple[str, ...]) -> None:
+    if objective != "max_log_rate" and "jotp" in controllers:
+        raise UsageError(f"--objective: got {objective!r} with jotp; allowed for jotp: max_log_rate "
+                         f"(drop jotp from --controllers to use {objective})")
+
+
+def build_specs(args: argparse.Namespace) -> tuple[Sweep, list[RunSpec]]:
+    sweep = resolve(args, DEFAULTS)
+    check_objectives("--objective", [args.objective])
+    check_objective_schemes(args.objective, sweep.controllers)
+    specs = [RunSpec(study=NAME, scenario=sc, controller=c, seed=seed, objective=args.objective,
+                     min_sinr_db=args.min_sinr_db, **common_fields(sweep, c))
+             for sc in sweep.scenarios for c in sweep.controllers for seed in sweep.seeds]
+    return sweep, specs
+
+
+def protocol(sweep: Sweep, args: argparse.Namespace) -> list[str]:
+    return protocol_lines(sweep, [f"objective: {args.objective}; SwarmControl's directive optimizes motion, "
+                                  "physical, network and transport where nodes may fly, else the last three "
+                                  "(hold mode), as in the paper"])
+
+
+def second_best(scenario: str, means: dict[str, float]) -> tuple[str | None, float]:
+    """The best non-SwarmControl scheme among the paper's baselines (those that ran), else all others."""
+    pool = [c for c in PAPER_BASELINES.get(scenario, ()) if c in means]
+    if not pool:
+        pool = [c for c in means if c != SC]
+    if not pool:
+        return None, float("nan")
+    best = max(pool, key=lambda c: means[c] if means[c] == means[c] else -1.0)
+    return best, means[best]
+
+
+def gain_rows(sweep: Sweep, groups: dict[tuple, list]) -> list[list[str]]:
+    rows = []
+    for sc in sweep.scenarios:
+        means = {c: estimate(groups.get((sc, c), []), "throughput_bps").mean for c in sweep.controllers}
+        if SC not in means:
+            continue
+        other, other_mean = second_best(sc, means)
+        paper = PAPER_GAIN_PERCENT.get(sc)
+        rows.append([sc, fmt(means[SC], 1, KBPS), f"{other} ({fmt(other_mean, 1, KBPS)})" if other else "n/a",
+                     pct(gain_percent(means[SC], other_mean)),
+                     f"{paper:.0f} %" if paper is not None else "— (not reported)",
+                     ", ".join(PAPER_BASELINES.get(sc, ())) or "—"])
+    return rows
+
+
+def report(records: list[dict[str, Any]], sweep: Sweep, args: argparse.Namespace, out_dir: Path,
+           prefix: str = NAME) -> tuple[str, list[Path]]:
+    """Markdown sections and PNG plots for a comparison."""
+    groups = group_summaries(records, lambda s: (s["scenario"], s["controller"]))
+    header = ["scenario", *sweep.controllers]
+    table = [[sc, *(estimate(groups.get((sc, c), []), "throughput_bps").format(KBPS) for c in sweep.controllers)]
+             for sc in sweep.scenarios]
+    parts = [f"## Network throughput (kbit/s, mean ± 95 % CI over {len(sweep.seeds)} seeds)", "",
+             markdown_table(header, table), ""]
+    gains = gain_rows(sweep, groups)
+    if gains:
+        parts += ["## SwarmControl's gain over the second-best scheme, ours vs the paper's", "",
+                  markdown_table(["scenario", "SC (kbit/s)", "second best (kbit/s)", "SC gain (ours)",
+                                  "SC gain (paper)", "paper's baselines"], gains), "",
+                  "The paper compares SC with BR and NC on s1–s3 and with BR, NC and JOTP on s5/s6; it "
+                  "reports no scheme comparison on s4 (second best there: any other scheme that ran).", ""]
+    detail_rows = []
+    for sc in sweep.scenarios:
+        for c in sweep.controllers:
+            g = groups.get((sc, c), [])
+            detail_rows.append([sc, c, estimate(g, "min_session_throughput_bps").format(KBPS),
+                                estimate(g, "jain_fairness").format(1, 3),
+                                estimate(g, "tx_power_total_w").format(1e-3, 1),
+                                estimate(g, "settle_s").format(1, 1),
+                                estimate(g, "act_s_per_step").format(1e-3, 2),
+                                sum(int(s.get("policy_failures") or 0) for s in g)])
+    parts += ["## Per-run details (mean ± 95 % CI)", "",
+              markdown_table(["scenario", "scheme", "worst session (kbit/s)", "Jain fairness", "total tx power (mW)",
+                              "settling time (s)", "controller time per period (ms, all nodes)",
+                              "policy failures (node-steps)"], detail_rows), "",
+              "Settling time: first time after which the 3-period moving mean of the network throughput stays "
+              "within ±10 % of its final-window mean (n/a: never settles).", ""]
+    files = [plots.grouped_bars(
+        out_dir / f"{prefix}_throughput.png",
+        f"Network throughput per scheme (mean ± 95 % CI over {len(sweep.seeds)} seed(s), last {sweep.window} s)",
+        list(sweep.scenarios),
+        {c: [estimate(groups.get((sc, c), []), "throughput_bps") for sc in sweep.scenarios] for c in sweep.controllers},
+        "network throughput (kbit/s)", KBPS)]
+    by_run = {}
+    for r in records:
+        by_run.setdefault((r["summary"]["scenario"], r["summary"]["controller"]), []).append(r)
+    panels = {sc: {c: mean_steps(by_run.get((sc, c), []), "network_throughput_bps") for c in sweep.controllers
+                   if by_run.get((sc, c))} for sc in sweep.scenarios}
+    files.append(plots.time_series_grid(
+        out_dir / f"{prefix}_throughput_time.png",
+        f"Network throughput over time (mean of {len(sweep.seeds)} seed(s))", panels, "time (s)",
+        "network throughput (kbit/s)", KBPS))
+    return "\n".join(parts), files
