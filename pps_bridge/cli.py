@@ -1,0 +1,314 @@
+"""Command lines: ``swarmcontrol-node``, ``swarmcontrol-emulate``, ``swarmcontrol-demo`` (and the
+radio medium, ``python -m pps_bridge medium``). Each ``*_main(argv)`` returns an exit code."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from typing import Any
+
+import numpy as np
+
+from pps_bridge.emulator import DEFAULT_BASE_PORT, EmulatorConfig, VehicleEmulator
+from pps_bridge.errors import BridgeError
+from pps_bridge.modes import PERSONALITIES
+from pps_bridge.swarm import KEY_ENV, PERSONALITY_MIXES, SwarmLaunch, personality_of, run_swarm
+
+
+def _host_port(text: str) -> tuple[str, int]:
+    host, _, port = text.rpartition(":")
+    try:
+        return host or "127.0.0.1", int(port)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"address: got {text!r}; allowed: HOST:PORT") from None
+
+
+def _swarm_key(path: str | None) -> bytes:
+    if path:
+        with open(path, "rb") as f:
+            key = f.read().strip()
+        try:
+            return bytes.fromhex(key.decode())
+        except ValueError:
+            return key
+    text = os.environ.get(KEY_ENV)
+    if not text:
+        raise BridgeError(f"swarm key: none given; allowed: --swarm-key-file PATH or the {KEY_ENV} variable (hex)")
+    try:
+        return bytes.fromhex(text)
+    except ValueError:
+        raise BridgeError(f"{KEY_ENV}: not hex; allowed: 64 hex digits (32 bytes)") from None
+
+
+def _stop_on_signals() -> threading.Event:
+    stop = threading.Event()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: stop.set())
+    return stop
+
+
+# --- swarmcontrol-node ----------------------------------------------------------------------------
+def node_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="swarmcontrol-node", description="One drone's Programmable Protocol Stack.")
+    p.add_argument("--scenario", default="s5", help="mission scenario (registered name)")
+    p.add_argument("--agent", required=True, help="this node: its id (e.g. R1) or index")
+    p.add_argument("--controller", default="swarmcontrol", help="policy scheme (controllers registry)")
+    p.add_argument("--policy-options", default="{}", help="JSON options for the policy factory")
+    p.add_argument("--connection", default="udpin:127.0.0.1:14540",
+                   help="MAVLink connection: udpin:HOST:PORT / udpout:HOST:PORT, or 'none' for a ground node")
+    p.add_argument("--swarm-key-file", help=f"file with the swarm key (else hex in ${KEY_ENV})")
+    p.add_argument("--peer-base-port", type=int, default=14640, help="node j listens for peers at this + j")
+    p.add_argument("--peer-host", default="127.0.0.1")
+    p.add_argument("--num-peers", type=int, default=None, help="swarm size (default: the scenario's)")
+    p.add_argument("--peer-loss", type=float, default=0.0, help="drop this fraction of outgoing peer packets")
+    p.add_argument("--medium", type=_host_port, default=("127.0.0.1", 14740), help="radio medium HOST:PORT")
+    p.add_argument("--radio", default="sim", choices=("sim", "soapy", "uhd"))
+    p.add_argument("--message-size", type=int, default=64)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--stream-hz", type=float, default=10.0, help="setpoint stream rate (> 2 Hz)")
+    p.add_argument("--on-exit", default="land", choices=("land", "hold"))
+    p.add_argument("--heartbeat-timeout", type=float, default=3.0)
+    p.add_argument("--peer-timeout", type=float, default=5.0)
+    p.add_argument("--solution-timeout", type=float, default=5.0)
+    p.add_argument("--land-after", type=float, default=10.0, help="seconds of failsafe hold before landing")
+    p.add_argument("--fence-margin", type=float, default=0.5, help="geofence = scenario room shrunk by this (m)")
+    p.add_argument("--max-wall-s", type=float, default=3600.0)
+    p.add_argument("--status-file", help="write the node's counters here (JSON) at exit")
+    return p
+
+
+def node_main(argv: list[str] | None = None) -> int:
+    args = node_parser().parse_args(argv)
+    try:
+        return _run_node(args)
+    except BridgeError as err:
+        print(f"swarmcontrol-node: {err}", file=sys.stderr)
+        return 2
+
+
+def _run_node(args: argparse.Namespace) -> int:
+    from pps_bridge.decision import DecisionPlane
+    from pps_bridge.frames import VehicleFrame
+    from pps_bridge.mavlink_link import parse_connection
+    from pps_bridge.motion_driver import MavlinkMotionDriver
+    from pps_bridge.node import PpsNode
+    from pps_bridge.peer import PeerCodec, PeerEndpoint
+    from pps_bridge.radio import SimulatedRadio, make_sdr_radio
+    from pps_bridge.register import RegisterPlane
+    from pps_bridge.safety import SetpointGuard, Watchdog
+    from pps_bridge.setup import configure_node, env_options
+
+    if args.radio != "sim":
+        make_sdr_radio(args.radio)  # raises a clear error without the bindings
+        raise BridgeError("radio: real SDRs measure no per-neighbor SINR here; the node needs --radio sim")
+    key = _swarm_key(args.swarm_key_file)
+    options = json.loads(args.policy_options)
+    spec, policy, scenario = configure_node(args.scenario, args.agent, args.controller,
+                                            env_options(args.message_size), **options)
+    index = spec.index
+    n = args.num_peers or spec.num_nodes
+    register = RegisterPlane()
+    start_m = np.asarray(scenario.initial_positions_m()[index], dtype=float)
+    lo = np.asarray(scenario.bounds.min_m, dtype=float) + args.fence_margin
+    hi = np.asarray(scenario.bounds.max_m, dtype=float) - args.fence_margin
+    lo[2] = max(lo[2], 0.3)
+    guard = SetpointGuard(lo, hi, scenario.flight.max_speed_mps)
+    driver = None
+    if args.connection != "none":
+        link = parse_connection(args.connection, source_system=index + 1, source_component=191)
+        frame = VehicleFrame.for_home([start_m[0], start_m[1], 0.0])
+        driver = MavlinkMotionDriver(link, frame, guard, register=register, stream_hz=args.stream_hz,
+                                     target_system=index + 1).start()
+    peers = PeerEndpoint(PeerCodec(key, index, n), (args.peer_host, args.peer_base_port + index),
+                         [(args.peer_host, args.peer_base_port + j) for j in range(n)],
+                         loss_prob=args.peer_loss, seed=args.seed * 1000 + index)
+    radio = SimulatedRadio(index, args.medium, spec.p_min_dbm, spec.p_max_dbm)
+    watchdog = Watchdog(args.heartbeat_timeout, args.peer_timeout, args.solution_timeout, args.land_after,
+                        require_peers=n > 1)
+    node = PpsNode(DecisionPlane(policy, spec, register), register, radio, peers, driver,
+                   fixed_position_m=start_m if driver is None else None, watchdog=watchdog, on_exit=args.on_exit)
+    stop = _stop_on_signals()
+    t0 = time.monotonic()
+    try:
+        if driver is not None:
+            driver.connect(30.0)
+            driver.takeoff(float(start_m[2]))
+            driver.set_position_target(start_m)
+            deadline = time.monotonic() + 30.0
+            while (driver.telemetry is None or np.linalg.norm(driver.telemetry.position_m - start_m) > 0.1) \
+                    and time.monotonic() < deadline and not stop.is_set():
+                time.sleep(0.02)
+        ready_s = time.monotonic() - t0
+        while not stop.is_set() and not radio.ended and time.monotonic() - t0 < args.max_wall_s:
+            node.poll_once()
+        node.shutdown()
+    finally:
+        if args.status_file:
+            from pps_bridge.medium import write_json_atomic
+
+            node.act_times()
+            write_json_atomic(args.status_file, _node_status(node, locals().get("ready_s")))
+        node.close()
+    return 0
+
+
+def _node_status(node: Any, ready_s: float | None) -> dict[str, Any]:
+    c = node.peers.codec.counters
+    d = node.driver
+    return {
+        "agent": node.spec.agent, "periods": node.stats.periods, "ready_s": ready_s,
+        "decision_failures": node.stats.decision_failures, "failsafe_events": node.stats.failsafe_events,
+        "act_time_s": node.stats.act_time_s, "telemetry_age_at_setpoint_s": node.stats.telemetry_age_at_setpoint_s,
+        "peer": {k: getattr(c, k) for k in ("accepted", "malformed", "unknown", "forged", "replayed", "stale", "sent",
+                                            "lost_injected")},
+        "inbox_out_of_range": node.inbox.out_of_range,
+        "setpoints_sent": d.setpoints_sent if d else 0, "mavlink_received": d.messages_received if d else 0,
+        "mavlink_bad_packets": d.link.bad_packets if d else 0, "final_mode": d.mode if d else "",
+    }
+
+
+# --- swarmcontrol-emulate -------------------------------------------------------------------------
+def emulate_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="swarmcontrol-emulate",
+                                description="Emulated MAVLink 2 vehicles (PX4 SITL port convention).")
+    p.add_argument("--count", type=int, default=1, help="number of vehicles (one process each)")
+    p.add_argument("--index", type=int, default=0, help="index of the first vehicle (system id = index + 1)")
+    p.add_argument("--personality", default="px4", choices=PERSONALITY_MIXES,
+                   help="px4, ardupilot, or mixed (even indices PX4, odd ArduPilot)")
+    p.add_argument("--base-port", type=int, default=DEFAULT_BASE_PORT, help="vehicle i sends to base + i")
+    p.add_argument("--host", default="127.0.0.1", help="where the vehicle sends its stream")
+    p.add_argument("--speed", type=float, default=1.0, help="flight time runs this many times faster than wall time")
+    p.add_argument("--duration", type=float, default=None, help="stop after this many wall seconds")
+    p.add_argument("--mute-heartbeat-after", type=float, default=None,
+                   help="fault injection: stop sending HEARTBEAT after this many seconds airborne")
+    return p
+
+
+def emulate_main(argv: list[str] | None = None) -> int:
+    args = emulate_parser().parse_args(argv)
+    if args.count < 1:
+        print("swarmcontrol-emulate: --count: allowed: an integer >= 1", file=sys.stderr)
+        return 2
+    if args.count > 1:
+        children = []
+        try:
+            for i in range(args.index, args.index + args.count):
+                cmd = [sys.executable, "-m", "pps_bridge", "emulate", "--count", "1", "--index", str(i),
+                       "--personality", personality_of(args.personality, i), "--base-port", str(args.base_port),
+                       "--host", args.host, "--speed", str(args.speed)]
+                if args.duration is not None:
+                    cmd += ["--duration", str(args.duration)]
+                children.append(subprocess.Popen(cmd))
+            print(f"swarmcontrol-emulate: {args.count} vehicles, sending to {args.host}:{args.base_port}"
+                  f"..{args.base_port + args.count - 1}", flush=True)
+            stop = _stop_on_signals()
+            while not stop.is_set() and any(c.poll() is None for c in children):
+                time.sleep(0.2)
+        finally:
+            for c in children:
+                if c.poll() is None:
+                    c.terminate()
+            for c in children:
+                c.wait(timeout=5)
+        return 0
+    personality = personality_of(args.personality, args.index)
+    if personality not in PERSONALITIES:
+        return 2
+    config = EmulatorConfig(index=args.index, personality=personality, speed=args.speed)
+    emulator = VehicleEmulator(config, target=(args.host, args.base_port + args.index))
+    if args.mute_heartbeat_after is not None:
+        _mute_heartbeat(emulator, args.mute_heartbeat_after)
+    stop = _stop_on_signals()
+    try:
+        emulator.run(duration_s=args.duration, stop=stop.is_set)
+    finally:
+        emulator.close()
+    return 0
+
+
+def _mute_heartbeat(emulator: VehicleEmulator, after_airborne_s: float) -> None:
+    """Fault injection: the vehicle's HEARTBEAT stops (everything else keeps working)."""
+    original = emulator.heartbeat
+    airborne_since: list[float] = []
+
+    def heartbeat() -> None:
+        if not emulator.landed and not airborne_since:
+            airborne_since.append(time.monotonic())
+        if airborne_since and time.monotonic() - airborne_since[0] > after_airborne_s:
+            return
+        original()
+
+    emulator.heartbeat = heartbeat  # type: ignore[method-assign]
+
+
+# --- the radio medium -----------------------------------------------------------------------------
+def medium_main(argv: list[str] | None = None) -> int:
+    from pps_bridge.medium import MediumConfig, RadioMedium
+
+    p = argparse.ArgumentParser(prog="python -m pps_bridge medium", description="The simulated air of a swarm.")
+    p.add_argument("--scenario", default="s5")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--periods", type=int, default=30)
+    p.add_argument("--speed", type=float, default=1.0)
+    p.add_argument("--port", type=int, default=14740)
+    p.add_argument("--results", default=None)
+    p.add_argument("--message-size", type=int, default=64)
+    p.add_argument("--join-timeout", type=float, default=180.0)
+    args = p.parse_args(argv)
+    medium = RadioMedium(MediumConfig(args.scenario, args.seed, args.periods, args.speed, ("127.0.0.1", args.port),
+                                      join_timeout_s=args.join_timeout, results_path=args.results,
+                                      env_options={"message_size": args.message_size}))
+    try:
+        medium.serve()
+    finally:
+        medium.close()
+    return 0
+
+
+# --- swarmcontrol-demo ----------------------------------------------------------------------------
+def demo_main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="swarmcontrol-demo",
+                                description="A local swarm: N emulated vehicles + N PPS nodes + the radio medium.")
+    p.add_argument("--scenario", default="s5")
+    p.add_argument("--controller", default="swarmcontrol")
+    p.add_argument("--periods", type=int, default=30)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--speed", type=float, default=4.0, help="flight time runs this many times faster than wall time")
+    p.add_argument("--personality", default="mixed", choices=PERSONALITY_MIXES)
+    p.add_argument("--base-port", type=int, default=None, help="default: a free block")
+    p.add_argument("--peer-loss", type=float, default=0.0)
+    p.add_argument("--compare", action="store_true", help="also run the pure simulation and compare")
+    args = p.parse_args(argv)
+    launch = SwarmLaunch(args.scenario, args.controller, args.periods, args.seed, args.speed, args.personality,
+                         args.base_port, peer_loss=args.peer_loss)
+
+    def show(rec: dict[str, Any]) -> None:
+        print(f"period {rec['period'] + 1:4d}  t={rec['time_s']:6.1f} s  network throughput "
+              f"{rec['network_throughput_bps'] / 1e3:9.1f} kbit/s", flush=True)
+
+    print(f"swarmcontrol-demo: {args.scenario}, {args.controller}, starting the medium, vehicles and nodes ...",
+          flush=True)
+    result = run_swarm(launch, on_period=show)
+    print(f"bridge: final network throughput {result['periods'][-1]['network_throughput_bps'] / 1e3:.1f} kbit/s "
+          f"(logs in {result['workdir']})")
+    if args.compare:
+        from pps_bridge.compare import pure_simulation
+
+        sim = pure_simulation(args.scenario, args.controller, args.seed, args.periods)
+        print(f"pure simulation: final network throughput {sim[-1] / 1e3:.1f} kbit/s")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    commands = {"node": node_main, "emulate": emulate_main, "medium": medium_main, "demo": demo_main}
+    if not argv or argv[0] not in commands:
+        print(f"usage: python -m pps_bridge {{{','.join(commands)}}} ...", file=sys.stderr)
+        return 2
+    return commands[argv[0]](argv[1:])

@@ -1,0 +1,29 @@
+"""The pure-simulation reference run a bridge run is compared with: same scenario, controller, seed."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+import swarm_env
+from controllers import make_policies, run_episode
+from pps_bridge.setup import controller_options, env_options
+
+
+def pure_simulation(scenario: str, controller: str, seed: int, periods: int, message_size: int = 64,
+                    **policy_options: Any) -> np.ndarray:
+    """Network throughput (bit/s) per period of `controllers.run_episode` on the kinematic backend."""
+    env = swarm_env.parallel_env(scenario, **env_options(message_size))
+    try:
+        policies = make_policies(controller, env, **controller_options(controller, env.scenario, **policy_options))
+        trace = run_episode(env, policies, seed=seed, max_steps=periods)
+        return trace.network_throughput_bps()
+    finally:
+        env.close()
+
+
+def tail_mean(values: Any, last: int = 5) -> float:
+    """Mean of the last ``last`` values (the "ends at" figure both runs are compared by)."""
+    v = np.asarray(values, dtype=float)
+    return float(np.mean(v[-last:]))

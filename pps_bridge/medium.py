@@ -1,0 +1,275 @@
+"""The radio-medium emulator: the shared air of a swarm whose radios are simulated.
+
+Each node's simulated radio backend reports to it, over UDP, the vehicle's position (from its
+telemetry) and the node's radio/network settings each control period (tx power, next hops,
+controller-set source rates). The medium runs `swarm_env`'s one implementation of the radio model
+and the fluid data plane — a `swarm_env.environment.world.SwarmWorld` whose flight backend is
+replaced by `ReportedFlight` (the positions the vehicles reported) — and answers every node with
+what its radio and network stack would measure: its `L1_physical`, `L3_network` and `L4_transport`
+view (gains and SINR per neighbor, noise, interference, neighbor table, queues, throughput), cut
+by `swarm_env.environment.observations.build_views` exactly as in the environment.
+
+Pacing: period k closes when every node's settings for k have arrived (or ``settings_timeout_s``
+passed: the missing nodes keep their last settings) and at least ``control_period_s / speed`` of
+wall time has elapsed since it opened, so vehicles fly about one control period of their
+(``speed``-times faster) flight time per period. The per-period network throughput is written
+atomically to ``results_path`` as JSON.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import socket
+import tempfile
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from pps_bridge import wire
+from pps_bridge.errors import bridge_error
+from swarm_env.environment.actions import MOTION_HOVER, check_value, gather_commands, stacked_box_bounds
+from swarm_env.environment.config import EnvConfig
+from swarm_env.environment.observations import build_views
+from swarm_env.environment.spaces import POSITION_MARGIN_M, Layout, action_space
+from swarm_env.environment.world import SwarmWorld
+from swarm_env.flight.base import FlightSetpoints, FlightState, make_state
+from swarm_env.scenario import Scenario
+from swarm_env.scenarios import get as get_scenario
+
+RADIO_KEYS = ("L1_physical", "L3_network", "L4_transport")
+
+
+class ReportedFlight:
+    """A flight "backend" that flies nothing: its state is what the vehicles last reported."""
+
+    def __init__(self, num_nodes: int) -> None:
+        self.positions_m = np.zeros((num_nodes, 3))
+        self.velocities_mps = np.zeros((num_nodes, 3))
+        self.time_s = 0.0
+
+    def report(self, index: int, position_m: Any, velocity_mps: Any) -> None:
+        p, v = np.asarray(position_m, dtype=float), np.asarray(velocity_mps, dtype=float)
+        if p.shape == (3,) and v.shape == (3,) and np.isfinite(p).all() and np.isfinite(v).all():
+            self.positions_m[index], self.velocities_mps[index] = p, v
+
+    def reset(self, initial_positions_m: np.ndarray, rng: np.random.Generator) -> FlightState:
+        return self.state()
+
+    def apply(self, setpoints: FlightSetpoints) -> None:
+        return None
+
+    def advance(self, dt_s: float) -> FlightState:
+        self.time_s += dt_s
+        return self.state()
+
+    def state(self) -> FlightState:
+        n = len(self.positions_m)
+        return make_state(self.positions_m, self.velocities_mps, np.zeros((n, 3)), self.time_s)
+
+    def close(self) -> None:
+        return None
+
+
+@dataclass
+class MediumConfig:
+    scenario: str | Scenario = "s5"
+    seed: int = 0
+    periods: int = 30
+    speed: float = 1.0
+    bind: tuple[str, int] = ("127.0.0.1", 0)
+    join_timeout_s: float = 120.0
+    settings_timeout_s: float = 5.0
+    results_path: str | None = None
+    env_options: dict[str, Any] | None = None
+
+
+class RadioMedium:
+    """See the module docstring. ``serve()`` runs a whole mission; the pieces are public for tests."""
+
+    def __init__(self, config: MediumConfig) -> None:
+        self.config = config
+        if not (math.isfinite(config.speed) and config.speed > 0):
+            raise bridge_error("speed", config.speed, "a number > 0")
+        self.scenario = get_scenario(config.scenario)
+        options = {"physics": "kinematic", **(config.env_options or {})}
+        self.env_config = EnvConfig.from_options(**options)
+        self.layout = Layout.of(self.scenario, self.env_config)
+        self.agents = list(self.scenario.node_ids)
+        self.n = len(self.agents)
+        self.world = SwarmWorld(self.scenario, self.env_config)
+        self.world.flight.close()
+        self.flight = ReportedFlight(self.n)
+        self.world.flight = self.flight
+        self.action_spaces = {a: action_space(self.scenario, self.env_config, i) for i, a in enumerate(self.agents)}
+        self.bounds = stacked_box_bounds(self.action_spaces, self.agents)
+        self.obs_lo = np.minimum(np.asarray(self.scenario.bounds.min_m) - POSITION_MARGIN_M, 0.0)
+        self.obs_hi = np.asarray(self.scenario.bounds.max_m) + POSITION_MARGIN_M
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
+        self.sock.bind(config.bind)
+        self.addresses: dict[int, tuple[str, int]] = {}
+        self.reported = np.zeros(self.n, dtype=bool)
+        self.settings: dict[int, dict[str, Any]] = {}
+        self.settings_period = np.full(self.n, -1)
+        self.period = -1
+        self.history: list[dict[str, Any]] = []
+        self.bad_datagrams = 0
+
+    @property
+    def address(self) -> tuple[str, int]:
+        return self.sock.getsockname()
+
+    # --- datagrams ------------------------------------------------------------------------------
+    def _receive(self, timeout_s: float) -> None:
+        self.sock.settimeout(max(timeout_s, 1e-4))
+        try:
+            data, addr = self.sock.recvfrom(wire.MAX_DATAGRAM)
+        except (TimeoutError, BlockingIOError):
+            return
+        self.sock.setblocking(False)
+        while True:
+            self._handle(data, addr)
+            try:
+                data, addr = self.sock.recvfrom(wire.MAX_DATAGRAM)
+            except (BlockingIOError, InterruptedError):
+                return
+
+    def _handle(self, data: bytes, addr: tuple[str, int]) -> None:
+        msg = wire.decode(data)
+        node = msg.get("node") if msg else None
+        if not isinstance(node, int) or not 0 <= node < self.n:
+            self.bad_datagrams += 1
+            return
+        self.addresses[node] = addr
+        kind = msg["t"]
+        if kind == "pos":
+            self.flight.report(node, msg.get("p", ()), msg.get("v", ()))
+            self.reported[node] = True
+        elif kind == "set" and isinstance(msg.get("period"), int):
+            self.settings[node] = msg
+            self.settings_period[node] = max(self.settings_period[node], msg["period"])
+
+    def _send(self, node: int, message: dict[str, Any]) -> None:
+        addr = self.addresses.get(node)
+        if addr is not None:
+            with contextlib.suppress(OSError):
+                self.sock.sendto(wire.encode(message), addr)
+
+    # --- the mission ------------------------------------------------------------------------------
+    def wait_for_nodes(self) -> None:
+        deadline = time.monotonic() + self.config.join_timeout_s
+        while not self.reported.all():
+            if time.monotonic() > deadline:
+                missing = [self.agents[i] for i in np.flatnonzero(~self.reported)]
+                raise TimeoutError(f"radio medium: nodes {missing} never reported a position")
+            self._receive(0.05)
+
+    def start(self) -> None:
+        self.world.reset(self.config.seed)
+        self.period = 0
+        self._broadcast()
+
+    def measurements(self) -> list[dict[str, Any]]:
+        views = build_views(self.world.view_inputs(), self.layout, self.obs_lo, self.obs_hi)
+        return [{k: views[i][k] for k in RADIO_KEYS} for i in range(self.n)]
+
+    def _broadcast(self, kind: str = "meas") -> None:
+        for i, view in enumerate(self.measurements()):
+            self._send(i, {"t": kind, "period": self.period, "time_s": self.world.time_s, **view})
+
+    def _action(self, i: int) -> dict[str, Any]:
+        """A node's settings as an env action (motion is the vehicles' business, messages go peer to peer)."""
+        w = self.world
+        space = self.action_spaces[self.agents[i]]
+        got = self.settings.get(i)
+        keep_hop = np.where(w.next_hop[:, i] < 0, self.n, w.next_hop[:, i])
+        return {
+            "motion_mode": MOTION_HOVER,
+            "velocity_mps": np.zeros(3, dtype=np.float32),
+            "position_m": np.clip(w.positions_m[i], space["position_m"].low, space["position_m"].high),
+            "tx_power_dbm": np.array(got["tx_power_dbm"] if got else [w.tx_power_dbm[i]], dtype=np.float32),
+            "next_hop": np.array(got["next_hop"] if got else keep_hop, dtype=np.int64),
+            "set_rate": np.array(got["set_rate"] if got else np.zeros(w.num_sessions), dtype=np.int8),
+            "source_rate_bps": np.clip(np.array(got["source_rate_bps"] if got else w.source_rate_bps, dtype=float),
+                                       space["source_rate_bps"].low, space["source_rate_bps"].high),
+            "message": np.zeros(self.layout.message_size, dtype=np.float32),
+        }
+
+    def step(self) -> dict[str, Any]:
+        """Close the current period with the settings received and the positions reported."""
+        actions = {}
+        for i, agent in enumerate(self.agents):
+            try:
+                action = self._action(i)
+                check_value(self.action_spaces[agent], action, agent, "clip")
+            except (KeyError, TypeError, ValueError):  # settings out of the node's action space
+                self.settings.pop(i, None)
+                self.bad_datagrams += 1
+                action = self._action(i)
+            actions[agent] = action
+        commands = gather_commands(actions, self.agents, self.action_spaces, self.world.sources, "clip", self.bounds)
+        self.world.step(commands)
+        snap = self.world.snapshot()
+        record = {
+            "period": self.period, "time_s": snap.time_s,
+            "network_throughput_bps": float(np.sum(snap.session_throughput_bps)),
+            "session_throughput_bps": snap.session_throughput_bps.tolist(),
+            "objective_value": float(snap.objective_value),
+            "positions_m": snap.positions_m.tolist(),
+            "tx_power_dbm": self.world.tx_power_dbm.tolist(),
+            "late_nodes": [self.agents[i] for i in range(self.n) if self.settings_period[i] < self.period],
+        }
+        self.history.append(record)
+        self.period += 1
+        self._broadcast()
+        return record
+
+    def serve(self) -> list[dict[str, Any]]:
+        """Wait for every node, run ``periods`` control periods, tell the nodes it is over, save results."""
+        c = self.config
+        self.wait_for_nodes()
+        self.start()
+        wall_period = self.scenario.control_period_s / c.speed
+        for _ in range(c.periods):
+            opened = time.monotonic()
+            deadline = opened + c.settings_timeout_s
+            while (self.settings_period < self.period).any() and time.monotonic() < deadline:
+                self._receive(0.01)
+            while time.monotonic() < opened + wall_period:
+                self._receive(max(0.0, opened + wall_period - time.monotonic()))
+            self._receive(0.0)
+            self.step()
+            if c.results_path:
+                self.save(c.results_path)
+        for _ in range(3):
+            self._broadcast("end")
+        if c.results_path:
+            self.save(c.results_path, done=True)
+        return self.history
+
+    def save(self, path: str, done: bool = False) -> None:
+        write_json_atomic(path, {"scenario": self.scenario.name, "seed": self.config.seed, "done": done,
+                                 "bad_datagrams": self.bad_datagrams, "periods": self.history})
+
+    def close(self) -> None:
+        self.world.close()
+        self.sock.close()
+
+
+def write_json_atomic(path: str, data: Any) -> None:
+    """Write JSON to a temporary file in the same folder, then rename it over ``path``."""
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=".json")
+    try:
+        with os.fdopen(fd, "w") as f:
+            json.dump(data, f)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise

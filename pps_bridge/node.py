@@ -1,0 +1,221 @@
+"""One drone's Programmable Protocol Stack: register plane, decision plane and data plane together.
+
+Per control period (the radio medium's measurement for period k opens it):
+
+1. the radio measurement goes to LUT_L1/L3/L4, the peers' messages to the inbox (delivered by the
+   environment's rule), the vehicle's telemetry is already in LUT_L0 (the motion driver's thread);
+2. the decision plane builds the observation (the environment's exact form), runs the policy and
+   writes LUT_S0…S4;
+3. the data plane applies them: motion setpoint to the vehicle (through the geofence and speed
+   guard), tx power to the radio, next hops and source rates to the network/transport layer, the
+   message to the peers.
+
+Safety: a `Watchdog` turns a lost vehicle heartbeat, lost peers or a stale solution into hold
+(the autopilot's hold mode) and, after ``land_after_s``, a landing. On exit the node lands or
+hands control back to the autopilot's hold mode (``on_exit``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from pps_bridge.decision import DecisionPlane
+from pps_bridge.errors import BridgeError, bridge_error
+from pps_bridge.motion_driver import MavlinkMotionDriver
+from pps_bridge.observation import PeerInbox, build_observation
+from pps_bridge.peer import PeerEndpoint
+from pps_bridge.radio import RadioMeasurement, SimulatedRadio
+from pps_bridge.register import RegisterPlane
+from pps_bridge.safety import SAFE_HOLD, SAFE_LAND, SAFE_OK, Watchdog
+from swarm_env.environment.actions import MOTION_HOVER, MOTION_POSITION, MOTION_VELOCITY
+
+ON_EXIT = ("land", "hold")
+
+
+@dataclass
+class NodeStats:
+    periods: int = 0
+    decision_failures: int = 0
+    failsafe_events: list[tuple[float, str, str]] = field(default_factory=list)
+    act_time_s: list[float] = field(default_factory=list)
+    telemetry_age_at_setpoint_s: list[float] = field(default_factory=list)
+
+
+class NetworkTransport:
+    """The node's forwarding table (next hop per session) and sending rates, applied to the radio's
+    data plane (the medium's fluid data plane for the simulated radio)."""
+
+    def __init__(self, num_nodes: int, num_sessions: int) -> None:
+        self.num_nodes = num_nodes
+        self.next_hop = np.full(num_sessions, num_nodes, dtype=np.int64)
+        self.set_rate = np.zeros(num_sessions, dtype=np.int8)
+        self.source_rate_bps = np.zeros(num_sessions)
+
+    def update(self, next_hop: Any, set_rate: Any, source_rate_bps: Any) -> None:
+        hop = np.asarray(next_hop, dtype=np.int64)
+        if hop.shape != self.next_hop.shape or ((hop < 0) | (hop > self.num_nodes)).any():
+            raise bridge_error("next_hop", hop.tolist(), f"{len(self.next_hop)} node indices in [0, {self.num_nodes}]")
+        self.next_hop = hop
+        self.set_rate = np.asarray(set_rate, dtype=np.int8)
+        self.source_rate_bps = np.asarray(source_rate_bps, dtype=float)
+
+    def apply(self, radio: SimulatedRadio, period: int) -> None:
+        radio.send_settings(period, self.next_hop, self.set_rate, self.source_rate_bps)
+
+
+class PpsNode:
+    """Wire a policy, a motion driver (or a fixed ground position), a radio and peers together."""
+
+    def __init__(self, decision: DecisionPlane, register: RegisterPlane, radio: SimulatedRadio,
+                 peers: PeerEndpoint, driver: MavlinkMotionDriver | None, *, fixed_position_m: Any = None,
+                 watchdog: Watchdog | None = None, on_exit: str = "land", position_report_hz: float = 20.0) -> None:
+        if on_exit not in ON_EXIT:
+            raise bridge_error("on_exit", on_exit, ON_EXIT)
+        if driver is None and fixed_position_m is None:
+            raise bridge_error("driver", None, "a motion driver, or fixed_position_m for a ground node")
+        self.decision, self.register, self.radio, self.peers, self.driver = decision, register, radio, peers, driver
+        spec = decision.spec
+        self.spec = spec
+        self.watchdog = watchdog or Watchdog()
+        self.on_exit = on_exit
+        self.inbox = PeerInbox(spec.num_nodes, spec.message_size)
+        self.network = NetworkTransport(spec.num_nodes, spec.num_sessions)
+        self.stats = NodeStats()
+        self.period = -1
+        self.safety_state = SAFE_OK
+        self.hover_target_m: np.ndarray | None = None
+        self.last_peer_s = time.monotonic()
+        self._report_every_s = 1.0 / position_report_hz
+        self._last_report_s = 0.0
+        if fixed_position_m is not None:
+            p = np.asarray(fixed_position_m, dtype=float)
+            register["LUT_L0"].write_many({"position_m": p, "velocity_mps": np.zeros(3)}, "fixed")
+        self.fixed = fixed_position_m is not None
+
+    # --- one period ---------------------------------------------------------------------------
+    def on_measurement(self, meas: RadioMeasurement) -> dict[str, Any] | None:
+        stamp = self.register.clock()
+        for table, values in (("LUT_L1", meas.physical), ("LUT_L3", meas.network), ("LUT_L4", meas.transport)):
+            self.register[table].write_many({k: np.asarray(v) for k, v in values.items()}, "radio", stamp)
+        slots = np.asarray(meas.network["neighbor_id"], dtype=np.int64)
+        in_range = np.asarray(meas.network["neighbor_in_range"], dtype=bool)
+        self.inbox.deliver(meas.period, {int(j): bool(r) for j, r in zip(slots, in_range, strict=True)})
+        self.period = meas.period
+        obs = build_observation(self.spec.observation_space, self.register, self.inbox, meas.period, self.spec.hold)
+        action = self.decision.decide(obs, meas.period)
+        if action is None:
+            self.stats.decision_failures += 1
+            return None
+        self.apply(action, obs)
+        self.stats.periods += 1
+        return action
+
+    def apply(self, action: dict[str, Any], obs: dict[str, Any]) -> None:
+        """The data plane: motion, radio, network/transport, peers."""
+        if self.safety_state == SAFE_OK:
+            self._apply_motion(action, obs)
+        self.radio.set_tx_power_dbm(float(np.asarray(action["tx_power_dbm"]).ravel()[0]))
+        self.network.update(action["next_hop"], action["set_rate"], action["source_rate_bps"])
+        self.network.apply(self.radio, self.period)
+        self.peers.send(self.period, np.asarray(action["message"], dtype=np.float32))
+
+    def _apply_motion(self, action: dict[str, Any], obs: dict[str, Any]) -> None:
+        if self.driver is None:
+            return
+        mode = int(action["motion_mode"])
+        here = np.asarray(obs["L0_motion"]["position_m"], dtype=float)
+        if self.spec.hold or mode == MOTION_HOVER:
+            if self.hover_target_m is None:
+                self.hover_target_m = here
+            self.driver.set_position_target(self.hover_target_m)
+        elif mode == MOTION_POSITION:
+            self.hover_target_m = None
+            self.driver.set_position_target(action["position_m"])
+        elif mode == MOTION_VELOCITY:
+            self.hover_target_m = None
+            self.driver.set_velocity_target(action["velocity_mps"])
+        tel = self.driver.telemetry
+        if tel is not None:
+            self.stats.telemetry_age_at_setpoint_s.append(time.monotonic() - tel.received_s)
+
+    # --- safety ---------------------------------------------------------------------------------
+    def check_safety(self) -> str:
+        now = time.monotonic()
+        if self.period < 0:
+            return self.safety_state  # not flying the mission yet
+        hb_age = 0.0 if self.driver is None else self.driver.heartbeat_age_s()
+        state = self.watchdog.check(now, hb_age, now - self.last_peer_s, self.register["LUT_S0"].age_s("position_m"))
+        if state != self.safety_state:
+            self.stats.failsafe_events.append((now, state, self.watchdog.reason))
+            self._enter(state)
+        return self.safety_state
+
+    def _enter(self, state: str) -> None:
+        if self.driver is None:
+            self.safety_state = state
+            return
+        try:
+            if state == SAFE_HOLD:
+                self.driver.hold()
+            elif state == SAFE_LAND:
+                self.driver.land()
+            elif state == SAFE_OK and self.safety_state == SAFE_HOLD:
+                self.driver.start_external_control(proof_s=1.2)
+            elif state == SAFE_OK:
+                return  # once landing, a node does not take off again by itself
+        except BridgeError:
+            return  # the vehicle did not take the command (e.g. its link is down): try again next check
+        self.safety_state = state
+
+    # --- the loop -------------------------------------------------------------------------------
+    def report_position(self) -> None:
+        now = time.monotonic()
+        if now - self._last_report_s < self._report_every_s:
+            return
+        l0 = self.register["LUT_L0"]
+        p, v = l0.get("position_m", default=None), l0.get("velocity_mps", default=None)
+        if p is not None and v is not None:
+            self.radio.report_position(p, v)
+            self._last_report_s = now
+
+    def poll_once(self, timeout_s: float = 0.01) -> None:
+        for m in self.peers.poll():
+            self.inbox.offer(m)
+            self.last_peer_s = time.monotonic()
+        self.report_position()
+        meas = self.radio.measure(timeout_s)
+        if meas is not None and meas.period > self.period:
+            self.on_measurement(meas)
+        self.check_safety()
+
+    def run(self, max_wall_s: float = math.inf) -> None:
+        start = time.monotonic()
+        while not self.radio.ended and time.monotonic() - start < max_wall_s:
+            self.poll_once()
+
+    def shutdown(self) -> None:
+        """Land (or hand back to the autopilot's hold mode) and close everything."""
+        if self.driver is not None:
+            try:
+                if self.on_exit == "land" and self.safety_state != SAFE_LAND:
+                    self.driver.land()
+                elif self.on_exit == "hold":
+                    self.driver.hold()
+            except BridgeError:
+                pass
+        self.act_times()
+
+    def act_times(self) -> None:
+        self.stats.act_time_s = list(self.decision.act_time_s)
+        self.stats.decision_failures = self.decision.failures
+
+    def close(self) -> None:
+        if self.driver is not None:
+            self.driver.close()
+        self.radio.close()
+        self.peers.close()

@@ -1,0 +1,165 @@
+"""Launching a whole local swarm: the radio medium, N emulated vehicles and N PPS nodes, one process each.
+
+`run_swarm` is what ``swarmcontrol-demo`` and the end-to-end tests use. Every process gets its ports
+from one ``base_port`` (vehicles at base + i, PX4 SITL's convention when base is 14540; peers at
+base + 100 + i; the medium at base + 200), the swarm key through the environment (never argv),
+and is killed in ``finally`` whatever happens. Results come from the medium's JSON file.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import random
+import secrets
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from pps_bridge.errors import bridge_error
+
+KEY_ENV = "SWARMCONTROL_SWARM_KEY"
+PERSONALITY_MIXES = ("px4", "ardupilot", "mixed")
+
+
+def free_base_port(span: int = 220, tries: int = 50, seed: int | None = None) -> int:
+    """A base port whose whole block [base, base + span) can be bound now (UDP, loopback)."""
+    rng = random.Random(seed)
+    for _ in range(tries):
+        base = rng.randrange(20000, 60000 - span)
+        socks = []
+        try:
+            for p in (base + k for k in range(span)):
+                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                socks.append(s)
+                s.bind(("127.0.0.1", p))
+            return base
+        except OSError:
+            continue
+        finally:
+            for s in socks:
+                s.close()
+    raise RuntimeError("no free block of UDP ports found on 127.0.0.1")
+
+
+@dataclass
+class SwarmLaunch:
+    scenario: str = "s5"
+    controller: str = "best_response"
+    periods: int = 20
+    seed: int = 0
+    speed: float = 4.0
+    personality: str = "mixed"
+    base_port: int | None = None
+    message_size: int = 64
+    peer_loss: float = 0.0
+    timeout_s: float = 240.0
+    policy_options: dict[str, Any] = field(default_factory=dict)
+    extra_node_args: list[str] = field(default_factory=list)
+    extra_emulator_args: dict[int, list[str]] = field(default_factory=dict)
+    workdir: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.personality not in PERSONALITY_MIXES:
+            raise bridge_error("personality", self.personality, PERSONALITY_MIXES)
+
+
+def personality_of(mix: str, index: int) -> str:
+    if mix == "mixed":
+        return "px4" if index % 2 == 0 else "ardupilot"
+    return mix
+
+
+def _python(*args: str) -> list[str]:
+    return [sys.executable, "-m", "pps_bridge", *args]
+
+
+def run_swarm(launch: SwarmLaunch, on_period: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
+    """Run the mission; returns the medium's results plus every node's status."""
+    import swarm_env
+
+    scenario = swarm_env.scenarios.get(launch.scenario)
+    n = scenario.num_nodes
+    base = launch.base_port or free_base_port()
+    medium_port = base + 200
+    workdir = launch.workdir or tempfile.mkdtemp(prefix="pps-swarm-")
+    results = os.path.join(workdir, "medium.json")
+    env = {**os.environ, KEY_ENV: secrets.token_hex(32), "PYTHONUNBUFFERED": "1"}
+    procs: list[subprocess.Popen] = []
+    logs = []
+
+    def spawn(name: str, cmd: list[str]) -> None:
+        log = open(os.path.join(workdir, f"{name}.log"), "w")  # noqa: SIM115 - closed in finally
+        logs.append(log)
+        procs.append(subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env))
+
+    try:
+        spawn("medium", _python("medium", "--scenario", launch.scenario, "--seed", str(launch.seed),
+                                "--periods", str(launch.periods), "--speed", str(launch.speed),
+                                "--port", str(medium_port), "--results", results,
+                                "--message-size", str(launch.message_size)))
+        for i, node in enumerate(scenario.nodes):
+            if node.static:
+                continue
+            spawn(f"vehicle{i}", _python("emulate", "--index", str(i), "--count", "1",
+                                         "--personality", personality_of(launch.personality, i),
+                                         "--base-port", str(base), "--speed", str(launch.speed),
+                                         *launch.extra_emulator_args.get(i, [])))
+        for i, node in enumerate(scenario.nodes):
+            connection = "none" if node.static else f"udpin:127.0.0.1:{base + i}"
+            opts = ["--policy-options", json.dumps(launch.policy_options)] if launch.policy_options else []
+            spawn(f"node{i}", _python("node", "--scenario", launch.scenario, "--agent", str(i),
+                                      "--controller", launch.controller, "--connection", connection,
+                                      "--peer-base-port", str(base + 100), "--num-peers", str(n),
+                                      "--medium", f"127.0.0.1:{medium_port}", "--seed", str(launch.seed),
+                                      "--message-size", str(launch.message_size), "--peer-loss", str(launch.peer_loss),
+                                      "--status-file", os.path.join(workdir, f"node{i}.json"), *opts,
+                                      *launch.extra_node_args))
+        deadline = time.monotonic() + launch.timeout_s
+        seen = 0
+        data: dict[str, Any] = {}
+        while time.monotonic() < deadline:
+            if procs[0].poll() is not None and procs[0].returncode != 0:
+                raise RuntimeError(f"radio medium exited with {procs[0].returncode}; see {workdir}/medium.log")
+            if os.path.exists(results):
+                with open(results) as f:
+                    data = json.load(f)
+                for rec in data["periods"][seen:]:
+                    if on_period:
+                        on_period(rec)
+                seen = len(data["periods"])
+                if data.get("done"):
+                    break
+            time.sleep(0.1)
+        else:
+            raise TimeoutError(f"swarm: {launch.periods} periods not done in {launch.timeout_s} s; logs in {workdir}")
+        # let the nodes land and write their status files
+        node_deadline = time.monotonic() + 30.0
+        for p in procs[1:]:
+            try:
+                p.wait(timeout=max(0.1, node_deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                break
+        data["nodes"] = {}
+        for i in range(n):
+            path = os.path.join(workdir, f"node{i}.json")
+            if os.path.exists(path):
+                with open(path) as f:
+                    data["nodes"][i] = json.load(f)
+        data["workdir"] = workdir
+        return data
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+        for p in procs:
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                p.wait(timeout=5)
+        for log in logs:
+            log.close()
