@@ -62,7 +62,8 @@ class SchemeResult:
         return float(np.mean(self.throughput_bps))
 
     def to_dict(self) -> dict[str, Any]:
-        return {**asdict(self), "mean_return": self.mean_return, "mean_throughput_bps": self.mean_throughput_bps}
+        raw = {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+        return {**raw, "mean_return": self.mean_return, "mean_throughput_bps": self.mean_throughput_bps}
 
 
 def policies_for(scheme: str, env: Any, seed: int, model: Any = None) -> dict[str, Any]:
