@@ -259,6 +259,8 @@ class ObservationCodec:
             destination_of=tuple(int(s) for s in range(self.num_sessions) if is_dest[s] and active[s]),
             max_speed_mps=float(spec.flight.max_speed_mps), period_s=float(spec.control_period_s),
             inbox={j: msg[:lay.size].copy() for j, msg in inbox.items()},
+            queue_bits={s: float(tr["queue_bits"][s]) for s in next_hop},
+            forwarded_bps={s: float(tr["forwarded_bps"][s]) for s in next_hop},
         )
 
 

@@ -1,7 +1,8 @@
 """SwarmControl (SC): each node runs its instance of the compiled control program (MATH.md §4).
 
-At reset the policy compiles the operator's directive (default: ``max_log_rate`` over the physical
-and transport layers) for the scenario, instantiates the node program of its own agent
+At reset the policy compiles the operator's directive (default, `default_directive`:
+``max_log_rate`` over the physical, network and transport layers, and motion where a node may fly)
+for the scenario, instantiates the node program of its own agent
 (``program.instantiate(agent)``) and builds its numerical solver (``.solver()``). Every control
 period it
 
@@ -10,9 +11,15 @@ period it
 2. runs one iteration of the node program, ``solver.step``. For ``max_log_rate`` that is the
    `decomposition.solvers.log_rate` program:
 
-   * receiver of link l: congestion price λ_l ← λ_l·exp(a·clip(load_l/c_l − 1, −1, 1)),
-     c_l = W·log2(1 + SINR_l/Γ); power weight ψ_l = λ_l·SINR_l·∂c_l/∂SINR_l; interference price
-     m_l = ψ_l/I_l;
+   * congestion price of link l: on the env (``prices="backlog"``, `BACKLOG_PRICE_OPTIONS`) the
+     queueing delay its transmitter measures, Σ Q/Σ f minus the least delay seen — the queue is the
+     dual variable of load ≤ c with the true capacity (MAC, collisions and the GMSK cliff included);
+     sources set r_s = B/q_s (B = two packets kept queued per session, FAST-TCP style) and grow by
+     25 % a period while q_s = 0; transmitters never drop below the power at which an own link's
+     interference-free SNR would fall under 13 dB. With ``prices="model"`` (the
+     `decomposition.runtime` reference runs) the receiver integrates the modelled excess instead,
+     λ_l ← λ_l·exp(a·clip(load_l/c_l − 1, −1, 1)), c_l = W·log2(1 + SINR_l/Γ). Power
+     weight ψ_l = λ_l·SINR_l·∂c_l/∂SINR_l; interference price m_l = ψ_l/I_l;
    * transmitter i: p̂_i = Σ_{own l} ψ_l / Σ_{other l} m_l·ζ(c_i, c_l)·G_{i,rx(l)}, relaxed step
      in y = ln p, projected on [p_min, p_max];
    * source of s: q_s = λ_{(i, nh)} + q_nh^s, r_s = clip(1/q_s, r_min, r_max);
@@ -41,7 +48,9 @@ period it
    links its neighbors receive come from their messages, ψ of its in-links from its own program,
    positions from the messages (else the beacons). It moves toward π_i + 5 m²·∇L/Σψ, at most
    v_max·Δt, projected on the room box shrunk by 1 m at 1–6 m altitude and pushed apart
-   (pairwise, in turn) to the separation distance from every neighbor;
+   (pairwise, in turn) to the separation distance from every neighbor; the step is then halved
+   (up to 6 times, else it stays) until the weakest link it serves keeps a predicted full-power
+   SNR ≥ min(16 dB, its current value), so a relay never flies out of its own links;
 
 Messages (one vector per node per period; `decomposition.solvers.base.MessageLayout` then the
 route trailer of `controllers.observation_inputs`): position, power, sub-channel, the path price
@@ -63,6 +72,7 @@ rates, routes and message and reports it in `status()`, which `controllers.run_e
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -72,17 +82,30 @@ from controllers.observation_inputs import ObservationCodec, w_to_dbm
 from decomposition.compile import compile_directive
 from decomposition.directive import Directive
 from decomposition.solvers.base import NodeInputs, NodeSolution
+from swarm_env import scenarios as swarm_env_scenarios
 from swarm_env.environment.actions import MOTION_POSITION
 from swarm_env.radio.capacity import fit_gap, shannon_capacity_bps
 from swarm_env.scenario import Scenario
 
-DEFAULT_DIRECTIVE = Directive(objective="max_log_rate", layers=("physical", "transport"))
+DEFAULT_DIRECTIVE = Directive(objective="max_log_rate", layers=("physical", "network", "transport"))
+# max_log_rate programs on the env price links by their measured backlog (decomposition.solvers.log_rate:
+# the queue recursion is the dual update with the true capacity); sources smooth their rate steps.
+BACKLOG_PRICE_OPTIONS = {"prices": "backlog", "rate_smoothing": 0.5}
+
+
+def default_directive(scenario: Scenario) -> Directive:
+    """``max_log_rate`` over the physical, network and transport layers, plus motion where a node may fly."""
+    layers = ("physical", "network", "transport")
+    if any(node.movable for node in scenario.nodes):
+        layers = ("motion", *layers)
+    return Directive(objective="max_log_rate", layers=layers)
 ROUTE_SWITCH_RATIO = 0.9  # switch only to a route at least 10 % cheaper
 ROUTE_HOLD_STEPS = 5  # at most one switch per session every 5 periods
 DEFAULT_KAPPA = 1.0 / 3.0  # λ·c of a fresh link (λ_0 = 1/(H·c) with H = 3)
 MOTION_GAIN_M2 = 5.0  # step length = gain × |∇L|/Σψ (1/m), capped at v_max·Δt
 MOTION_MARGIN_M = 1.0  # free nodes stay in the room box shrunk by 1 m
 MOTION_ALTITUDE_M = (1.0, 6.0)
+MOTION_LINK_SNR_DB = 16.0  # a served link's predicted full-power SNR never drops below this by moving
 
 
 class SwarmControlPolicy:
@@ -92,7 +115,7 @@ class SwarmControlPolicy:
 
     def __init__(self, directive: Directive | None = None, scenario: Scenario | str | None = None,
                  compile_seed: int = 0, **solver_options: Any) -> None:
-        self.directive = DEFAULT_DIRECTIVE if directive is None else directive
+        self.directive = directive
         self.scenario = scenario
         self.compile_seed = int(compile_seed)
         self.solver_options = dict(solver_options)
@@ -106,6 +129,9 @@ class SwarmControlPolicy:
                 f"for): make_policies({self.scheme!r}, env, scenario=env.scenario)")
         self.agent = agent
         self.spec = spec
+        if self.directive is None:
+            scenario = swarm_env_scenarios.get(self.scenario) if isinstance(self.scenario, str) else self.scenario
+            self.directive = default_directive(scenario)
         self._program_for(self.directive)
         self._step = 0
         self._last: Action | None = None
@@ -120,7 +146,10 @@ class SwarmControlPolicy:
         if tuple(program.scenario.node_ids) != tuple(spec.node_ids):
             raise ValueError(f"scenario: its nodes {program.scenario.node_ids} are not the env's {spec.node_ids}")
         node = program.instantiate(self.agent)
-        solver = node.solver(**self.solver_options)
+        options = dict(self.solver_options)
+        if directive.objective == "max_log_rate":
+            options = {**BACKLOG_PRICE_OPTIONS, **options}
+        solver = node.solver(**options)
         lo = float(directive.constraint("p_min_dbm", self.agent, spec.p_min_dbm))
         hi = float(directive.constraint("p_max_dbm", self.agent, spec.p_max_dbm))
         codec = ObservationCodec(spec, solver.layout, (lo, hi), scheme=self.scheme)  # raises on a small message
@@ -297,7 +326,35 @@ class SwarmControlPolicy:
         step = target - here
         if float(np.linalg.norm(step)) > reach:  # the push-apart must not exceed the speed limit either
             target = np.clip(here + step * (reach / float(np.linalg.norm(step))), lo, hi)
-        return target
+        return self._keep_links(here, target, inputs, where, eta)
+
+    def _keep_links(self, here: np.ndarray, target: np.ndarray, inputs: NodeInputs,
+                    where: dict[int, np.ndarray], eta: float) -> np.ndarray:
+        """Shorten the step (halving, up to 6 times, else stay) until the weakest link the node serves keeps
+        a predicted full-power SNR, G·(d/d')^η·p_max/N, of at least min(``MOTION_LINK_SNR_DB``, what it has
+        now): motion trades interference for signal along the links the node serves, never the links."""
+        partners = {link.tx for link in inputs.in_links} | {link.rx for link in inputs.out_links}
+        floor = 10.0 ** (MOTION_LINK_SNR_DB / 10.0)
+
+        known = [j for j in partners if j in where and inputs.neighbor_gain.get(j, 0.0) > 0.0]
+
+        def weakest_snr(point: np.ndarray) -> float:
+            snr = [inputs.neighbor_gain[j] * (max(float(np.linalg.norm(where[j] - here)), 1.0)
+                                               / max(float(np.linalg.norm(where[j] - point)), 1.0)) ** eta
+                   * inputs.p_max_w / inputs.noise_w for j in known]
+            return min(snr) if snr else math.inf
+
+        required = min(floor, weakest_snr(here))
+
+        def keeps(point: np.ndarray) -> bool:
+            return weakest_snr(point) >= required * (1.0 - 1e-9)
+
+        step = target - here
+        for _ in range(6):
+            if keeps(here + step):
+                return here + step
+            step = step / 2.0
+        return here.copy()
 
     def _route(self, observation: Observation, hops: np.ndarray, inputs: NodeInputs,
                inbox: dict[int, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
@@ -363,4 +420,4 @@ class SwarmControlPolicy:
         return hops, distance
 
 
-__all__ = ["DEFAULT_DIRECTIVE", "SwarmControlPolicy"]
+__all__ = ["BACKLOG_PRICE_OPTIONS", "DEFAULT_DIRECTIVE", "SwarmControlPolicy", "default_directive"]

@@ -151,6 +151,10 @@ class NodeInputs:
     max_speed_mps: float = 1.0
     period_s: float = 1.0
     inbox: Mapping[int, np.ndarray] = field(default_factory=dict)  # sender -> newest message
+    # LUT_L4 measurements of the node's own data plane (sessions it forwards or sources): backlog in
+    # bits and the rate it sent on in the last period. Only the backlog-price programs read them.
+    queue_bits: Mapping[int, float] = field(default_factory=dict)
+    forwarded_bps: Mapping[int, float] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)

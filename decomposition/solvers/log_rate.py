@@ -35,6 +35,23 @@ q_i^s = λ_{(i, nh)} + q_{nh}^s in ``path_price``.
 Destinations announce 0. Prices travel one hop per iteration, so q_s at the source lags by the
 route length.
 
+Backlog prices (``prices="backlog"``, what the SwarmControl policy runs on the env). The dual update
+λ_l ← [λ_l + α·(load_l − c_l)]⁺ is, up to the scale α, the queue recursion Q ← [Q + (load − c)·Δt]⁺
+of the link's transmitter, with the link's *true* capacity c — the MAC's time sharing, collisions
+and the GMSK cliff included, which no closed-form c_l(SINR) captures. So in this mode a node does
+not integrate a modelled load − c but reads its measured backlog (LUT_L4) and prices its outgoing
+link l by the queueing delay λ_l = Σ_{s∈l} Q_i^s / max(Σ_{s∈l} f_i^s, f_0) − d_l (seconds; f the
+rate it sent on, f_0 = 1 kbit/s; d_l the least delay it has seen on the link, the bits in flight,
+as FAST TCP's base RTT), publishes it in ``out_price``, and sources set r_s = w_s·B/q_s with q_s the
+path's summed delay and B = ``backlog_target_bits`` (two packets): each session keeps about B bits
+queued along its path, the FAST-TCP equilibrium, which is proportionally fair (max Σ w_s log r_s).
+Where no queue builds (q_s = 0) the source grows by ``rate_growth`` per period. The receiver uses the
+transmitter's λ_l for ψ_l and m_l exactly as above, so power control, routing and motion see the
+prices of the real bottlenecks. One guard keeps power control off the GMSK cliff: a transmitter does
+not go below the power at which its own link's interference-free SNR, γ_floor·N/G (its noise N as the
+receiver's, reciprocity for G), drops under γ_floor = ``snr_floor_db`` (13 dB by default, the 1 %
+packet-error point of 1024-byte GMSK packets plus a margin): below it the link would die even alone.
+
 ``max_sum_rate`` (``utility="linear"``) uses the same program with U(r) = r: prices start at
 1/H (marginal utility 1 per bit/s) and the source takes a multiplicative step toward the
 stationarity condition q_s = w_s, r_s ← clip(r_s·exp(b·clip(1 − q_s/w_s, −1, 1))), b = ``rate_gain``.
@@ -62,6 +79,9 @@ from swarm_env.radio.sinr import channel_leakage_matrix
 
 LAMBDA_FLOOR = 1e-15  # 1/(bit/s): far below any price that matters (1/R_b ≈ 4e-6)
 LAMBDA_CEIL = 1e6  # keeps m_l = ψ_l/I_l within float32 when a link's capacity collapses
+PRICE_MODES = ("model", "backlog")
+DEFAULT_SNR_FLOOR_DB = 13.0  # 1 % PER of 1024-byte GMSK packets (11.7 dB) plus a margin
+SERVICE_FLOOR_BPS = 1e3  # f_0: the service rate a backlog is divided by on a link that sent nothing
 
 
 class LogRateSolver(GuardedSolver):
@@ -73,7 +93,9 @@ class LogRateSolver(GuardedSolver):
                  power_step_min: float = 0.01, power_step_max: float = 0.5, step_grow: float = 1.1,
                  step_shrink: float = 0.5, max_power_ratio: float = 1.12,
                  hop_hint: int = 3, weights: dict[int, float] | None = None,
-                 rate_smoothing: float = 1.0, rate_gain: float = 0.1, price_floor: float = 1e-3) -> None:
+                 rate_smoothing: float = 1.0, rate_gain: float = 0.1, price_floor: float = 1e-3,
+                 prices: str = "model", backlog_target_bits: float = 2 * 8192.0, rate_growth: float = 1.25,
+                 snr_floor_db: float | None = None) -> None:
         super().__init__(layout)
         self.params = channel
         self.gap = fit_gap(channel).gap_linear
@@ -95,6 +117,21 @@ class LogRateSolver(GuardedSolver):
         self.rate_gain = float(rate_gain)
         self.price_floor = float(price_floor)
         self.weights = {s: 1.0 for s in rate_sessions} if weights is None else dict(weights)
+        if prices not in PRICE_MODES:
+            raise ValueError(f"prices: got {prices!r}; allowed: {', '.join(PRICE_MODES)}")
+        if prices == "backlog" and utility != "log":
+            raise ValueError(f"prices: 'backlog' needs utility 'log' (max_log_rate); got utility {utility!r}")
+        if not backlog_target_bits > 0.0:
+            raise ValueError(f"backlog_target_bits: got {backlog_target_bits!r}; allowed: > 0")
+        if not rate_growth >= 1.0:
+            raise ValueError(f"rate_growth: got {rate_growth!r}; allowed: >= 1")
+        self.prices = prices
+        self.backlog_target_bits = float(backlog_target_bits)
+        self.rate_growth = float(rate_growth)
+        if snr_floor_db is None:
+            snr_floor_db = DEFAULT_SNR_FLOOR_DB if prices == "backlog" else None
+        self.snr_floor = None if snr_floor_db is None else 10.0 ** (float(snr_floor_db) / 10.0)
+        self.base_delay: dict[int, float] = {}  # next hop -> least delay seen on that link (backlog mode)
         self.lam: dict[int, float] = {}  # incoming link (by transmitter) -> λ_l
         self.path_price: dict[int, float] = {}  # session -> q_i^s
 
@@ -106,6 +143,12 @@ class LogRateSolver(GuardedSolver):
         for k, link in enumerate(inputs.in_links[: self.layout.num_sessions]):
             cap = float(shannon_capacity_bps(link.sinr, self.gap, self.params))
             cap = max(cap, 1e-3)
+            if self.prices == "backlog":
+                lam = self._backlog_price_of(inputs, link.tx, link.sessions)
+                self.lam[link.tx] = lam
+                psi = lam * link.sinr * float(capacity_sinr_derivative(link.sinr, self.gap, self.params))
+                slots[k] = (link.tx, link.channel, lam, psi, psi / link.interference_w)
+                continue
             lam = self.lam.get(link.tx)
             if lam is None:  # log utility: q ≈ H/c gives r ≈ c/H; linear utility: marginal utility 1 per bit/s
                 lam = 1.0 / (self.hop_hint * cap) if self.utility == "log" else 1.0 / self.hop_hint
@@ -117,6 +160,29 @@ class LogRateSolver(GuardedSolver):
             psi = lam * link.sinr * float(capacity_sinr_derivative(link.sinr, self.gap, self.params))
             slots[k] = (link.tx, link.channel, lam, psi, psi / link.interference_w)
         return slots
+
+    def _backlog_price_of(self, inputs: NodeInputs, tx: int, sessions: tuple[int, ...]) -> float:
+        """λ_l of the in-link from ``tx``: the queueing delay its transmitter published (0 if none)."""
+        msg = inputs.inbox.get(tx)
+        if msg is None:
+            return 0.0
+        published = np.asarray(msg[self.layout.out_price], dtype=float)
+        values = [float(published[s]) for s in sessions if 0 <= s < len(published) and published[s] >= 0.0]
+        return min(max(values), LAMBDA_CEIL) if values else 0.0
+
+    def _own_backlog_prices(self, inputs: NodeInputs) -> dict[int, float]:
+        """session -> λ of the outgoing link it uses: Σ Q / max(Σ f, f_0) over the link's sessions (s)."""
+        prices: dict[int, float] = {}
+        for link in inputs.out_links:
+            backlog = sum(max(float(inputs.queue_bits.get(s, 0.0)), 0.0) for s in link.sessions)
+            served = sum(max(float(inputs.forwarded_bps.get(s, 0.0)), 0.0) for s in link.sessions)
+            delay = backlog / max(served, SERVICE_FLOOR_BPS)
+            if served > SERVICE_FLOOR_BPS:  # the base delay of bits in flight, as FAST TCP's baseRTT
+                self.base_delay[link.rx] = min(self.base_delay.get(link.rx, delay), delay)
+            lam = min(max(delay - self.base_delay.get(link.rx, 0.0), 0.0), LAMBDA_CEIL)
+            for s in link.sessions:
+                prices[s] = lam
+        return prices
 
     # -- transmitter -----------------------------------------------------------------------------
     def _power(self, inputs: NodeInputs) -> float:
@@ -149,6 +215,10 @@ class LogRateSolver(GuardedSolver):
             target = lo
         else:
             target = math.log(own_psi / price)
+        if self.snr_floor is not None:  # never below the power at which an own link dies even alone
+            floors = [self.snr_floor * inputs.noise_w / link.gain for link in inputs.out_links if link.gain > 0.0]
+            if floors:
+                target = max(target, math.log(min(max(floors), inputs.p_max_w)))
         direction = float(np.sign(target - y))
         if direction != 0.0 and self.direction != 0.0:
             factor = self.grow if direction == self.direction else self.shrink
@@ -163,11 +233,16 @@ class LogRateSolver(GuardedSolver):
         out = np.full(self.layout.num_sessions, NO_PRICE)
         for s in inputs.destination_of:
             out[s] = 0.0
+        own = self._own_backlog_prices(inputs) if self.prices == "backlog" else {}
         for s, nh in inputs.next_hop.items():
             msg = inputs.inbox.get(nh)
             if msg is None:
                 continue
             downstream = float(msg[self.layout.path_price][s])
+            if self.prices == "backlog":
+                if downstream >= 0.0 and s in own:
+                    out[s] = own[s] + downstream
+                continue
             lam = None
             for tx, _ch, lam_l, _psi, _m in self.layout.slots(msg):
                 if int(tx) == inputs.index:
@@ -184,10 +259,17 @@ class LogRateSolver(GuardedSolver):
             lo, hi = self.rate_limits[s]
             current = inputs.source_rate_bps.get(s, lo)
             q = path_price[s]
-            if q <= 0.0:
+            if q < 0.0 or (q == 0.0 and self.prices != "backlog"):  # no price yet: keep the rate
                 rates[s] = current
                 continue
-            if self.utility == "log":
+            if self.prices == "backlog":
+                now = math.log(float(np.clip(current, lo, hi)))
+                if q > 0.0:
+                    target = math.log(float(np.clip(self.weights[s] * self.backlog_target_bits / q, lo, hi)))
+                else:
+                    target = math.log(float(np.clip(current * self.rate_growth, lo, hi)))
+                rates[s] = math.exp(now + self.rate_smoothing * (target - now))
+            elif self.utility == "log":
                 target = math.log(float(np.clip(self.weights[s] / q, lo, hi)))
                 now = math.log(float(np.clip(current, lo, hi)))
                 rates[s] = math.exp(now + self.rate_smoothing * (target - now))
@@ -206,6 +288,9 @@ class LogRateSolver(GuardedSolver):
         msg[self.layout.power] = power if inputs.out_links else 0.0  # 0: not transmitting
         msg[self.layout.channel] = inputs.channel
         msg[self.layout.path_price] = path_price
+        if self.prices == "backlog":
+            for s, lam in self._own_backlog_prices(inputs).items():
+                msg[self.layout.out_price][s] = lam
         msg[self.layout.received] = inputs.received_power_w
         msg[self.layout.slots_start:self.layout.size] = slots.ravel()
         solution = NodeSolution(power_w=power, rates_bps=rates, next_hop=dict(inputs.next_hop))

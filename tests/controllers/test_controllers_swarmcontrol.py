@@ -229,7 +229,7 @@ def test_price_based_routing_switches_only_among_candidates_with_hysteresis():
 
 def test_motion_moves_free_relays_within_limits_and_never_moves_held_nodes():
     env = _env("s5", periods=25, message_size=40)
-    directive = Directive(objective="max_log_rate", layers=("physical", "transport", "motion"))
+    directive = Directive(objective="max_log_rate", layers=("physical", "network", "transport", "motion"))
     policies = controllers.make_policies("swarmcontrol", env, directive=directive, scenario=env.scenario)
     trace = controllers.run_episode(env, policies, seed=0)
     fixed = np.array([not node.movable for node in env.scenario.nodes])
