@@ -53,7 +53,7 @@ def test_no_control_keeps_its_fixed_parameters():
     env = _env(periods=10)
     trace = controllers.run_episode(env, controllers.make_policies("no_control", env), seed=0)
     first, last = trace.snapshots[0], trace.snapshots[-1]
-    assert np.allclose(last.tx_power_w, swarm_env.units.dbm_to_w(-5.0))  # middle of [-20, 10] dBm
+    assert np.allclose(last.tx_power_w, (1e-5 + 1e-2) / 2.0)  # middle of [-20, 10] dBm = [0.01, 10] mW
     assert np.array_equal(first.routes, last.routes)
     assert np.allclose(last.source_rate_bps, 250e3 / 4)
     assert np.allclose(first.positions_m, last.positions_m)
