@@ -79,11 +79,15 @@ def required_message_size(spec: RunSpec, env: Any) -> int:
     """The message size the scheme needs on this scenario: what its first agent's reset asks for.
 
     Policies check the env's ``message_size`` at reset and raise naming the size they need; a
+    trained model (``meta.message_size``, the ``rl`` scheme) needs the size it was trained with; a
     scheme that needs none keeps the env's size. (`execute` retries with a larger size should
     another agent need more.)
     """
     policies = controllers.make_policies(spec.controller, env, **policy_options(spec, env))
     agent = env.possible_agents[0]
+    trained = getattr(getattr(policies[agent], "meta", None), "message_size", None)
+    if isinstance(trained, int):  # a trained model (rl) fixes the layout it was trained on
+        return trained
     try:
         policies[agent].reset(agent, spec_for(env, agent))
     except ValueError as exc:

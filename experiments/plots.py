@@ -21,6 +21,14 @@ CONTROLLER_COLORS = {"swarmcontrol": "tab:red", "best_response": "tab:blue", "no
                      "jotp": "tab:green", "rl": "tab:purple"}
 
 
+LINE_STYLES = {"jotp": "--", "best_response": "-", "no_control": ":", "rl": "-."}
+
+
+def style_for(name: str) -> str:
+    """Dashed JOTP etc., so identical curves (JOTP on top of SwarmControl) stay visible."""
+    return LINE_STYLES.get(name.split(" ")[0], "-")
+
+
 def color_for(name: str, index: int) -> str:
     base = name.split(" ")[0]
     return CONTROLLER_COLORS.get(base, f"C{index % 10}")
@@ -40,7 +48,7 @@ def save(fig: Figure, path: Path) -> Path:
 def grouped_bars(path: Path, title: str, groups: Sequence[str], series: Mapping[str, Sequence[Estimate]],
                  ylabel: str, scale: float = 1.0) -> Path:
     """One group of bars per scenario, one bar per scheme, 95 % CI whiskers (Fig. 7 / Fig. 12 style)."""
-    fig = Figure(figsize=(max(6.0, 1.3 * len(groups) + 2.5), 4.2))
+    fig = Figure(figsize=(max(6.0, 1.3 * len(groups) + 2.5), 4.2), layout="constrained")
     ax = fig.add_subplot(1, 1, 1)
     names = list(series)
     width = 0.8 / max(1, len(names))
@@ -67,11 +75,12 @@ def time_series_grid(path: Path, title: str, panels: Mapping[str, Mapping[str, t
     keys = list(panels)
     ncols = max(1, min(ncols, len(keys)))
     nrows = int(np.ceil(len(keys) / ncols))
-    fig = Figure(figsize=(4.6 * ncols, 3.2 * nrows + 0.6))
+    fig = Figure(figsize=(4.6 * ncols, 3.2 * nrows + 0.6), layout="constrained")
     for k, key in enumerate(keys):
         ax = fig.add_subplot(nrows, ncols, k + 1)
         for i, (name, (t, y)) in enumerate(panels[key].items()):
-            ax.plot(t, np.asarray(y) / scale, label=name, color=color_for(name, i), linewidth=1.2)
+            ax.plot(t, np.asarray(y) / scale, label=name, color=color_for(name, i), linewidth=1.4,
+                    linestyle=style_for(name))
         for label, at in (vlines or {}).items():
             ax.axvline(at, color="black", linestyle="--", linewidth=0.8, label=label)
         ax.set_title(key, fontsize=10)
@@ -80,14 +89,13 @@ def time_series_grid(path: Path, title: str, panels: Mapping[str, Mapping[str, t
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     fig.suptitle(title)
-    fig.tight_layout()
     return save(fig, path)
 
 
 def node_bars(path: Path, title: str, nodes: Sequence[str], panels: Mapping[str, Mapping[str, Sequence[float]]],
               ylabels: Mapping[str, str]) -> Path:
     """Stacked panels of per-node bars, one bar colour per condition (Fig. 9 style)."""
-    fig = Figure(figsize=(max(6.0, 0.8 * len(nodes) + 3), 3.0 * len(panels) + 0.5))
+    fig = Figure(figsize=(max(6.0, 0.8 * len(nodes) + 3), 3.0 * len(panels) + 0.5), layout="constrained")
     x = np.arange(len(nodes))
     for p, (panel, series) in enumerate(panels.items()):
         ax = fig.add_subplot(len(panels), 1, p + 1)
@@ -102,55 +110,71 @@ def node_bars(path: Path, title: str, nodes: Sequence[str], panels: Mapping[str,
         ax.grid(axis="y", alpha=0.3)
         ax.legend(fontsize=8)
     fig.suptitle(title)
-    fig.tight_layout()
     return save(fig, path)
 
 
-def trajectories(path: Path, title: str, panels: Mapping[str, dict], ncols: int = 2) -> Path:
-    """Top-down (x, y) paths of every node, coloured by node; start ○, end ■ (Fig. 11 style).
+def trajectories(path: Path, title: str, panels: Mapping[str, dict],
+                 throughput: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None) -> Path:
+    """Per run (one row each): top-down (x, y) paths, altitude over time, throughput over time (Fig. 11).
 
-    Each panel is a run's ``detail``: ``positions_m`` (T+1, N, 3), ``node_ids``, ``roles``,
-    ``bounds_m``, ``final_paths``.
+    Each panel is a run's ``detail``: ``positions_m`` (T+1, N, 3), ``time_s``, ``node_ids``,
+    ``roles``, ``bounds_m``, ``final_paths``; ``throughput`` maps the same keys to (t_s, bit/s).
     """
     keys = list(panels)
-    ncols = max(1, min(ncols, len(keys)))
-    nrows = int(np.ceil(len(keys) / ncols))
-    fig = Figure(figsize=(5.2 * ncols, 4.8 * nrows + 0.5))
+    ncols = 3 if throughput else 2
+    fig = Figure(figsize=(4.8 * ncols, 4.4 * len(keys) + 0.8), layout="constrained")
     for k, key in enumerate(keys):
         detail = panels[key]
         pos = np.asarray(detail["positions_m"], dtype=float)
-        ax = fig.add_subplot(nrows, ncols, k + 1)
+        t = np.concatenate([[0.0], np.asarray(detail["time_s"], dtype=float)])
+        top = fig.add_subplot(len(keys), ncols, k * ncols + 1)
+        alt = fig.add_subplot(len(keys), ncols, k * ncols + 2)
         for i, node in enumerate(detail["node_ids"]):
             color = f"C{i % 10}"
-            ax.plot(pos[:, i, 0], pos[:, i, 1], color=color, linewidth=1.2)
-            ax.plot(pos[0, i, 0], pos[0, i, 1], "o", color=color, markerfacecolor="white")
-            ax.plot(pos[-1, i, 0], pos[-1, i, 1], "s", color=color, label=f"{node} ({detail['roles'][i]})")
+            label = f"{node} ({detail['roles'][i]})"
+            top.plot(pos[:, i, 0], pos[:, i, 1], color=color, linewidth=1.2)
+            top.plot(pos[0, i, 0], pos[0, i, 1], "o", color=color, markerfacecolor="white")
+            top.plot(pos[-1, i, 0], pos[-1, i, 1], "s", color=color)
+            alt.plot(t, pos[:, i, 2], color=color, linewidth=1.2, label=label)
         for s, route in enumerate(detail.get("final_paths") or []):
             if route:
-                ax.plot(pos[-1, route, 0], pos[-1, route, 1], linestyle=":", color="black", linewidth=1.0,
-                        label="final routes" if s == 0 else None)
+                top.plot(pos[-1, route, 0], pos[-1, route, 1], linestyle=":", color="black", linewidth=1.0,
+                         label="final routes" if s == 0 else None)
         lo, hi = detail["bounds_m"]
-        ax.set_xlim(lo[0], hi[0])
-        ax.set_ylim(lo[1], hi[1])
-        ax.set_aspect("equal")
-        ax.set_xlabel("x (m)")
-        ax.set_ylabel("y (m)")
-        ax.set_title(f"{key}: ○ start, ■ end", fontsize=10)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncols=4)
+        top.set_xlim(lo[0], hi[0])
+        top.set_ylim(lo[1], hi[1])
+        top.set_aspect("equal")
+        top.set_xlabel("x (m)")
+        top.set_ylabel("y (m)")
+        top.set_title(f"{key}: top view (○ start, ■ end)", fontsize=10)
+        top.grid(alpha=0.3)
+        top.legend(fontsize=7, loc="lower right")
+        alt.set_xlabel("time (s)")
+        alt.set_ylabel("altitude (m)")
+        alt.set_title(f"{key}: altitude", fontsize=10)
+        alt.grid(alpha=0.3)
+        alt.legend(fontsize=7, ncols=2, loc="best")
+        if throughput and key in throughput:
+            ax = fig.add_subplot(len(keys), ncols, k * ncols + 3)
+            ts, bps = throughput[key]
+            ax.plot(ts, np.asarray(bps) / 1e3, color="black", linewidth=1.2, label="network")
+            ax.set_xlabel("time (s)")
+            ax.set_ylabel("network throughput (kbit/s)")
+            ax.set_title(f"{key}: throughput", fontsize=10)
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=7)
     fig.suptitle(title)
-    fig.tight_layout()
     return save(fig, path)
 
 
 def scaling(path: Path, title: str, panels: Mapping[str, Mapping[str, tuple[np.ndarray, np.ndarray]]],
             ylabels: Mapping[str, str], log_y: Sequence[str] = ()) -> Path:
     """Metrics versus swarm size, one line per scheme, log-scaled x."""
-    fig = Figure(figsize=(5.0 * len(panels), 4.0))
+    fig = Figure(figsize=(5.0 * len(panels), 4.0), layout="constrained")
     for p, (panel, series) in enumerate(panels.items()):
         ax = fig.add_subplot(1, len(panels), p + 1)
         for i, (name, (n, y)) in enumerate(series.items()):
-            ax.plot(n, y, marker="o", label=name, color=color_for(name, i))
+            ax.plot(n, y, marker="o", label=name, color=color_for(name, i), linestyle=style_for(name))
         ax.set_xscale("log")
         if panel in log_y:
             ax.set_yscale("log")
@@ -160,5 +184,4 @@ def scaling(path: Path, title: str, panels: Mapping[str, Mapping[str, tuple[np.n
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=8)
     fig.suptitle(title)
-    fig.tight_layout()
     return save(fig, path)

@@ -12,6 +12,8 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from experiments import plots
 from experiments.spec import RunSpec, check_objectives
 from experiments.studies import compare
@@ -53,10 +55,12 @@ def report(records: list[dict[str, Any]], sweep: Sweep, args: argparse.Namespace
         if s["seed"] == sweep.seeds[0]:
             first.setdefault((s["scenario"], s["controller"]), r)
     for sc in sweep.scenarios:
-        panels = {f"{sc}, {c}": first[(sc, c)]["detail"] for c in sweep.controllers if (sc, c) in first}
-        if panels:
+        runs = {f"{sc}, {c}": first[(sc, c)] for c in sweep.controllers if (sc, c) in first}
+        if runs:
             files.append(plots.trajectories(
                 out_dir / f"flight_{sc}_trajectories.png",
-                f"{sc}: drone trajectories over {sweep.periods} s, top view (seed {sweep.seeds[0]})", panels,
-                ncols=min(2, len(panels))))
+                f"{sc}: drone trajectories and throughput over {sweep.periods} s (seed {sweep.seeds[0]})",
+                {k: r["detail"] for k, r in runs.items()},
+                {k: (np.array([row["time_s"] for row in r["steps"]]),
+                     np.array([row["network_throughput_bps"] for row in r["steps"]])) for k, r in runs.items()}))
     return body, files
