@@ -119,6 +119,7 @@ class RadioMedium:
         self.period = -1
         self.history: list[dict[str, Any]] = []
         self.bad_datagrams = 0
+        self.created_wall_s = self.started_wall_s = time.monotonic()
 
     @property
     def address(self) -> tuple[str, int]:
@@ -170,6 +171,7 @@ class RadioMedium:
             self._receive(0.05)
 
     def start(self) -> None:
+        self.started_wall_s = time.monotonic()
         self.world.reset(self.config.seed)
         self.period = 0
         self._broadcast()
@@ -222,6 +224,7 @@ class RadioMedium:
             "objective_value": float(snap.objective_value),
             "positions_m": snap.positions_m.tolist(),
             "tx_power_dbm": self.world.tx_power_dbm.tolist(),
+            "wall_s": time.monotonic() - self.started_wall_s,
             "late_nodes": [self.agents[i] for i in range(self.n) if self.settings_period[i] < self.period],
         }
         self.history.append(record)
@@ -254,7 +257,8 @@ class RadioMedium:
 
     def save(self, path: str, done: bool = False) -> None:
         write_json_atomic(path, {"scenario": self.scenario.name, "seed": self.config.seed, "done": done,
-                                 "bad_datagrams": self.bad_datagrams, "periods": self.history})
+                                 "bad_datagrams": self.bad_datagrams,
+                                 "join_wall_s": self.started_wall_s - self.created_wall_s, "periods": self.history})
 
     def close(self) -> None:
         self.world.close()

@@ -111,6 +111,7 @@ def run_swarm(launch: SwarmLaunch, on_period: Callable[[dict[str, Any]], None] |
                                          "--personality", personality_of(launch.personality, i),
                                          "--base-port", str(base), "--speed", str(launch.speed),
                                          *launch.extra_emulator_args.get(i, [])))
+        node_procs = []
         for i, node in enumerate(scenario.nodes):
             connection = "none" if node.static else f"udpin:127.0.0.1:{base + i}"
             opts = ["--policy-options", json.dumps(launch.policy_options)] if launch.policy_options else []
@@ -121,6 +122,7 @@ def run_swarm(launch: SwarmLaunch, on_period: Callable[[dict[str, Any]], None] |
                                       "--message-size", str(launch.message_size), "--peer-loss", str(launch.peer_loss),
                                       "--status-file", os.path.join(workdir, f"node{i}.json"), *opts,
                                       *launch.extra_node_args))
+            node_procs.append(procs[-1])
         deadline = time.monotonic() + launch.timeout_s
         seen = 0
         data: dict[str, Any] = {}
@@ -141,7 +143,7 @@ def run_swarm(launch: SwarmLaunch, on_period: Callable[[dict[str, Any]], None] |
             raise TimeoutError(f"swarm: {launch.periods} periods not done in {launch.timeout_s} s; logs in {workdir}")
         # let the nodes land and write their status files
         node_deadline = time.monotonic() + 30.0
-        for p in procs[1:]:
+        for p in node_procs:
             try:
                 p.wait(timeout=max(0.1, node_deadline - time.monotonic()))
             except subprocess.TimeoutExpired:

@@ -1,0 +1,72 @@
+"""End to end: 8 emulated vehicles + 8 PPS nodes + the radio medium, separate processes on loopback.
+
+The default test flies best_response on s5 for 15 control periods; the slow ones fly SwarmControl
+for 30 periods, without and with 30 % peer packet loss. Each compares the network throughput the
+bridge ends at (mean of the last 5 periods) with the pure simulation of the same scenario,
+controller and seed (`controllers.run_episode` on the kinematic backend).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import swarm_env
+from pps_bridge.compare import pure_simulation, tail_mean
+from pps_bridge.swarm import SwarmLaunch, run_swarm
+
+
+def _fly_and_compare(controller: str, periods: int, **launch):
+    result = run_swarm(SwarmLaunch("s5", controller, periods, seed=0, speed=4.0, timeout_s=400.0, **launch))
+    bridge = np.array([p["network_throughput_bps"] for p in result["periods"]])
+    sim = pure_simulation("s5", controller, 0, periods)
+    b, s = tail_mean(bridge), tail_mean(sim)
+    print(f"\n{controller} on s5, {periods} periods: bridge ends at {b / 1e3:.1f} kbit/s, "
+          f"pure simulation at {s / 1e3:.1f} kbit/s ({100 * (b - s) / s:+.1f} %)")
+    return result, bridge, b, s
+
+
+def _check_flight(result):
+    sc = swarm_env.scenarios.get("s5")
+    start = np.asarray(sc.initial_positions_m())
+    first = np.array(result["periods"][0]["positions_m"])
+    last = np.array(result["periods"][-1]["positions_m"])
+    # every vehicle took off from the ground (the emulators start at z = 0) to its scenario altitude
+    np.testing.assert_allclose(first[:, 2], start[:, 2], atol=0.3)
+    free = [i for i, nd in enumerate(sc.nodes) if nd.movable]
+    held = [i for i, nd in enumerate(sc.nodes) if not nd.movable]
+    assert max(np.linalg.norm(last[free] - start[free], axis=1)) > 0.5, "no free relay moved"
+    assert max(np.linalg.norm(last[held] - start[held], axis=1)) < 0.3, "a hold-mode node drifted"
+    nodes = result["nodes"]
+    assert len(nodes) == sc.num_nodes
+    for status in nodes.values():
+        assert status["periods"] >= len(result["periods"]) and status["decision_failures"] == 0
+        assert status["peer"]["forged"] == status["peer"]["replayed"] == status["peer"]["malformed"] == 0
+        assert status["final_mode"] == "LAND"  # clean shutdown lands
+
+
+def test_best_response_swarm_matches_pure_simulation():
+    result, _, b, s = _fly_and_compare("best_response", 15)
+    _check_flight(result)
+    assert abs(b - s) <= 0.10 * s
+    for status in result["nodes"].values():
+        assert status["failsafe_events"] == []
+
+
+@pytest.mark.slow
+def test_swarmcontrol_swarm_matches_pure_simulation():
+    result, _, b, s = _fly_and_compare("swarmcontrol", 30)
+    _check_flight(result)
+    assert abs(b - s) <= 0.10 * s
+
+
+@pytest.mark.slow
+def test_swarmcontrol_converges_with_30_percent_peer_loss():
+    result, bridge, b, s = _fly_and_compare("swarmcontrol", 30, peer_loss=0.3)
+    _check_flight(result)
+    lost = [st["peer"]["lost_injected"] / max(1, st["peer"]["lost_injected"] + st["peer"]["sent"])
+            for st in result["nodes"].values()]
+    assert 0.2 < float(np.mean(lost)) < 0.4
+    tail = bridge[-5:]
+    assert np.std(tail) <= 0.05 * np.mean(tail), "throughput did not settle"
+    assert abs(b - s) <= 0.10 * s
