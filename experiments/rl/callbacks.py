@@ -22,7 +22,8 @@ def _crossed(before: int, now: int, every: int) -> bool:
 class EvalCallback(BaseCallback):
     """Every ``every`` timesteps: evaluate the current policy on ``seeds`` and log it beside the baselines.
 
-    The baselines' results are fixed (computed once, same seeds); each evaluation logs
+    A fresh run is evaluated at timestep 0 too (after a behaviour-cloning warm start: the cloned
+    policy alone). The baselines' results are fixed (computed once, same seeds); each evaluation logs
     ``eval/<scheme>_return`` and ``eval/<scheme>_throughput_kbps`` for the policy (``rl``) and every
     baseline to the SB3 logger (TensorBoard, CSV) and appends a JSON line to ``log_path``.
     """
@@ -37,6 +38,8 @@ class EvalCallback(BaseCallback):
 
     def _on_training_start(self) -> None:
         self._last = self.model.num_timesteps
+        if self._last == 0:
+            self.evaluate_now()
 
     def _on_step(self) -> bool:
         now = self.model.num_timesteps

@@ -71,7 +71,7 @@ def test_resume_continues_the_timestep_count_from_the_newest_checkpoint(tmp_path
     names = sorted(p.name for p in (out / "checkpoints").glob("model_*.zip"))
     assert names == ["model_160.zip", "model_320.zip"]
     evals = [json.loads(line)["timesteps"] for line in (out / "eval.jsonl").read_text().splitlines()]
-    assert evals == [160, 320]
+    assert evals == [0, 160, 320]
     rc = train_cli.main(["--resume", "--out", str(out), "--timesteps", "640", "--quiet"])
     assert rc == 0
     summary = json.loads((out / "summary.json").read_text())
@@ -79,7 +79,7 @@ def test_resume_continues_the_timestep_count_from_the_newest_checkpoint(tmp_path
     assert (out / "checkpoints" / "model_640.zip").is_file()
     assert not list((out / "tb").glob("PPO_2"))  # the TensorBoard run continues in PPO_1
     evals = [json.loads(line)["timesteps"] for line in (out / "eval.jsonl").read_text().splitlines()]
-    assert evals == [160, 320, 480, 640]
+    assert evals == [0, 160, 320, 480, 640]
 
 
 def test_the_cli_names_bad_options(tmp_path, capsys):
@@ -90,3 +90,16 @@ def test_the_cli_names_bad_options(tmp_path, capsys):
     with pytest.raises(SystemExit, match="--resume"):
         train_cli.main(["--resume", "--out", str(tmp_path / "none")])
     assert train_cli.main(["--timesteps", "0", "--out", str(tmp_path / "z"), "--quiet"]) == 2
+
+
+@pytest.mark.slow
+def test_the_documented_longer_run_beats_random_and_no_control(tmp_path):
+    """docs/rl.md's 'longer run' (about 3-5 min on 2 cores): BC on 4 SwarmControl episodes + 20k PPO timesteps."""
+    rc = train_cli.main(["--scenario", "toy", "--timesteps", "20000", "--seed", "0", "--bc-episodes", "4",
+                         "--eval-every", "5000", "--out", str(tmp_path / "run"), "--quiet"])
+    assert rc == 0
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    res = {k: v["mean_return"] for k, v in summary["results"].items()}
+    assert res["rl"] > res["random"] + 500.0 and res["rl"] > res["no_control"]
+    evals = [json.loads(line) for line in (tmp_path / "run" / "eval.jsonl").read_text().splitlines()]
+    assert [e["timesteps"] for e in evals] == [0, 5000, 10000, 15000, 20000]
