@@ -178,7 +178,8 @@ def train(config: TrainConfig, resume: bool = False, progress: bool = True) -> T
             model = build_model(config, vec_env)
             if config.bc_episodes:
                 seeds = [config.seed * 1000 + 500 + k for k in range(config.bc_episodes)]
-                demos = collect(config.env, seeds, teacher=config.bc_teacher, progress=progress)
+                gamma = float(getattr(model, "gamma", 0.99))
+                demos = collect(config.env, seeds, teacher=config.bc_teacher, gamma=gamma, progress=progress)
                 report = fit(model, demos, epochs=config.bc_epochs, seed=config.seed, progress=progress)
                 bc_report = {**asdict(report), "teacher": config.bc_teacher, "seeds": seeds}
                 write_json(out / "bc.json", bc_report)
