@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.ticker import NullLocator
 
 from experiments.stats import Estimate
 from experiments.store import atomic_write_bytes
@@ -176,6 +177,9 @@ def scaling(path: Path, title: str, panels: Mapping[str, Mapping[str, tuple[np.n
         for i, (name, (n, y)) in enumerate(series.items()):
             ax.plot(n, y, marker="o", label=name, color=color_for(name, i), linestyle=style_for(name))
         ax.set_xscale("log")
+        sizes = sorted({int(v) for _, (n, _) in series.items() for v in n})
+        ax.set_xticks(sizes, [str(v) for v in sizes])
+        ax.xaxis.set_minor_locator(NullLocator())  # only the sizes that ran
         if panel in log_y:
             ax.set_yscale("log")
         ax.set_xlabel("swarm size (drones)")

@@ -91,6 +91,11 @@ def report(records: list[dict[str, Any]], sweep: Sweep, args: argparse.Namespace
              for sc in sweep.scenarios]
     parts = [f"## Network throughput (kbit/s, mean ± 95 % CI over {len(sweep.seeds)} seeds)", "",
              markdown_table(header, table), ""]
+    same = [sc for sc in sweep.scenarios if len(sweep.seeds) > 1 and all(
+        len({s["throughput_bps"] for s in groups.get((sc, c), [])}) == 1 for c in sweep.controllers)]
+    if same:
+        parts += [f"On {', '.join(same)} every seed gave the same run (± 0.0): the seed drives shadowing, fading "
+                  "and message loss, and these scenarios have none (e.g. the anechoic chamber of s5/s6).", ""]
     gains = gain_rows(sweep, groups)
     if gains:
         parts += ["## SwarmControl's gain over the second-best scheme, ours vs the paper's", "",
