@@ -58,7 +58,7 @@ from swarm_env.radio.noise import noise_w as effective_noise_w
 from swarm_env.radio.sinr import channel_leakage_matrix
 
 M_SLOT_COLUMN = 4  # (tx, channel, lambda, psi, m): m is scaled by N on the air
-TRAILER_PER_SESSION = 3  # next hop, carried rate, route distance
+TRAILER_PER_SESSION = 4  # next hop, carried rate, route distance, hop count to the destination
 
 
 def dbm_to_w(dbm: float | np.ndarray) -> np.ndarray:
@@ -101,7 +101,7 @@ class ObservationCodec:
 
     # -- wire format -----------------------------------------------------------------------------
     def encode(self, message: np.ndarray, next_hop: Mapping[int, int], rates: Mapping[int, float],
-               distance: np.ndarray | None = None) -> np.ndarray:
+               distance: np.ndarray | None = None, hop_count: np.ndarray | None = None) -> np.ndarray:
         """The env's message vector: scaled layout fields, the route trailer, zero padding, clipped."""
         lay, s_count = self.layout, self.num_sessions
         out = np.zeros(self.spec.message_size, dtype=float)
@@ -118,6 +118,7 @@ class ObservationCodec:
         out[lay.size:lay.size + s_count] = hops
         out[lay.size + s_count:lay.size + 2 * s_count] = carried
         out[lay.size + 2 * s_count:lay.size + 3 * s_count] = -1.0 if distance is None else distance
+        out[lay.size + 3 * s_count:lay.size + 4 * s_count] = -1.0 if hop_count is None else hop_count
         out = np.where(np.isfinite(out), out, 0.0)
         outside = np.abs(out) > MESSAGE_ABS_MAX
         self.clipped += int(np.count_nonzero(outside))
@@ -147,6 +148,11 @@ class ObservationCodec:
         s_count = self.num_sessions
         t = message[self.layout.size:self.layout.size + 2 * s_count]
         return np.round(t[:s_count]).astype(int), t[s_count:]
+
+    def hop_count_of(self, message: np.ndarray) -> np.ndarray:
+        """The sender's hop count to each session's destination over the neighbors it hears (−1: none)."""
+        start = self.layout.size + 3 * self.num_sessions
+        return message[start:start + self.num_sessions]
 
     def distance_of(self, message: np.ndarray) -> np.ndarray:
         """The sender's route distance D^s per session (−1: unknown) of a decoded message."""

@@ -24,15 +24,17 @@ period it
      in y = ln p, projected on [p_min, p_max];
    * source of s: q_s = λ_{(i, nh)} + q_nh^s, r_s = clip(1/q_s, r_min, r_max);
 
-3. routing (``network`` layer, sessions with a choice of next hop): price-based Bellman–Ford,
-   D_i^s = min_k [w_ik + D_k^s] over the compiled next-hop candidates k, with w_ik = λ_ik (the
-   price k's message reports for the link) on the link it uses and κ/ĉ_ik elsewhere, ĉ_ik the
-   capacity of the SINR k feeds back and κ the mean λ·c of its priced links (1/3 before any);
-   it switches only to a route ≥ 10 % cheaper, at most every 5 periods, and only in its own
-   phase of that cycle (period + node index ≡ 0 mod 5, so neighbors do not all jump onto the same
-   relay at once); a next hop outside the candidates (a start-up route) is replaced at once,
-   unless it is the destination. The candidates are one hop closer by hop count, so routes stay
-   loop-free. Every node advertises D_i^s (0 at the destination);
+3. routing (``network`` layer): price-based Bellman–Ford over the neighbors it hears,
+   D_i^s = λ_i^s + min_k [τ_ik + D_k^s], with λ_i^s the congestion price (seconds) of the link
+   it sends s on (its queueing delay with backlog prices) and τ_ik = L/ĉ_ik one packet's airtime
+   at the capacity of the SINR k feeds back (all interferers on: links that interference
+   cripples look long); every node advertises D_i^s (0 at the destination) and its hop count
+   h_i^s = 1 + min_k h_k^s over the neighbors it hears. Besides the current next hop only
+   neighbors with h_k^s < h_i^s qualify, so routes stay loop-free. A node switches only to a
+   route ≥ 10 % shorter, at most every 5 periods, and only in its own phase of that cycle
+   (period + node index ≡ 0 mod 5, so
+   neighbors do not all jump onto the same relay at once); never where the directive fixes its
+   next hop;
 4. maps the `NodeSolution` to an env action: ``tx_power_dbm``, ``set_rate = 1`` and
    ``source_rate_bps`` for the sessions whose rate it optimizes, ``next_hop`` (the program's
    choice where it chooses routes, else the observed route) and a position setpoint where the
@@ -50,14 +52,15 @@ period it
    v_max·Δt, projected on the room box shrunk by 1 m at 1–6 m altitude and pushed apart
    (pairwise, in turn) to the separation distance from every neighbor; the step is then halved
    (up to 6 times, else it stays) until the weakest link it serves keeps a predicted full-power
-   SNR ≥ min(16 dB, its current value), so a relay never flies out of its own links;
+   SNR ≥ min(12.5 dB — 0.1 % packet loss —, its current value), so a relay never flies out of
+   its own links;
 
 Messages (one vector per node per period; `decomposition.solvers.base.MessageLayout` then the
 route trailer of `controllers.observation_inputs`): position, power, sub-channel, the path price
 q_i^s and out price per session, the received power per sub-channel, one slot per incoming link
 (tx, c_l, λ_l, ψ_l, m_l), then the next hop, the carried rate and the route distance D_i^s per
-session: 5 + 2·S + K + 5·S + 3·S floats (28 on Scenario 3). The env's ``message_size`` must hold
-all of it; `reset` raises with the size to pass to ``parallel_env``.
+session, and its hop count to each destination: 5 + 2·S + K + 5·S + 4·S floats (30 on Scenario
+3). The env's ``message_size`` must hold all of it; `reset` raises with the size to pass to ``parallel_env``.
 
 Static configuration. Compiling needs the scenario (the node table, the sessions, the initial
 radio map that defines next-hop candidates and which nodes transmit), which `PolicySpec` does not
@@ -85,6 +88,7 @@ from decomposition.solvers.base import NodeInputs, NodeSolution
 from swarm_env import scenarios as swarm_env_scenarios
 from swarm_env.environment.actions import MOTION_POSITION
 from swarm_env.radio.capacity import fit_gap, shannon_capacity_bps
+from swarm_env.radio.gmsk import sinr_for_packet_error_rate
 from swarm_env.scenario import Scenario
 
 DEFAULT_DIRECTIVE = Directive(objective="max_log_rate", layers=("physical", "network", "transport"))
@@ -101,11 +105,10 @@ def default_directive(scenario: Scenario) -> Directive:
     return Directive(objective="max_log_rate", layers=layers)
 ROUTE_SWITCH_RATIO = 0.9  # switch only to a route at least 10 % cheaper
 ROUTE_HOLD_STEPS = 5  # at most one switch per session every 5 periods
-DEFAULT_KAPPA = 1.0 / 3.0  # λ·c of a fresh link (λ_0 = 1/(H·c) with H = 3)
 MOTION_GAIN_M2 = 5.0  # step length = gain × |∇L|/Σψ (1/m), capped at v_max·Δt
 MOTION_MARGIN_M = 1.0  # free nodes stay in the room box shrunk by 1 m
 MOTION_ALTITUDE_M = (1.0, 6.0)
-MOTION_LINK_SNR_DB = 16.0  # a served link's predicted full-power SNR never drops below this by moving
+MOTION_LINK_PER = 1e-3  # a served link never moves below the SNR at which it alone would lose 0.1 % of packets
 
 
 class SwarmControlPolicy:
@@ -237,7 +240,8 @@ class SwarmControlPolicy:
                 rates[s] = r
         action["set_rate"] = set_rate
         action["source_rate_bps"] = np.clip(rates, space["source_rate_bps"].low, space["source_rate_bps"].high)
-        hops, distance = self._route(observation, self._next_hops(observation, solution), inputs, inbox)
+        hops, distance, hop_count = self._route(observation, self._next_hops(observation, solution), inputs, inbox,
+                                                message)
         action["next_hop"] = hops
         if self.role.optimizes_location and not spec.hold:
             target = solution.position_setpoint_m
@@ -253,7 +257,7 @@ class SwarmControlPolicy:
         carried = self.codec.carried_rates(observation, self.codec.upstream(observation, inbox),
                                            {s: float(action["source_rate_bps"][s]) if set_rate[s] else r
                                             for s, r in inputs.source_rate_bps.items()})
-        action["message"] = self.codec.encode(message, forwarded, carried, distance)
+        action["message"] = self.codec.encode(message, forwarded, carried, distance, hop_count)
         return action
 
     def _motion(self, observation: Observation, inputs: NodeInputs, inbox: dict[int, np.ndarray],
@@ -331,10 +335,11 @@ class SwarmControlPolicy:
     def _keep_links(self, here: np.ndarray, target: np.ndarray, inputs: NodeInputs,
                     where: dict[int, np.ndarray], eta: float) -> np.ndarray:
         """Shorten the step (halving, up to 6 times, else stay) until the weakest link the node serves keeps
-        a predicted full-power SNR, G·(d/d')^η·p_max/N, of at least min(``MOTION_LINK_SNR_DB``, what it has
-        now): motion trades interference for signal along the links the node serves, never the links."""
+        a predicted full-power SNR, G·(d/d')^η·p_max/N, of at least min(γ_move, what it has now), γ_move
+        the SNR at which the link alone loses ``MOTION_LINK_PER`` of its packets (12.5 dB for 1024-byte GMSK):
+        motion trades interference for signal along the links the node serves, never the links."""
         partners = {link.tx for link in inputs.in_links} | {link.rx for link in inputs.out_links}
-        floor = 10.0 ** (MOTION_LINK_SNR_DB / 10.0)
+        floor = float(sinr_for_packet_error_rate(MOTION_LINK_PER, self.spec.channel))
 
         known = [j for j in partners if j in where and inputs.neighbor_gain.get(j, 0.0) > 0.0]
 
@@ -357,67 +362,81 @@ class SwarmControlPolicy:
         return here.copy()
 
     def _route(self, observation: Observation, hops: np.ndarray, inputs: NodeInputs,
-               inbox: dict[int, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-        """Price-based Bellman–Ford (module docstring): the next hops after switching, and D_i^s."""
+               inbox: dict[int, np.ndarray], message: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Price-based Bellman–Ford (module docstring): the next hops after switching, D_i^s and hop counts."""
         spec, me, codec = self.spec, self.spec.index, self.codec
         s_count, n = spec.num_sessions, spec.num_nodes
         distance = np.full(s_count, -1.0)
         net, phys = observation["L3_network"], observation["L1_physical"]
         active = np.asarray(observation["L4_transport"]["session_active"], dtype=bool)
         ids = np.asarray(net["neighbor_id"], dtype=int)
-        slot_of = {int(j): k for k, j in enumerate(ids) if 0 <= j < n}
+        in_range = np.asarray(net["neighbor_in_range"], dtype=bool)
+        slot_of = {int(j): k for k, j in enumerate(ids) if 0 <= j < n and in_range[k]}
         sinr_out = 10.0 ** (np.asarray(phys["sinr_out_db"], dtype=float) / 10.0)
         cap = np.maximum(np.asarray(shannon_capacity_bps(sinr_out, self.gap, spec.channel), dtype=float), 1e-3)
-        lay = codec.layout
-
-        def price_from(k: int) -> float | None:  # λ of link (me, k), as k's message reports it
-            msg = inbox.get(k)
-            if msg is None:
-                return None
-            for tx, _c, lam, _psi, _m in lay.slots(msg):
-                if round(tx) == me and lam > 0.0:
-                    return float(lam)
-            return None
-
-        priced = {k: price_from(k) for k in set(inputs.next_hop.values())}
-        products = [lam * cap[slot_of[k]] for k, lam in priced.items() if lam is not None and k in slot_of]
-        kappa = float(np.mean(products)) if products else DEFAULT_KAPPA
-        static = self.program.sets.candidates.get(me, {})
+        airtime_s = spec.channel.packet_bits / cap  # τ: one packet's transmission time on each link
+        own_delay = self._own_link_prices(inputs, inbox, message)
+        routes = self.directive.optimizes("network")
+        hop_count = np.full(s_count, -1.0)
+        heard = {k: codec.hop_count_of(inbox[k]) for k in slot_of if k in inbox and k != me}
         for s in range(s_count):
             if not active[s]:
                 continue
             if bool(net["is_destination"][s]):
                 distance[s] = 0.0
+                hop_count[s] = 0.0
                 continue
+            counts = [float(h[s]) for h in heard.values() if h[s] >= 0.0]
+            if counts:
+                hop_count[s] = 1.0 + min(counts)
             current = int(hops[s]) if s in inputs.next_hop else None
-            options = set(static.get(s, ())) | ({current} if current is not None else set())
             values: dict[int, float] = {}
-            for k in options:
-                msg, slot = inbox.get(k), slot_of.get(k)
-                if msg is None or slot is None:
+            for k, slot in slot_of.items():
+                msg = inbox.get(k)
+                if msg is None or k == me:
                     continue
                 downstream = float(codec.distance_of(msg)[s])
                 if downstream < 0.0:
                     continue
-                lam = priced.get(k) if k == current else None
-                values[k] = (lam if lam is not None else kappa / cap[slot]) + downstream
+                # loop freedom: besides the current next hop, only neighbors one hop closer to the
+                # destination (hop counts over the heard neighbors, flooded in the messages)
+                if k != current and not (0.0 <= heard[k][s] < hop_count[s]):
+                    continue
+                values[k] = float(airtime_s[slot]) + downstream
             if not values:
                 continue
             best = min(values, key=values.get)
             chosen = current if current in values else best
-            choices = self.role.next_hop_candidates.get(s, ())
-            # a next hop outside the candidates (e.g. a start-up route) is replaced at once, unless it
-            # is the destination itself (a direct link the compile-time radio map did not show)
-            outside = current is not None and current not in choices and current != spec.sessions[s].destination
-            if (choices and current is not None and best != current and best in choices
-                    and (outside or ((current not in values or values[best] < ROUTE_SWITCH_RATIO * values[current])
-                                     and self._step - self._last_switch[s] >= ROUTE_HOLD_STEPS
-                                     and (self._step + me) % ROUTE_HOLD_STEPS == 0))):
+            may_route = routes and current is not None and self.agent not in self.directive.fixed_next_hop
+            if (may_route and best != current
+                    and (current not in values or values[best] < ROUTE_SWITCH_RATIO * values[current])
+                    and self._step - self._last_switch[s] >= ROUTE_HOLD_STEPS
+                    and (self._step + me) % ROUTE_HOLD_STEPS == 0):
                 hops[s] = best
                 chosen = best
                 self._last_switch[s] = self._step
-            distance[s] = values[chosen] if current is not None else values[best]
-        return hops, distance
+            distance[s] = own_delay.get(s, 0.0) + values[chosen]
+        return hops, distance, hop_count
+
+    def _own_link_prices(self, inputs: NodeInputs, inbox: dict[int, np.ndarray],
+                         message: np.ndarray) -> dict[int, float]:
+        """session -> the congestion price (s) of the link it leaves this node on: the queueing delay it
+        published (backlog prices) or λ·L of the link as the next hop reports it (model prices, L the
+        packet size); 0 when unknown."""
+        lay = self.codec.layout
+        published = np.asarray(message[lay.out_price], dtype=float)
+        prices: dict[int, float] = {}
+        for s, nh in inputs.next_hop.items():
+            if getattr(self.solver, "prices", "model") == "backlog":
+                prices[s] = max(float(published[s]), 0.0)
+                continue
+            msg = inbox.get(nh)
+            if msg is None:
+                continue
+            for tx, _c, lam, _psi, _m in lay.slots(msg):
+                if round(tx) == self.spec.index and lam > 0.0:
+                    prices[s] = float(lam) * self.spec.channel.packet_bits  # s/bit → s per packet
+        return prices
 
 
 __all__ = ["BACKLOG_PRICE_OPTIONS", "DEFAULT_DIRECTIVE", "SwarmControlPolicy", "default_directive"]

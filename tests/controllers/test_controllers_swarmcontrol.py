@@ -13,7 +13,7 @@ from controllers.observation_inputs import ObservationCodec
 from controllers.swarmcontrol import SwarmControlPolicy
 from decomposition.directive import Directive
 
-MESSAGE_SIZE = 32  # s3: 22 floats of the layout (2 sessions, 3 sub-channels) + 6 of the route trailer
+MESSAGE_SIZE = 32  # s3: 22 floats of the layout (2 sessions, 3 sub-channels) + 8 of the route trailer, padded
 
 
 def _env(name: str = "s3", periods: int = 30, message_size: int = MESSAGE_SIZE):
@@ -50,7 +50,7 @@ def test_a_small_message_size_is_rejected_at_reset_with_the_size_to_use():
     env = _env(message_size=8)
     env.reset(seed=0)
     policy = SwarmControlPolicy(scenario=env.scenario)
-    with pytest.raises(ValueError, match=r"message_size=28"):
+    with pytest.raises(ValueError, match=r"message_size=30"):
         policy.reset("S1", controllers.spec_for(env, "S1"))
 
 
