@@ -39,8 +39,8 @@ def test_compare_end_to_end(tmp_path):
     for run in runs:  # the summary metric is the mean of the last 3 per-step network throughputs
         mine = [float(s["network_throughput_bps"]) for s in steps if s["key"] == run["key"]]
         assert float(run["throughput_bps"]) == pytest.approx(np.mean(mine[-3:]))
-    sc = next(r for r in runs if r["controller"] == "swarmcontrol")
-    assert int(sc["message_size"]) == 28  # found from the policy's own check (28 floats on s3)
+    sizes = {r["controller"]: int(r["message_size"]) for r in runs}
+    assert sizes["swarmcontrol"] > sizes["best_response"] == 8  # sized per scheme (see test_experiments_episode)
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["package_version"] and manifest["git_revision"]
     assert {r["controller"] for r in manifest["runs"]} == {"swarmcontrol", "best_response"}

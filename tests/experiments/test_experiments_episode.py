@@ -3,13 +3,41 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 import controllers
 import swarm_env
-from experiments.episode import build_scenario, default_layers, execute
+from controllers.base import spec_for
+from experiments.episode import (
+    DEFAULT_MESSAGE_SIZE,
+    build_scenario,
+    default_layers,
+    execute,
+    make_env,
+    required_message_size,
+)
 from experiments.events import ObjectiveSwitch, run_with_events
 from experiments.spec import RunSpec
 from experiments.studies import scale
+
+
+@pytest.mark.parametrize("scenario", ["s3", "s5"])
+def test_message_size_is_the_smallest_that_swarmcontrol_accepts(scenario):
+    spec = RunSpec(study="t", scenario=scenario, controller="swarmcontrol", seed=0, periods=1)
+    sc = build_scenario(spec)
+    size = required_message_size(spec, make_env(spec, sc, DEFAULT_MESSAGE_SIZE))
+
+    def resets(message_size: int) -> bool:
+        env = make_env(spec, sc, message_size)
+        agent = env.possible_agents[0]
+        policy = controllers.make_policies("swarmcontrol", env, scenario=env.scenario)[agent]
+        try:
+            policy.reset(agent, spec_for(env, agent))
+        except ValueError:
+            return False
+        return True
+
+    assert resets(size) and not resets(size - 1)
 
 
 def test_session_stop_and_layers():
