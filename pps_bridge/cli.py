@@ -13,8 +13,6 @@ import threading
 import time
 from typing import Any
 
-import numpy as np
-
 from pps_bridge.emulator import DEFAULT_BASE_PORT, EmulatorConfig, VehicleEmulator
 from pps_bridge.errors import BridgeError
 from pps_bridge.modes import PERSONALITIES
@@ -93,67 +91,34 @@ def node_main(argv: list[str] | None = None) -> int:
 
 
 def _run_node(args: argparse.Namespace) -> int:
-    from pps_bridge.decision import DecisionPlane
-    from pps_bridge.frames import VehicleFrame
-    from pps_bridge.mavlink_link import parse_connection
-    from pps_bridge.motion_driver import MavlinkMotionDriver
-    from pps_bridge.node import PpsNode
-    from pps_bridge.peer import PeerCodec, PeerEndpoint
-    from pps_bridge.radio import SimulatedRadio, make_sdr_radio
-    from pps_bridge.register import RegisterPlane
-    from pps_bridge.safety import SetpointGuard, Watchdog
-    from pps_bridge.setup import configure_node, env_options
+    from pps_bridge.launch import NodeOptions, build_node, fly_to_start
+    from pps_bridge.medium import write_json_atomic
+    from pps_bridge.radio import make_sdr_radio
 
     if args.radio != "sim":
         make_sdr_radio(args.radio)  # raises a clear error without the bindings
         raise BridgeError("radio: real SDRs measure no per-neighbor SINR here; the node needs --radio sim")
-    key = _swarm_key(args.swarm_key_file)
-    options = json.loads(args.policy_options)
-    spec, policy, scenario = configure_node(args.scenario, args.agent, args.controller,
-                                            env_options(args.message_size), **options)
-    index = spec.index
-    n = args.num_peers or spec.num_nodes
-    register = RegisterPlane()
-    start_m = np.asarray(scenario.initial_positions_m()[index], dtype=float)
-    lo = np.asarray(scenario.bounds.min_m, dtype=float) + args.fence_margin
-    hi = np.asarray(scenario.bounds.max_m, dtype=float) - args.fence_margin
-    lo[2] = max(lo[2], 0.3)
-    guard = SetpointGuard(lo, hi, scenario.flight.max_speed_mps)
-    driver = None
-    if args.connection != "none":
-        link = parse_connection(args.connection, source_system=index + 1, source_component=191)
-        frame = VehicleFrame.for_home([start_m[0], start_m[1], 0.0])
-        driver = MavlinkMotionDriver(link, frame, guard, register=register, stream_hz=args.stream_hz,
-                                     target_system=index + 1).start()
-    peers = PeerEndpoint(PeerCodec(key, index, n), (args.peer_host, args.peer_base_port + index),
-                         [(args.peer_host, args.peer_base_port + j) for j in range(n)],
-                         loss_prob=args.peer_loss, seed=args.seed * 1000 + index)
-    radio = SimulatedRadio(index, args.medium, spec.p_min_dbm, spec.p_max_dbm)
-    watchdog = Watchdog(args.heartbeat_timeout, args.peer_timeout, args.solution_timeout, args.land_after,
-                        require_peers=n > 1)
-    node = PpsNode(DecisionPlane(policy, spec, register), register, radio, peers, driver,
-                   fixed_position_m=start_m if driver is None else None, watchdog=watchdog, on_exit=args.on_exit)
+    options = NodeOptions(
+        scenario=args.scenario, agent=args.agent, controller=args.controller,
+        policy_options=json.loads(args.policy_options), connection=args.connection,
+        swarm_key=_swarm_key(args.swarm_key_file), peer_base_port=args.peer_base_port, peer_host=args.peer_host,
+        num_peers=args.num_peers, peer_loss=args.peer_loss, medium=args.medium, message_size=args.message_size,
+        seed=args.seed, stream_hz=args.stream_hz, on_exit=args.on_exit, heartbeat_timeout_s=args.heartbeat_timeout,
+        peer_timeout_s=args.peer_timeout, solution_timeout_s=args.solution_timeout, land_after_s=args.land_after,
+        fence_margin_m=args.fence_margin)
+    node, start_m = build_node(options)
     stop = _stop_on_signals()
     t0 = time.monotonic()
+    ready_s = None
     try:
-        if driver is not None:
-            driver.connect(30.0)
-            driver.takeoff(float(start_m[2]))
-            driver.set_position_target(start_m)
-            deadline = time.monotonic() + 30.0
-            while (driver.telemetry is None or np.linalg.norm(driver.telemetry.position_m - start_m) > 0.1) \
-                    and time.monotonic() < deadline and not stop.is_set():
-                time.sleep(0.02)
-        ready_s = time.monotonic() - t0
-        while not stop.is_set() and not radio.ended and time.monotonic() - t0 < args.max_wall_s:
+        ready_s = fly_to_start(node, start_m, stop)
+        while not stop.is_set() and not node.radio.ended and time.monotonic() - t0 < args.max_wall_s:
             node.poll_once()
         node.shutdown()
     finally:
         if args.status_file:
-            from pps_bridge.medium import write_json_atomic
-
             node.act_times()
-            write_json_atomic(args.status_file, _node_status(node, locals().get("ready_s")))
+            write_json_atomic(args.status_file, _node_status(node, ready_s))
         node.close()
     return 0
 

@@ -35,6 +35,7 @@ wall time, like a real autopilot's), so a swarm demo can run faster than real ti
 from __future__ import annotations
 
 import math
+import threading
 import time
 from collections import deque
 from dataclasses import dataclass
@@ -510,3 +511,23 @@ class VehicleEmulator:
     def close(self) -> None:
         self.flight.close()
         self.link.close()
+
+
+class EmulatorThread:
+    """An emulated vehicle served from a thread of this process (tests, notebooks, benchmarks)."""
+
+    def __init__(self, config: EmulatorConfig, port: int, host: str = "127.0.0.1", **link_kwargs) -> None:
+        link = udpout((host, port), source_system=config.index + 1, source_component=M.MAV_COMP_ID_AUTOPILOT1,
+                      **link_kwargs)
+        self.emulator = VehicleEmulator(config, link)
+        self._stop = threading.Event()
+        self.thread = threading.Thread(target=self.emulator.run, kwargs={"stop": self._stop.is_set}, daemon=True)
+
+    def start(self) -> EmulatorThread:
+        self.thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        self.thread.join(timeout=5)
+        self.emulator.close()

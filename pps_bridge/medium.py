@@ -52,10 +52,16 @@ class ReportedFlight:
         self.velocities_mps = np.zeros((num_nodes, 3))
         self.time_s = 0.0
 
-    def report(self, index: int, position_m: Any, velocity_mps: Any) -> None:
-        p, v = np.asarray(position_m, dtype=float), np.asarray(velocity_mps, dtype=float)
+    def report(self, index: int, position_m: Any, velocity_mps: Any) -> bool:
+        """Take a report; False (and nothing changes) unless both are 3 finite numbers."""
+        try:
+            p, v = np.asarray(position_m, dtype=float), np.asarray(velocity_mps, dtype=float)
+        except (TypeError, ValueError):
+            return False
         if p.shape == (3,) and v.shape == (3,) and np.isfinite(p).all() and np.isfinite(v).all():
             self.positions_m[index], self.velocities_mps[index] = p, v
+            return True
+        return False
 
     def reset(self, initial_positions_m: np.ndarray, rng: np.random.Generator) -> FlightState:
         return self.state()
@@ -149,8 +155,10 @@ class RadioMedium:
         self.addresses[node] = addr
         kind = msg["t"]
         if kind == "pos":
-            self.flight.report(node, msg.get("p", ()), msg.get("v", ()))
-            self.reported[node] = True
+            if self.flight.report(node, msg.get("p", ()), msg.get("v", ())):
+                self.reported[node] = True
+            else:
+                self.bad_datagrams += 1
         elif kind == "set" and isinstance(msg.get("period"), int):
             self.settings[node] = msg
             self.settings_period[node] = max(self.settings_period[node], msg["period"])

@@ -26,6 +26,7 @@ import numpy as np
 
 from pps_bridge.decision import DecisionPlane
 from pps_bridge.errors import BridgeError, bridge_error
+from pps_bridge.modes import HOLD_MODE, LAND_MODE
 from pps_bridge.motion_driver import MavlinkMotionDriver
 from pps_bridge.observation import PeerInbox, build_observation
 from pps_bridge.peer import PeerEndpoint
@@ -105,6 +106,8 @@ class PpsNode:
         slots = np.asarray(meas.network["neighbor_id"], dtype=np.int64)
         in_range = np.asarray(meas.network["neighbor_in_range"], dtype=bool)
         self.inbox.deliver(meas.period, {int(j): bool(r) for j, r in zip(slots, in_range, strict=True)})
+        if self.period < 0:  # the mission starts now: the peer watchdog counts from here
+            self.last_peer_s = max(self.last_peer_s, time.monotonic())
         self.period = meas.period
         obs = build_observation(self.spec.observation_space, self.register, self.inbox, meas.period, self.spec.hold)
         action = self.decision.decide(obs, meas.period)
@@ -200,14 +203,18 @@ class PpsNode:
 
     def shutdown(self) -> None:
         """Land (or hand back to the autopilot's hold mode) and close everything."""
-        if self.driver is not None:
-            try:
-                if self.on_exit == "land" and self.safety_state != SAFE_LAND:
-                    self.driver.land()
-                elif self.on_exit == "hold":
-                    self.driver.hold()
-            except BridgeError:
-                pass
+        d = self.driver
+        if d is not None and d.personality is not None:
+            want = LAND_MODE[d.personality] if self.on_exit == "land" else HOLD_MODE[d.personality]
+            for _ in range(3):
+                try:
+                    d.land() if self.on_exit == "land" else d.hold()
+                    break
+                except BridgeError:
+                    continue
+            deadline = time.monotonic() + 2.0
+            while d.mode != want and time.monotonic() < deadline:  # wait for the autopilot to report it
+                time.sleep(0.02)
         self.act_times()
 
     def act_times(self) -> None:

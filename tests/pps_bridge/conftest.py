@@ -2,33 +2,14 @@
 
 from __future__ import annotations
 
-import threading
-
 import numpy as np
 import pytest
 
-from pps_bridge.emulator import EmulatorConfig, VehicleEmulator
+from pps_bridge.emulator import EmulatorConfig, EmulatorThread
 from pps_bridge.frames import VehicleFrame
-from pps_bridge.mavlink_link import udpin, udpout
+from pps_bridge.mavlink_link import udpin
 from pps_bridge.motion_driver import MavlinkMotionDriver
 from pps_bridge.safety import SetpointGuard
-
-
-class EmulatorThread:
-    def __init__(self, config: EmulatorConfig, port: int, **link_kwargs) -> None:
-        link = udpout(("127.0.0.1", port), source_system=config.index + 1, source_component=1, **link_kwargs)
-        self.emulator = VehicleEmulator(config, link)
-        self._stop = threading.Event()
-        self.thread = threading.Thread(target=self.emulator.run, kwargs={"stop": self._stop.is_set}, daemon=True)
-
-    def start(self) -> EmulatorThread:
-        self.thread.start()
-        return self
-
-    def stop(self) -> None:
-        self._stop.set()
-        self.thread.join(timeout=5)
-        self.emulator.close()
 
 
 def make_pair(personality: str = "px4", emulator_link: dict | None = None, driver_link: dict | None = None,

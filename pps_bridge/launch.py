@@ -1,0 +1,94 @@
+"""Building and starting one node from its options (what ``swarmcontrol-node`` does, reusable in tests)."""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from pps_bridge.decision import DecisionPlane
+from pps_bridge.frames import VehicleFrame
+from pps_bridge.mavlink_link import parse_connection
+from pps_bridge.motion_driver import MavlinkMotionDriver
+from pps_bridge.node import PpsNode
+from pps_bridge.peer import PeerCodec, PeerEndpoint
+from pps_bridge.radio import SimulatedRadio
+from pps_bridge.register import RegisterPlane
+from pps_bridge.safety import SetpointGuard, Watchdog
+from pps_bridge.setup import configure_node, env_options
+
+
+@dataclass
+class NodeOptions:
+    """Everything one node is configured with (the CLI flags of ``swarmcontrol-node``)."""
+
+    scenario: str = "s5"
+    agent: str | int = 0
+    controller: str = "swarmcontrol"
+    policy_options: dict[str, Any] = field(default_factory=dict)
+    connection: str = "udpin:127.0.0.1:14540"
+    swarm_key: bytes = b""
+    peer_base_port: int = 14640
+    peer_host: str = "127.0.0.1"
+    num_peers: int | None = None
+    peer_loss: float = 0.0
+    medium: tuple[str, int] = ("127.0.0.1", 14740)
+    message_size: int = 64
+    seed: int = 0
+    stream_hz: float = 10.0
+    on_exit: str = "land"
+    heartbeat_timeout_s: float = 3.0
+    peer_timeout_s: float = 5.0
+    solution_timeout_s: float = 5.0
+    land_after_s: float = 10.0
+    require_peers: bool = True
+    fence_margin_m: float = 0.5
+
+
+def build_node(o: NodeOptions) -> tuple[PpsNode, np.ndarray]:
+    """The node and the scenario position it must fly to before the mission starts."""
+    spec, policy, scenario = configure_node(o.scenario, o.agent, o.controller, env_options(o.message_size),
+                                            **o.policy_options)
+    index = spec.index
+    n = o.num_peers or spec.num_nodes
+    register = RegisterPlane()
+    start_m = np.asarray(scenario.initial_positions_m()[index], dtype=float)
+    lo = np.asarray(scenario.bounds.min_m, dtype=float) + o.fence_margin_m
+    hi = np.asarray(scenario.bounds.max_m, dtype=float) - o.fence_margin_m
+    lo[2] = max(lo[2], 0.3)
+    guard = SetpointGuard(lo, hi, scenario.flight.max_speed_mps)
+    driver = None
+    if o.connection != "none":
+        link = parse_connection(o.connection, source_system=index + 1, source_component=191)
+        frame = VehicleFrame.for_home([start_m[0], start_m[1], 0.0])
+        driver = MavlinkMotionDriver(link, frame, guard, register=register, stream_hz=o.stream_hz,
+                                     target_system=index + 1).start()
+    peers = PeerEndpoint(PeerCodec(o.swarm_key, index, n), (o.peer_host, o.peer_base_port + index),
+                         [(o.peer_host, o.peer_base_port + j) for j in range(n)],
+                         loss_prob=o.peer_loss, seed=o.seed * 1000 + index)
+    radio = SimulatedRadio(index, o.medium, spec.p_min_dbm, spec.p_max_dbm)
+    watchdog = Watchdog(o.heartbeat_timeout_s, o.peer_timeout_s, o.solution_timeout_s, o.land_after_s,
+                        require_peers=o.require_peers and n > 1)
+    node = PpsNode(DecisionPlane(policy, spec, register), register, radio, peers, driver,
+                   fixed_position_m=start_m if driver is None else None, watchdog=watchdog, on_exit=o.on_exit)
+    return node, start_m
+
+
+def fly_to_start(node: PpsNode, start_m: np.ndarray, stop: threading.Event | None = None,
+                 timeout_s: float = 30.0) -> float:
+    """Connect, take off and fly to the scenario's start position; returns the seconds it took."""
+    t0 = time.monotonic()
+    driver = node.driver
+    if driver is None:
+        return 0.0
+    driver.connect(timeout_s)
+    driver.takeoff(float(start_m[2]))
+    driver.set_position_target(start_m)
+    deadline = time.monotonic() + timeout_s
+    while (driver.telemetry is None or np.linalg.norm(driver.telemetry.position_m - start_m) > 0.1) \
+            and time.monotonic() < deadline and not (stop and stop.is_set()):
+        time.sleep(0.02)
+    return time.monotonic() - t0
