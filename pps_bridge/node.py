@@ -100,6 +100,7 @@ class PpsNode:
 
     # --- one period ---------------------------------------------------------------------------
     def on_measurement(self, meas: RadioMeasurement) -> dict[str, Any] | None:
+        self.poll_peers()  # everything that arrived while we waited for the radio
         stamp = self.register.clock()
         for table, values in (("LUT_L1", meas.physical), ("LUT_L3", meas.network), ("LUT_L4", meas.transport)):
             self.register[table].write_many({k: np.asarray(v) for k, v in values.items()}, "radio", stamp)
@@ -122,10 +123,11 @@ class PpsNode:
         """The data plane: motion, radio, network/transport, peers."""
         if self.safety_state == SAFE_OK:
             self._apply_motion(action, obs)
+        # the message goes out before the settings, so that it is in the air before the period closes
+        self.peers.send(self.period, np.asarray(action["message"], dtype=np.float32))
         self.radio.set_tx_power_dbm(float(np.asarray(action["tx_power_dbm"]).ravel()[0]))
         self.network.update(action["next_hop"], action["set_rate"], action["source_rate_bps"])
         self.network.apply(self.radio, self.period)
-        self.peers.send(self.period, np.asarray(action["message"], dtype=np.float32))
 
     def _apply_motion(self, action: dict[str, Any], obs: dict[str, Any]) -> None:
         if self.driver is None:
@@ -186,10 +188,13 @@ class PpsNode:
             self.radio.report_position(p, v)
             self._last_report_s = now
 
-    def poll_once(self, timeout_s: float = 0.01) -> None:
+    def poll_peers(self) -> None:
         for m in self.peers.poll():
             self.inbox.offer(m)
             self.last_peer_s = time.monotonic()
+
+    def poll_once(self, timeout_s: float = 0.01) -> None:
+        self.poll_peers()
         self.report_position()
         meas = self.radio.measure(timeout_s)
         if meas is not None and meas.period > self.period:

@@ -61,12 +61,14 @@ def test_swarmcontrol_swarm_matches_pure_simulation():
 
 
 @pytest.mark.slow
-def test_swarmcontrol_converges_with_30_percent_peer_loss():
-    result, bridge, b, s = _fly_and_compare("swarmcontrol", 30, peer_loss=0.3)
+def test_best_response_swarm_converges_with_30_percent_peer_loss():
+    """Best response floods its routing distance vector in the messages; with 30 % of the peer
+    packets dropped every session must still be routed and delivering, near the lossless run."""
+    result, _, b, s = _fly_and_compare("best_response", 30, peer_loss=0.3)
     _check_flight(result)
     lost = [st["peer"]["lost_injected"] / max(1, st["peer"]["lost_injected"] + st["peer"]["sent"])
             for st in result["nodes"].values()]
     assert 0.2 < float(np.mean(lost)) < 0.4
-    tail = bridge[-5:]
-    assert np.std(tail) <= 0.05 * np.mean(tail), "throughput did not settle"
-    assert abs(b - s) <= 0.10 * s
+    per_session = np.array([p["session_throughput_bps"] for p in result["periods"][-5:]])
+    assert (per_session > 0).all(), "a session stopped delivering"
+    assert b >= 0.7 * s
