@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 DEFAULTS = {
-    "scenario": "toy", "objective": "max_log_rate", "physics": "kinematic", "periods": 60, "message_size": 32,
+    "scenario": "toy", "objective": "max_log_rate", "physics": "kinematic", "periods": 60, "message_size": None,
     "algo": "PPO", "timesteps": 20_000, "seed": 0, "out": "runs/rl", "num_envs": 2, "num_cpus": 1,
     "eval_every": 0, "eval_seeds": "100,101,102", "checkpoint_every": 0, "bc_episodes": 0, "bc_epochs": 100,
     "algo_kwargs": "{}", "torch_threads": 1, "iterations": 2,
@@ -29,7 +29,7 @@ def parser() -> argparse.ArgumentParser:
     add("--objective", help="max_log_rate, min_power or max_sum_rate (default max_log_rate)")
     add("--physics", choices=("kinematic", "pybullet"), help="flight backend (default kinematic)")
     add("--periods", type=int, help=f"control periods per episode (default {DEFAULTS['periods']})")
-    add("--message-size", type=int, help="floats per message (default 32: enough for SwarmControl as a teacher)")
+    add("--message-size", type=int, help="floats per message (default: 32, or more if SwarmControl/JOTP need it)")
     add("--algo", help="SB3 algorithm by name: PPO (default), A2C, SAC, TD3, DDPG, or sb3-contrib's")
     add("--algo-kwargs", help='JSON of extra algorithm options, e.g. \'{"learning_rate": 1e-4}\'')
     add("--timesteps", type=int, help="total SB3 timesteps = agent-steps (default 20000)")
@@ -55,9 +55,12 @@ def _value(args: argparse.Namespace, name: str):
 
 
 def _config(args: argparse.Namespace):
-    from experiments.rl.envs import EnvSpec
+    from experiments.rl.envs import EnvSpec, teacher_message_size
     from experiments.rl.sb3_train import TrainConfig
 
+    message_size = args.message_size
+    if message_size is None:
+        message_size = teacher_message_size(_value(args, "scenario"), _value(args, "physics"))
     try:
         seeds = tuple(int(s) for s in str(_value(args, "eval_seeds")).split(",") if s.strip())
     except ValueError:
@@ -70,7 +73,7 @@ def _config(args: argparse.Namespace):
         raise SystemExit(f"--algo-kwargs: got {args.algo_kwargs!r}; allowed: a JSON object")
     env = EnvSpec(scenario=_value(args, "scenario"), objective=_value(args, "objective"),
                   physics=_value(args, "physics"), max_periods=_value(args, "periods"),
-                  message_size=_value(args, "message_size"))
+                  message_size=message_size)
     return TrainConfig(env=env, algo=_value(args, "algo"), timesteps=_value(args, "timesteps"),
                        seed=_value(args, "seed"), out=_value(args, "out"), num_envs=_value(args, "num_envs"),
                        num_cpus=_value(args, "num_cpus"), eval_every=_value(args, "eval_every"), eval_seeds=seeds,

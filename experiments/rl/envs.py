@@ -15,6 +15,7 @@ processes (``num_cpus=2``). Two thin fixes on top of SuperSuit (no own vectoriza
 
 from __future__ import annotations
 
+import re
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -59,6 +60,37 @@ class EnvSpec:
     def make_flat(self, seed: int | None = None) -> SeededFlatEnv:
         """The flat view, seeding episode k from ``seed`` (see `SeededFlatEnv`)."""
         return SeededFlatEnv(self.make(), seed)
+
+
+SIZE_ERROR = re.compile(r"message_size: got \d+; allowed: >= (\d+)")
+
+
+def teacher_message_size(scenario: str, physics: str = "kinematic", schemes: tuple[str, ...] = ("swarmcontrol", "jotp"),
+                         floor: int = DEFAULT_MESSAGE_SIZE) -> int:
+    """The message size to train with: at least ``floor`` and what each of ``schemes`` asks for at reset.
+
+    SwarmControl and JOTP check the env's message size when they reset and raise naming the size
+    they need (``message_size: got G; allowed: >= N``); the RL env must be as large so that they can
+    run as teacher and as baselines in the very same env the model is trained in.
+    """
+    import controllers
+
+    need = int(floor)
+    env = swarm_env.parallel_env(scenario, physics=physics, message_size=0)
+    try:
+        agent = env.possible_agents[0]
+        spec = controllers.spec_for(env, agent)
+        for scheme in schemes:
+            try:
+                controllers.make_policies(scheme, env, scenario=env.scenario)[agent].reset(agent, spec)
+            except ValueError as err:
+                match = SIZE_ERROR.search(str(err))
+                if match is None:
+                    raise
+                need = max(need, int(match.group(1)))
+    finally:
+        env.close()
+    return need
 
 
 def episode_seed(first_seed: int, episode: int) -> int:

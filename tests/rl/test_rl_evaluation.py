@@ -45,3 +45,19 @@ def test_unknown_schemes_and_a_missing_model_are_named():
         evaluate(SPEC, ["mpc"], seeds=[0])
     with pytest.raises(ValueError, match="model"):
         evaluate(SPEC, ["rl"], seeds=[0])
+
+
+def test_the_training_message_size_is_what_the_teachers_accept():
+    from experiments.rl.envs import teacher_message_size
+
+    size = teacher_message_size("s3", floor=8)
+    for scheme in ("swarmcontrol", "jotp"):
+        env = EnvSpec(scenario="s3", message_size=size).make()
+        agent = env.possible_agents[0]
+        policy = controllers.make_policies(scheme, env, scenario=env.scenario)[agent]
+        policy.reset(agent, controllers.spec_for(env, agent))
+    small = EnvSpec(scenario="s3", message_size=size - 1).make()
+    with pytest.raises(ValueError, match="message_size"):
+        controllers.make_policies("swarmcontrol", small, scenario=small.scenario)["S1"].reset(
+            "S1", controllers.spec_for(small, "S1"))
+    assert teacher_message_size("s3") == max(32, size)
