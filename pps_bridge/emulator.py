@@ -139,8 +139,10 @@ class VehicleEmulator:
         self._next_heartbeat = 0.0
         self._shown: tuple[str, bool] = ("", False)
         self.commands_seen: deque[tuple[int, int]] = deque(maxlen=256)  # (command, result)
+        # a few real parameter names, plus SIM_* read-outs of the emulator (SIM_SP_COUNT: setpoints received)
         self.params = {"COM_OF_LOSS_T": c.offboard_loss_timeout_s, "GUID_TIMEOUT": c.guided_velocity_timeout_s,
-                       "MPC_XY_VEL_MAX": c.max_speed_mps, "SIM_SPEED": c.speed}
+                       "MPC_XY_VEL_MAX": c.max_speed_mps, "SIM_SPEED": c.speed, "SIM_SP_COUNT": 0.0}
+        self.setpoints_received = 0
         self._grounded_backend(np.zeros(3))
 
     # --- time and flight ------------------------------------------------------------------
@@ -361,7 +363,8 @@ class VehicleEmulator:
                 if name in self.params:
                     self._send_param(name, list(self.params).index(name))
             elif kind == "PARAM_SET":
-                if msg.param_id in self.params and math.isfinite(msg.param_value):
+                if (msg.param_id in self.params and not msg.param_id.startswith("SIM_")
+                        and math.isfinite(msg.param_value)):
                     self.params[msg.param_id] = float(msg.param_value)
                     self._apply_params()
                     self._send_param(msg.param_id, list(self.params).index(msg.param_id))
@@ -385,6 +388,8 @@ class VehicleEmulator:
         if not all(math.isfinite(v) for v in values) or msg.coordinate_frame != M.MAV_FRAME_LOCAL_NED:
             return
         self.setpoint_times.append(now)
+        self.setpoints_received += 1
+        self.params["SIM_SP_COUNT"] = float(self.setpoints_received)
         if self.personality == "px4" and self.mode != "OFFBOARD":
             return  # proof of life only
         if self.personality == "ardupilot" and (self.mode != "GUIDED" or self.takeoff_alt_m is not None):
