@@ -10,8 +10,10 @@ Per control period (the radio medium's measurement for period k opens it):
    guard), tx power to the radio, next hops and source rates to the network/transport layer, the
    message to the peers.
 
-Safety: a `Watchdog` turns a lost vehicle heartbeat, lost peers or a stale solution into hold
-(the autopilot's hold mode) and, after ``land_after_s``, a landing. On exit the node lands or
+Safety: position targets keep the scenario's separation from the neighbors the node hears
+(`keep_separation`), then the driver's guard applies the geofence and speed limit; a `Watchdog`
+turns a lost vehicle heartbeat, lost peers or a stale solution into hold (the autopilot's hold
+mode) and, after ``land_after_s``, a landing. On exit the node lands or
 hands control back to the autopilot's hold mode (``on_exit``).
 """
 
@@ -32,7 +34,7 @@ from pps_bridge.observation import PeerInbox, build_observation
 from pps_bridge.peer import PeerEndpoint
 from pps_bridge.radio import RadioMeasurement, SimulatedRadio
 from pps_bridge.register import RegisterPlane
-from pps_bridge.safety import SAFE_HOLD, SAFE_LAND, SAFE_OK, Watchdog
+from pps_bridge.safety import SAFE_HOLD, SAFE_LAND, SAFE_OK, Watchdog, keep_separation
 from swarm_env.environment.actions import MOTION_HOVER, MOTION_POSITION, MOTION_VELOCITY
 
 ON_EXIT = ("land", "hold")
@@ -134,13 +136,17 @@ class PpsNode:
             return
         mode = int(action["motion_mode"])
         here = np.asarray(obs["L0_motion"]["position_m"], dtype=float)
+        net = obs["L3_network"]
+        near = np.asarray(net["neighbor_position_m"], dtype=float)[np.asarray(net["neighbor_in_range"], dtype=bool)]
+        sep = self.spec.flight.min_separation_m
         if self.spec.hold or mode == MOTION_HOVER:
             if self.hover_target_m is None:
                 self.hover_target_m = here
-            self.driver.set_position_target(self.hover_target_m)
+            target = self.hover_target_m if self.spec.hold else keep_separation(self.hover_target_m, near, sep)
+            self.driver.set_position_target(target)
         elif mode == MOTION_POSITION:
             self.hover_target_m = None
-            self.driver.set_position_target(action["position_m"])
+            self.driver.set_position_target(keep_separation(action["position_m"], near, sep))
         elif mode == MOTION_VELOCITY:
             self.hover_target_m = None
             self.driver.set_velocity_target(action["velocity_mps"])

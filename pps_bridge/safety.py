@@ -88,3 +88,29 @@ class Watchdog:
         if self._trouble_since_s is None:
             self._trouble_since_s = now_s
         return SAFE_LAND if now_s - self._trouble_since_s >= self.land_after_s else SAFE_HOLD
+
+
+def keep_separation(target_m: ArrayLike, neighbors_m: ArrayLike, min_separation_m: float,
+                    passes: int = 3) -> np.ndarray:
+    """Move a position target out of every neighbor's ``min_separation_m`` ball (world frame).
+
+    Neighbors' positions come from their beacons (LUT_L3). The emulated autopilots, like real ones,
+    know nothing of other vehicles, so the node keeps the separation the environment's flight
+    safety filter enforces; a target that coincides with a neighbor is pushed along +x.
+    """
+    t = np.array(target_m, dtype=float)
+    nbs = np.asarray(neighbors_m, dtype=float).reshape(-1, 3)
+    if min_separation_m <= 0 or nbs.size == 0:
+        return t
+    for _ in range(passes):
+        moved = False
+        for nb in nbs:
+            d = t - nb
+            dist = float(np.linalg.norm(d))
+            if dist < min_separation_m:
+                direction = d / dist if dist > 1e-9 else np.array([1.0, 0.0, 0.0])
+                t = nb + direction * min_separation_m * 1.001
+                moved = True
+        if not moved:
+            break
+    return t

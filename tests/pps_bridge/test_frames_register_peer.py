@@ -13,6 +13,7 @@ from pps_bridge.errors import BridgeError
 from pps_bridge.frames import VehicleFrame, enu_to_ned, ned_to_enu
 from pps_bridge.peer import PeerCodec, PeerEndpoint
 from pps_bridge.register import RegisterPlane, StaleEntryError, WriterConflictError
+from pps_bridge.safety import SetpointGuard, keep_separation
 
 KEY = b"k" * 32
 
@@ -184,3 +185,17 @@ def test_loss_injection_is_seeded_and_about_right():
 def test_bad_swarm_key_is_rejected():
     with pytest.raises(BridgeError, match="swarm_key"):
         PeerCodec(b"short", 0, 2)
+
+
+def test_setpoint_guard_and_separation():
+    guard = SetpointGuard(np.zeros(3), np.array([10.0, 10.0, 5.0]), max_speed_mps=1.0)
+    np.testing.assert_array_equal(guard.position([12.0, -1.0, 3.0]), [10.0, 0.0, 3.0])
+    assert np.linalg.norm(guard.velocity([3.0, 4.0, 0.0])) == pytest.approx(1.0)
+    # at the fence, a velocity pushing out is zeroed, one pushing in is kept
+    np.testing.assert_allclose(guard.velocity([0.5, -0.5, 0.0], position_m=[10.0, 5.0, 2.0]), [0.0, -0.5, 0.0])
+    with pytest.raises(BridgeError, match="position setpoint"):
+        guard.position([np.nan, 0, 0])
+    target = keep_separation([5.0, 5.0, 2.0], [[5.5, 5.0, 2.0], [0.0, 0.0, 0.0]], 1.0)
+    assert np.linalg.norm(target - [5.5, 5.0, 2.0]) >= 1.0 - 1e-9
+    np.testing.assert_allclose(target, [4.4995, 5.0, 2.0], atol=1e-3)
+    np.testing.assert_array_equal(keep_separation([1.0, 1.0, 1.0], np.zeros((0, 3)), 1.0), [1.0, 1.0, 1.0])
