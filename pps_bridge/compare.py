@@ -12,9 +12,10 @@ from pps_bridge.setup import controller_options, env_options
 
 
 def pure_simulation(scenario: str, controller: str, seed: int, periods: int, message_size: int = 64,
-                    **policy_options: Any) -> np.ndarray:
-    """Network throughput (bit/s) per period of `controllers.run_episode` on the kinematic backend."""
-    env = swarm_env.parallel_env(scenario, **env_options(message_size))
+                    message_loss: float = 0.0, **policy_options: Any) -> np.ndarray:
+    """Network throughput (bit/s) per period of `controllers.run_episode` on the kinematic backend
+    (``message_loss``: the environment's own loss of neighbor messages, for lossy comparisons)."""
+    env = swarm_env.parallel_env(scenario, **env_options(message_size, message_loss=message_loss))
     try:
         policies = make_policies(controller, env, **controller_options(controller, env.scenario, **policy_options))
         trace = run_episode(env, policies, seed=seed, max_steps=periods)

@@ -72,3 +72,6 @@ def test_best_response_swarm_converges_with_30_percent_peer_loss():
     per_session = np.array([p["session_throughput_bps"] for p in result["periods"][-5:]])
     assert (per_session > 0).all(), "a session stopped delivering"
     assert b >= 0.7 * s
+    lossy = tail_mean(pure_simulation("s5", "best_response", 0, 30, message_loss=0.3))
+    print(f"pure simulation with 30 % message loss ends at {lossy / 1e3:.1f} kbit/s")
+    assert abs(b - lossy) <= 0.15 * lossy
