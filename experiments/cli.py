@@ -14,7 +14,9 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import signal
 import sys
+import threading
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -96,12 +98,16 @@ def _sweep(args: argparse.Namespace, argv: Sequence[str]) -> int:
                                          "workers": args.workers or default_workers()})
     started = time.perf_counter()
     print(f"{args.command}: {len(specs)} runs → {out_dir}", file=sys.stderr)
+    previous = _stop_on_sigterm()
     try:
         outcome = _run_waves(study, specs, store, args)
     except KeyboardInterrupt:
         print(f"interrupted: finished runs are saved in {store.runs_dir}; rerun with --resume to finish",
               file=sys.stderr)
         return EXIT_INTERRUPTED
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
     wall_s = time.perf_counter() - started
     records = store.load_runs(specs)
     tables = store.write_tables(records)
@@ -111,6 +117,17 @@ def _sweep(args: argparse.Namespace, argv: Sequence[str]) -> int:
                           [*plots, *tables, store.out_dir / "manifest.json"], outcome.errors, line)
     print(f"{line}\nreport: {report}", file=sys.stderr)
     return EXIT_RUNS_FAILED if outcome.errors else EXIT_OK
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def _stop_on_sigterm() -> object:
+    """Treat SIGTERM (a killed job, a preempted machine) like Ctrl-C: save what finished, then stop."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    return signal.signal(signal.SIGTERM, _interrupt)
 
 
 def _run_waves(study: object, specs: list, store: ResultStore, args: argparse.Namespace) -> SweepOutcome:

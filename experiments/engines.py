@@ -101,15 +101,24 @@ def _run_pool(todo: Sequence[RunSpec], execute: Execute, finish: Callable[[RunSp
         context = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=context) as pool:
             futures: dict[Future, RunSpec] = {pool.submit(_guarded, execute, s): s for s in todo}
+            handled: set[Future] = set()
             try:
                 pending = set(futures)
                 while pending:
                     finished, pending = wait(pending, return_when=FIRST_COMPLETED)
                     for future in finished:
+                        handled.add(future)
                         finish(futures[future], future.result())
             except BaseException:
+                # interrupted: drop the queued runs, let the running ones end (on Ctrl-C the workers
+                # are interrupted too), keep any that still finished, then stop
                 for future in futures:
                     future.cancel()
+                pool.shutdown(wait=True)
+                for future, spec in futures.items():
+                    if future not in handled and future.done() and not future.cancelled() and \
+                            future.exception() is None:
+                        finish(spec, future.result())
                 raise
     finally:
         for var, value in saved.items():

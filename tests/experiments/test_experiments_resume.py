@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import json
+import signal
+import subprocess
+import sys
+import time
 
 import pytest
 
@@ -84,6 +88,7 @@ def test_params_change_the_key():
     assert a.key.startswith("t__s1__jotp__seed0__")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("workers", [2])
 def test_process_pool_matches_serial(tmp_path, workers):
     specs = [RunSpec(study="t", scenario="toy", controller="best_response", seed=s, periods=3, window=2)
@@ -94,3 +99,28 @@ def test_process_pool_matches_serial(tmp_path, workers):
     for spec in specs:  # the same seeded episode wherever it runs
         assert pooled.load_run(spec.key)["summary"]["throughput_bps"] == pytest.approx(
             serial.load_run(spec.key)["summary"]["throughput_bps"])
+
+
+def test_killed_process_pool_sweep_resumes(tmp_path):
+    """SIGTERM to the command while two worker processes run: finished runs stay, --resume does the rest."""
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "experiments", "compare", "--scenarios", "s1", "--controllers", "best_response",
+           "--seeds", "8", "--periods", "15", "--workers", "2", "--no-progress", "--out", str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    runs = out / "runs"
+    deadline = time.monotonic() + 120
+    while not list(runs.glob("*.json")) and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    if proc.returncode == cli.EXIT_OK:
+        pytest.skip("the sweep finished before the signal arrived")
+    assert proc.returncode == cli.EXIT_INTERRUPTED, err
+    kept = {p.name: p.read_bytes() for p in runs.glob("*.json")}
+    assert 1 <= len(kept) < 8 and not list(runs.glob(".*.tmp"))
+    resume = [*cmd[:cmd.index("--workers")], "--workers", "1", *cmd[cmd.index("--workers") + 2:], "--resume"]
+    done = subprocess.run(resume, capture_output=True, text=True, timeout=300)
+    assert done.returncode == cli.EXIT_OK, done.stderr
+    assert f"8 runs: {8 - len(kept)} executed, {len(kept)} already finished" in done.stderr
+    assert all((runs / name).read_bytes() == data for name, data in kept.items())
+    assert len((out / "runs.csv").read_text().strip().splitlines()) == 1 + 8
