@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -36,9 +36,16 @@ class Trace:
         return np.array([s.objective_value for s in self.snapshots])
 
 
+EventHook = Callable[[int, Any, Mapping[str, Policy]], None]
+
+
 def run_episode(env: Any, policies: Mapping[str, Policy], seed: int | None = None, *, max_steps: int | None = None,
-                progress: bool = False) -> Trace:
-    """Reset ``env`` with ``seed``, configure every policy, and step until truncation (or ``max_steps``)."""
+                progress: bool = False, events: Mapping[int, EventHook] | None = None) -> Trace:
+    """Reset ``env`` with ``seed``, configure every policy, and step until truncation (or ``max_steps``).
+
+    ``events``: step index -> ``hook(step, env, policies)``, called before the policies act at that
+    step — an operator's mid-mission action (fail a node, push a new directive to every node).
+    """
     missing = [a for a in env.possible_agents if a not in policies]
     if missing:
         raise ValueError(f"policies: no policy for agents {missing}; allowed: a mapping with every agent")
@@ -49,6 +56,10 @@ def run_episode(env: Any, policies: Mapping[str, Policy], seed: int | None = Non
     total = env.max_periods if max_steps is None else min(max_steps, env.max_periods)
     bar = tqdm(total=total, desc=f"{env.scenario.name}", unit="step", disable=not progress, leave=False)
     while env.agents and len(trace.snapshots) < total:
+        hook = (events or {}).get(len(trace.snapshots))
+        if hook is not None:
+            hook(len(trace.snapshots), env, policies)
+            observations = {agent: observations[agent] for agent in env.agents if agent in observations}
         actions, timings, status = {}, {}, {}
         for agent in env.agents:
             start = time.perf_counter()

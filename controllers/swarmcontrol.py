@@ -389,7 +389,9 @@ class SwarmControlPolicy:
             counts = [float(h[s]) for h in heard.values() if h[s] >= 0.0]
             if counts:
                 hop_count[s] = 1.0 + min(counts)
-            current = int(hops[s]) if s in inputs.next_hop else None
+            # the node's routing-table entry, on the session's path or not (a broken path puts
+            # nobody on it, and the table must still repair itself)
+            current = int(hops[s]) if 0 <= int(hops[s]) < n and int(hops[s]) != me else None
             values: dict[int, float] = {}
             for k, slot in slot_of.items():
                 msg = inbox.get(k)
@@ -407,11 +409,12 @@ class SwarmControlPolicy:
                 continue
             best = min(values, key=values.get)
             chosen = current if current in values else best
-            may_route = routes and current is not None and self.agent not in self.directive.fixed_next_hop
-            if (may_route and best != current
+            may_route = routes and self.agent not in self.directive.fixed_next_hop
+            if may_route and (current is None or (
+                    best != current
                     and (current not in values or values[best] < ROUTE_SWITCH_RATIO * values[current])
                     and self._step - self._last_switch[s] >= ROUTE_HOLD_STEPS
-                    and (self._step + me) % ROUTE_HOLD_STEPS == 0):
+                    and (self._step + me) % ROUTE_HOLD_STEPS == 0)):
                 hops[s] = best
                 chosen = best
                 self._last_switch[s] = self._step

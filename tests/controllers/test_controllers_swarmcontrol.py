@@ -205,20 +205,43 @@ def test_the_wire_format_round_trips_the_interference_prices():
     assert hops.tolist() == [6, -1] and rates[0] == pytest.approx(2e4)
 
 
-def test_price_based_routing_switches_only_among_candidates_with_hysteresis():
+def _hop_counts(reach: np.ndarray, destination: int) -> np.ndarray:
+    """BFS hop count of every node to ``destination`` over the radio-range graph (−1 unreachable)."""
+    counts = np.full(len(reach), -1)
+    counts[destination] = 0
+    frontier = [destination]
+    while frontier:
+        nxt = []
+        for k in frontier:
+            for i in np.flatnonzero(reach[:, k]):
+                if counts[i] < 0:
+                    counts[i] = counts[k] + 1
+                    nxt.append(int(i))
+        frontier = nxt
+    return counts
+
+
+def test_price_based_routing_switches_only_to_closer_neighbors_with_hysteresis():
+    from swarm_env.radio.range import in_radio_range
+    from swarm_env.units import dbm_to_w
+
     env = _env(periods=40)
     directive = Directive(objective="max_log_rate", layers=("physical", "transport", "network"))
     policies = controllers.make_policies("swarmcontrol", env, directive=directive, scenario=env.scenario)
     trace = controllers.run_episode(env, policies, seed=0)
-    candidates = policies["S1"].program.sets.candidates
+    first = trace.snapshots[0]
+    reach = in_radio_range(first.gain, dbm_to_w(env.scenario.power_limits_dbm()[1]), first.noise_w)
+    _, destinations = env.scenario.session_endpoints()
     switches: dict[tuple[int, int], list[int]] = {}
-    previous = trace.snapshots[0].routes
+    previous = first.routes
     for t, snap in enumerate(trace.snapshots):
         assert all(path is not None for path in snap.paths)  # loop-free, never broken
         for s, i in zip(*np.nonzero(snap.routes != previous), strict=True):
-            if i in candidates and s in candidates[i]:
-                assert snap.routes[s, i] in candidates[i][s]
-                switches.setdefault((int(s), int(i)), []).append(t)
+            new = int(snap.routes[s, i])
+            hops = _hop_counts(reach, int(destinations[s]))  # computed here from the true gains
+            assert reach[i, new], (t, s, i, new)  # a neighbor it hears
+            assert 0 <= hops[new] < hops[i], (t, s, i, new)  # one hop closer: no loops
+            switches.setdefault((int(s), int(i)), []).append(t)
         previous = snap.routes
     assert switches  # it does re-route on s3
     for times in switches.values():
@@ -251,3 +274,22 @@ def test_motion_moves_free_relays_within_limits_and_never_moves_held_nodes():
                 i = env.possible_agents.index(agent)
                 step = np.linalg.norm(action["position_m"] - trace.snapshots[t - 1].positions_m[i])
                 assert step <= env.scenario.flight.max_speed_mps * env.scenario.control_period_s + 1e-3
+
+
+def test_routes_re_form_around_a_failed_relay_and_every_session_delivers_again():
+    env = _env(periods=60)
+    failed = {}
+
+    def fail_the_relay_of_session_one(step, env, policies):
+        relay = env.snapshot().paths[0][1]
+        failed["index"] = relay
+        env.fail_node(env.scenario.node_ids[relay])
+
+    policies = controllers.make_policies("swarmcontrol", env, scenario=env.scenario)
+    trace = controllers.run_episode(env, policies, seed=1, events={30: fail_the_relay_of_session_one})
+    throughput = trace.throughput_bps()
+    assert throughput[31:33, 0].max() < 0.5 * throughput[20:30, 0].mean()  # the failure does hit session 1
+    repaired = [t for t in range(30, 60) if all(p is not None and failed["index"] not in p
+                                                 for p in trace.snapshots[t].paths)]
+    assert repaired and repaired[0] <= 45  # routes around it within 15 periods
+    assert np.all(throughput[-10:].mean(axis=0) > 10e3)  # both sessions deliver again
