@@ -89,12 +89,16 @@ def test_inputs_built_from_the_observation_match_the_true_links():
         assert inputs.noise_w == pytest.approx(world.radio_state.noise_w, rel=1e-4)
 
 
-def test_an_action_depends_only_on_the_observation():
-    env = _env()
-    obs, policies = _reset(env)
+@pytest.mark.parametrize(("scheme", "scenario"), [("swarmcontrol", "s3"), ("swarmcontrol", "s5"), ("jotp", "s3")])
+def test_an_action_depends_only_on_the_observation(scheme, scenario):
+    env = _env(scenario, message_size=40)
+    obs, _ = env.reset(seed=0)
+    policies = controllers.make_policies(scheme, env, scenario=env.scenario)
+    for agent, policy in policies.items():
+        policy.reset(agent, controllers.spec_for(env, agent))
     for _ in range(5):
         obs, *_ = env.step({a: policies[a].act(obs[a]) for a in env.agents})
-    agent = "R1"
+    agent = "R1"  # a relay: on s5 it flies (motion layer), on s3 it routes
     twin = copy.deepcopy(policies[agent])
     expected = twin.act(obs[agent])
     world = env._world
