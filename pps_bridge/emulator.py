@@ -139,9 +139,15 @@ class VehicleEmulator:
         self._next_heartbeat = 0.0
         self._shown: tuple[str, bool] = ("", False)
         self.commands_seen: deque[tuple[int, int]] = deque(maxlen=256)  # (command, result)
-        # a few real parameter names, plus SIM_* read-outs of the emulator (SIM_SP_COUNT: setpoints received)
-        self.params = {"COM_OF_LOSS_T": c.offboard_loss_timeout_s, "GUID_TIMEOUT": c.guided_velocity_timeout_s,
-                       "MPC_XY_VEL_MAX": c.max_speed_mps, "SIM_SPEED": c.speed, "SIM_SP_COUNT": 0.0}
+        # the autopilot's own names for the settings it emulates (ground software reads and sets them),
+        # plus SIM_* read-outs of the emulator (SIM_SP_COUNT: setpoints received)
+        if c.personality == "px4":
+            own = {"COM_OF_LOSS_T": c.offboard_loss_timeout_s, "MIS_TAKEOFF_ALT": 2.5,
+                   "MPC_XY_VEL_MAX": c.max_speed_mps, "COM_DISARM_LAND": AUTO_DISARM_AFTER_LANDING_S}
+        else:
+            own = {"GUID_TIMEOUT": c.guided_velocity_timeout_s, "PILOT_TKOFF_ALT": 0.0,
+                   "WPNAV_SPEED": 100.0 * c.max_speed_mps, "DISARM_DELAY": AUTO_DISARM_AFTER_LANDING_S}
+        self.params = {**own, "SIM_SPEED": c.speed, "SIM_SP_COUNT": 0.0}
         self.setpoints_received = 0
         self._grounded_backend(np.zeros(3))
 
@@ -379,8 +385,10 @@ class VehicleEmulator:
                                                      M.MAV_PARAM_TYPE_REAL32, len(self.params), index))
 
     def _apply_params(self) -> None:
-        self.config.offboard_loss_timeout_s = self.params["COM_OF_LOSS_T"]
-        self.config.guided_velocity_timeout_s = self.params["GUID_TIMEOUT"]
+        if self.personality == "px4":
+            self.config.offboard_loss_timeout_s = self.params["COM_OF_LOSS_T"]
+        else:
+            self.config.guided_velocity_timeout_s = self.params["GUID_TIMEOUT"]
 
     def handle_setpoint(self, msg) -> None:
         now = self.now_s()
@@ -417,7 +425,7 @@ class VehicleEmulator:
             if name == "OFFBOARD" and not self.stream_live():
                 return M.MAV_RESULT_TEMPORARILY_REJECTED
             if name == "TAKEOFF":
-                return self.takeoff(2.5)
+                return self.takeoff(math.nan)
         elif name not in ARDUCOPTER_MODES:
             return M.MAV_RESULT_DENIED
         if name == self.mode:
@@ -454,8 +462,8 @@ class VehicleEmulator:
         return M.MAV_RESULT_ACCEPTED
 
     def takeoff(self, altitude_m: float) -> int:
-        if not math.isfinite(altitude_m):
-            altitude_m = 2.5  # PX4's MIS_TAKEOFF_ALT default when no altitude is given
+        if not math.isfinite(altitude_m):  # no altitude given: PX4 climbs to MIS_TAKEOFF_ALT
+            altitude_m = self.params.get("MIS_TAKEOFF_ALT", 2.5)
         if not self.armed or altitude_m <= 0:
             return M.MAV_RESULT_DENIED
         if self.personality == "ardupilot" and self.mode != "GUIDED":
