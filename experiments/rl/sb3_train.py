@@ -175,6 +175,8 @@ def train(config: TrainConfig, resume: bool = False, progress: bool = True) -> T
             if progress:
                 print(f"resuming from {start} at {model.num_timesteps} timesteps")
         else:
+            if resume and progress:
+                print(f"resume: no checkpoint under {out / 'checkpoints'}; starting a fresh run")
             model = build_model(config, vec_env)
             if config.bc_episodes:
                 seeds = [config.seed * 1000 + 500 + k for k in range(config.bc_episodes)]
