@@ -20,6 +20,9 @@ from swarm_env.environment.config import OBJECTIVES, PHYSICS
 from swarm_env.scenario import Scenario
 
 GENERATED_SWARM = re.compile(r"^swarm(\d+)$")
+# min_power needs a SINR floor γ. At 5 dB the GMSK links (2 samples/symbol) lose most packets and a
+# min-power network delivers almost nothing; about 10 dB is where they deliver most of them.
+DEFAULT_MIN_SINR_DB = 10.0
 
 
 class UsageError(ValueError):
@@ -90,7 +93,7 @@ class RunSpec:
     physics: str = "kinematic"
     objective: str = "max_log_rate"
     layers: tuple[str, ...] = ()
-    min_sinr_db: float = 5.0
+    min_sinr_db: float = DEFAULT_MIN_SINR_DB
     stop_session: int | None = None
     stop_s: float | None = None
     switch_objective: str | None = None

@@ -6,7 +6,7 @@ import argparse
 from dataclasses import dataclass
 from typing import Any
 
-from experiments.spec import UsageError, check_choice, check_scenarios, controller_names
+from experiments.spec import DEFAULT_MIN_SINR_DB, UsageError, check_choice, check_scenarios, controller_names
 from swarm_env.environment.config import PHYSICS
 
 
@@ -38,6 +38,12 @@ def add_sweep_arguments(parser: argparse.ArgumentParser, defaults: Defaults) -> 
     parser.add_argument("--full", action="store_true", help="the paper's protocol (more seeds, longer runs)")
     parser.add_argument("--physics", default="kinematic", help=f"flight backend: {', '.join(PHYSICS)}")
     parser.add_argument("--model", default=None, help="trained model for the 'rl' scheme (a path)")
+
+
+def add_min_sinr_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--min-sinr-db", type=float, default=DEFAULT_MIN_SINR_DB,
+                        help=f"SINR floor γ that min_power keeps on active links (dB, default {DEFAULT_MIN_SINR_DB:g}: "
+                             "where GMSK links deliver most packets)")
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,15 @@ from experiments.paper import PAPER_BASELINES, PAPER_GAIN_PERCENT
 from experiments.report import estimate, fmt, group_summaries, markdown_table, mean_steps, pct
 from experiments.spec import RunSpec, UsageError, check_objectives
 from experiments.stats import gain_percent
-from experiments.studies.common import Defaults, Sweep, add_sweep_arguments, common_fields, protocol_lines, resolve
+from experiments.studies.common import (
+    Defaults,
+    Sweep,
+    add_min_sinr_argument,
+    add_sweep_arguments,
+    common_fields,
+    protocol_lines,
+    resolve,
+)
 
 NAME = "compare"
 TITLE = "Scheme comparison (paper Figs. 7 and 12)"
@@ -31,7 +39,7 @@ KBPS = 1e3
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_sweep_arguments(parser, DEFAULTS)
     parser.add_argument("--objective", default="max_log_rate", help="max_log_rate, min_power or max_sum_rate")
-    parser.add_argument("--min-sinr-db", type=float, default=5.0, help="SINR floor γ of min_power (dB)")
+    add_min_sinr_argument(parser)
 
 
 def check_objective_schemes(objective: str, controllers: tuple[str, ...]) -> None:

@@ -17,7 +17,15 @@ import numpy as np
 from experiments import plots
 from experiments.spec import RunSpec, check_objectives
 from experiments.studies import compare
-from experiments.studies.common import Defaults, Sweep, add_sweep_arguments, common_fields, protocol_lines, resolve
+from experiments.studies.common import (
+    Defaults,
+    Sweep,
+    add_min_sinr_argument,
+    add_sweep_arguments,
+    common_fields,
+    protocol_lines,
+    resolve,
+)
 
 NAME = "flight"
 TITLE = "Chamber flights with trajectories (paper Figs. 10–12)"
@@ -28,7 +36,7 @@ DEFAULTS = Defaults(scenarios=("s5", "s6"), controllers=("swarmcontrol", "best_r
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_sweep_arguments(parser, DEFAULTS)
     parser.add_argument("--objective", default="max_log_rate", help="max_log_rate, min_power or max_sum_rate")
-    parser.add_argument("--min-sinr-db", type=float, default=5.0, help="SINR floor γ of min_power (dB)")
+    add_min_sinr_argument(parser)
 
 
 def build_specs(args: argparse.Namespace) -> tuple[Sweep, list[RunSpec]]:

@@ -20,7 +20,15 @@ from experiments.paper import PAPER_RELAY
 from experiments.report import estimate, fmt, group_summaries, markdown_table, mean_steps, pct
 from experiments.spec import RunSpec, check_objectives
 from experiments.stats import gain_percent, mean_ci
-from experiments.studies.common import Defaults, Sweep, add_sweep_arguments, common_fields, protocol_lines, resolve
+from experiments.studies.common import (
+    Defaults,
+    Sweep,
+    add_min_sinr_argument,
+    add_sweep_arguments,
+    common_fields,
+    protocol_lines,
+    resolve,
+)
 from experiments.studies.compare import check_objective_schemes
 
 NAME = "relay"
@@ -34,7 +42,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_sweep_arguments(parser, DEFAULTS)
     parser.add_argument("--objectives", nargs="+", default=["max_log_rate", "min_power"],
                         help="objectives compared (the first is the reference of the gains)")
-    parser.add_argument("--min-sinr-db", type=float, default=5.0, help="SINR floor γ of min_power (dB)")
+    add_min_sinr_argument(parser)
 
 
 def build_specs(args: argparse.Namespace) -> tuple[Sweep, list[RunSpec]]:

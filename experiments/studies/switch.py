@@ -22,7 +22,15 @@ from experiments.paper import PAPER_RECONFIGURATION_S, PAPER_SESSION_STOP_S, PAP
 from experiments.report import fmt, markdown_table
 from experiments.spec import RunSpec, UsageError, check_objectives
 from experiments.stats import mean_ci
-from experiments.studies.common import Defaults, Sweep, add_sweep_arguments, common_fields, protocol_lines, resolve
+from experiments.studies.common import (
+    Defaults,
+    Sweep,
+    add_min_sinr_argument,
+    add_sweep_arguments,
+    common_fields,
+    protocol_lines,
+    resolve,
+)
 from experiments.studies.compare import check_objective_schemes
 
 NAME = "switch"
@@ -42,7 +50,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--switch-s", type=float, default=None,
                         help="when the live run switches objective (s; default half the run)")
     parser.add_argument("--no-live-switch", action="store_true", help="skip the live objective-switch run")
-    parser.add_argument("--min-sinr-db", type=float, default=5.0, help="SINR floor γ of min_power (dB)")
+    add_min_sinr_argument(parser)
 
 
 def _times(args: argparse.Namespace, sweep: Sweep) -> tuple[float, float]:
