@@ -68,6 +68,19 @@ def _scalar(result: dict[str, Any], *keys: str) -> float | None:
     return float(node) if isinstance(node, int | float) else None
 
 
+def _total(result: dict[str, Any], *keys: str) -> float | None:
+    """A count RLlib reports either as a number or per agent (a dict): the sum over agents."""
+    node: Any = result
+    for key in keys:
+        if not isinstance(node, dict) or key not in node:
+            return None
+        node = node[key]
+    if isinstance(node, dict):
+        values = [float(v) for v in node.values() if isinstance(v, int | float)]
+        return sum(values) if values else None
+    return float(node) if isinstance(node, int | float) else None
+
+
 def train_rllib(env_spec: EnvSpec, iterations: int = 2, seed: int = 0, out: str | Path | None = None,
                 num_env_runners: int = 0, address: str | None = None, num_cpus: int | None = 2,
                 progress: bool = True, **config_options: Any) -> dict[str, Any]:
@@ -94,9 +107,7 @@ def train_rllib(env_spec: EnvSpec, iterations: int = 2, seed: int = 0, out: str 
             rows.append({
                 "iteration": i + 1,
                 "env_steps_sampled": _scalar(result, "env_runners", "num_env_steps_sampled_lifetime"),
-                "agent_steps_sampled": _scalar(result, "env_runners", "num_agent_steps_sampled_lifetime", POLICY_ID)
-                if isinstance(result.get("env_runners", {}).get("num_agent_steps_sampled_lifetime"), dict)
-                else _scalar(result, "env_runners", "num_agent_steps_sampled_lifetime"),
+                "agent_steps_sampled": _total(result, "env_runners", "num_agent_steps_sampled_lifetime"),
                 "episode_return_mean": _scalar(result, "env_runners", "episode_return_mean"),
             })
         summary: dict[str, Any] = {"iterations": rows, "env": env_spec.to_dict(), "seed": int(seed)}

@@ -23,6 +23,7 @@ def test_two_rllib_iterations_on_a_local_ray_instance(tmp_path):
     rows = summary["iterations"]
     assert [r["iteration"] for r in rows] == [1, 2]
     assert rows[0]["env_steps_sampled"] >= 100 and rows[1]["env_steps_sampled"] > rows[0]["env_steps_sampled"]
+    assert rows[1]["agent_steps_sampled"] == pytest.approx(5 * rows[1]["env_steps_sampled"])  # 5 agents, all act
     assert rows[1]["episode_return_mean"] is not None  # 10-period episodes finished inside the batches
     saved = json.loads((tmp_path / "rllib.json").read_text())
     assert saved["iterations"] == rows and (tmp_path / "rllib_checkpoint").is_dir()
