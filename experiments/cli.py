@@ -113,6 +113,10 @@ def _sweep(args: argparse.Namespace, argv: Sequence[str]) -> int:
     tables = store.write_tables(records)
     body, plots = study.report(records, sweep, args, out_dir)
     line = _outcome_line(outcome, len(specs), wall_s)
+    revisions = sorted({str(r["summary"].get("git_revision")) for r in records})
+    if len(revisions) > 1:
+        line += (f" Runs come from {len(revisions)} code revisions ({', '.join(revisions)}): resumed runs keep "
+                 "the results of the code they ran with.")
     report = write_report(out_dir, study.TITLE, command, study.protocol(sweep, args), body,
                           [*plots, *tables, store.out_dir / "manifest.json"], outcome.errors, line)
     print(f"{line}\nreport: {report}", file=sys.stderr)

@@ -21,6 +21,7 @@ from decomposition.directive import Directive
 from experiments.events import ObjectiveSwitch, run_with_events
 from experiments.metrics import summarize_trace
 from experiments.spec import RunSpec, UsageError, resolve_scenario
+from experiments.store import git_revision
 from swarm_env.scenario import Scenario
 
 SCENARIO_SCHEMES = ("swarmcontrol", "jotp")  # compile node programs from the scenario's configuration
@@ -138,6 +139,7 @@ def execute(spec: RunSpec) -> dict[str, Any]:
     wall_s = time.perf_counter() - start
     record = summarize_trace(trace, spec, scenario, detail=spec.detail)
     busy_s = float(sum(sum(t.values()) for t in trace.act_time_s) + sum(trace.step_time_s))
-    record["summary"].update({"message_size": int(message_size), "wall_s": wall_s, "setup_s": wall_s - busy_s})
+    record["summary"].update({"message_size": int(message_size), "wall_s": wall_s, "setup_s": wall_s - busy_s,
+                              "git_revision": git_revision()})
     record["events"] = event_log
     return record

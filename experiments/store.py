@@ -14,6 +14,7 @@ interruption ``--resume`` keeps every finished run and redoes only the others.
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import json
 import math
@@ -72,6 +73,7 @@ def _clean(value: Any) -> Any:
     return value
 
 
+@functools.lru_cache(maxsize=4)
 def git_revision(root: Path | None = None) -> str:
     """The checkout's commit (with ``-dirty`` when it has changes), or 'unknown' outside git."""
     cwd = root or Path(__file__).resolve().parent.parent

@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from experiments import plots
-from experiments.paper import PAPER_BASELINES, PAPER_GAIN_PERCENT
+from experiments.paper import PAPER_AVERAGE_GAIN_PERCENT, PAPER_BASELINES, PAPER_GAIN_PERCENT
 from experiments.report import estimate, fmt, group_summaries, markdown_table, mean_steps, pct
 from experiments.spec import RunSpec, UsageError, check_objectives
 from experiments.stats import gain_percent
@@ -33,6 +33,7 @@ DEFAULTS = Defaults(scenarios=("s1", "s2", "s3", "s4", "s5", "s6"),
                     controllers=("swarmcontrol", "best_response", "jotp", "no_control"),
                     seeds=3, periods=60, full_seeds=10, full_periods=180)
 SC = "swarmcontrol"
+FLIGHT_SCENARIOS = ("s5", "s6")  # the abstract's 159 % is the mean of their gains (MATH.md §5: an inference)
 KBPS = 1e3
 
 
@@ -76,17 +77,21 @@ def second_best(scenario: str, means: dict[str, float]) -> tuple[str | None, flo
 
 
 def gain_rows(sweep: Sweep, groups: dict[tuple, list]) -> list[list[str]]:
-    rows = []
+    rows, flight_gains = [], {}
     for sc in sweep.scenarios:
         means = {c: estimate(groups.get((sc, c), []), "throughput_bps").mean for c in sweep.controllers}
         if SC not in means:
             continue
         other, other_mean = second_best(sc, means)
         paper = PAPER_GAIN_PERCENT.get(sc)
+        gain = gain_percent(means[SC], other_mean)
+        flight_gains[sc] = gain
         rows.append([sc, fmt(means[SC], 1, KBPS), f"{other} ({fmt(other_mean, 1, KBPS)})" if other else "n/a",
-                     pct(gain_percent(means[SC], other_mean)),
-                     f"{paper:.0f} %" if paper is not None else "— (not reported)",
+                     pct(gain), f"{paper:.0f} %" if paper is not None else "— (not reported)",
                      ", ".join(PAPER_BASELINES.get(sc, ())) or "—"])
+    if all(sc in flight_gains for sc in FLIGHT_SCENARIOS):
+        mean_gain = sum(flight_gains[sc] for sc in FLIGHT_SCENARIOS) / len(FLIGHT_SCENARIOS)
+        rows.append(["mean of s5, s6", "", "", pct(mean_gain), f"{PAPER_AVERAGE_GAIN_PERCENT:.0f} % (abstract)", ""])
     return rows
 
 
