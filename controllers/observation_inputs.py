@@ -59,6 +59,11 @@ from swarm_env.radio.sinr import channel_leakage_matrix
 
 M_SLOT_COLUMN = 4  # (tx, channel, lambda, psi, m): m is scaled by N on the air
 TRAILER_PER_SESSION = 4  # next hop, carried rate, route distance, hop count to the destination
+# "all_on": links see the SINR the env measures with every transmitter of the last period on the air.
+# "mean": airtime-weighted interference, N + Σ_j a_j·ζ·G_j·p_j with a_j = min(1, load_j / R_b) from the
+# rates neighbor j says it carries — the mean power a receiver measures under random access, for
+# programs whose constraint is an SINR target (min_power) rather than a rate.
+INTERFERENCE_MODES = ("all_on", "mean")
 
 
 def dbm_to_w(dbm: float | np.ndarray) -> np.ndarray:
@@ -73,7 +78,10 @@ class ObservationCodec:
     """Decodes one node's observation for its node program and encodes the program's broadcast."""
 
     def __init__(self, spec: PolicySpec, layout: MessageLayout, p_limits_dbm: tuple[float, float] | None = None,
-                 *, scheme: str = "swarmcontrol") -> None:
+                 *, scheme: str = "swarmcontrol", interference: str = "all_on") -> None:
+        if interference not in INTERFERENCE_MODES:
+            raise ValueError(f"interference: got {interference!r}; allowed: {', '.join(INTERFERENCE_MODES)}")
+        self.interference = interference
         self.spec = spec
         self.layout = layout
         self.num_sessions = spec.num_sessions
@@ -94,6 +102,8 @@ class ObservationCodec:
         self.zeta = channel_leakage_matrix(self.num_channels, spec.channel.adjacent_channel_leakage)
         self.noise_ref_w = float(effective_noise_w(spec.channel))
         self.clipped = 0  # message values clipped into the box so far
+        self.sent_power_w: list[float] = []  # the power each broadcast announced, oldest first
+        self._age: dict[int, int] = {}  # sender -> age (steps) of its newest message
 
     @property
     def required_message_size(self) -> int:
@@ -110,6 +120,7 @@ class ObservationCodec:
         slots[:, M_SLOT_COLUMN] *= self.noise_ref_w
         msg[lay.received] = msg[lay.received] / self.noise_ref_w
         out[:lay.size] = msg
+        self.sent_power_w = [*self.sent_power_w[-15:], float(msg[lay.power])]
         hops = np.full(s_count, -1.0)
         carried = np.zeros(s_count)
         for s, nh in next_hop.items():
@@ -140,8 +151,10 @@ class ObservationCodec:
         valid = np.asarray(msgs["valid"], dtype=bool)
         values = np.asarray(msgs["values"], dtype=float)
         n = self.spec.num_nodes
-        return {int(ids[k]): self.decode(values[k]) for k in np.flatnonzero(valid)
-                if 0 <= ids[k] < n and ids[k] != self.spec.index}
+        ages = np.asarray(msgs["age_steps"], dtype=int)
+        kept = [k for k in np.flatnonzero(valid) if 0 <= ids[k] < n and ids[k] != self.spec.index]
+        self._age = {int(ids[k]): int(max(ages[k], 1)) for k in kept}
+        return {int(ids[k]): self.decode(values[k]) for k in kept}
 
     def trailer_of(self, message: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(next hop per session, −1 none; rate carried per session) of a decoded message."""
@@ -202,6 +215,27 @@ class ObservationCodec:
         rates.update({s: float(r) for s, r in own_rates.items()})
         return rates
 
+    def airtime_of(self, message: np.ndarray) -> float:
+        """A neighbor's airtime, for the "mean" interference mode: min(1, Σ carried rates / R_b) (1 in "all_on")."""
+        if self.interference == "all_on":
+            return 1.0
+        _, rates = self.trailer_of(message)
+        return float(min(1.0, max(float(np.sum(np.maximum(rates, 0.0))), 0.0) / self.spec.channel.raw_bit_rate_bps))
+
+    def _out_sinr(self, rx: int, gain: float, power_w: float, airtime: float, channel: int,
+                  inbox: Mapping[int, np.ndarray], measured: float) -> float:
+        """SINR of the link to ``rx``: the receiver's feedback ("all_on"), or this node's signal over the
+        mean power the receiver announces on its sub-channel minus this node's own share ("mean")."""
+        msg = inbox.get(rx)
+        if self.interference == "all_on" or msg is None or not power_w > 0.0:
+            return measured
+        announced = float(np.asarray(msg[self.layout.received], dtype=float)[channel])
+        # the receiver summed the power of this node's broadcast it had then: about 2 message ages ago
+        lag = 2 * self._age.get(rx, 1)
+        counted = self.sent_power_w[-lag] if len(self.sent_power_w) >= lag else power_w
+        interference = max(announced - gain * counted * airtime, float(effective_noise_w(self.spec.channel)))
+        return gain * power_w / interference
+
     def build(self, observation: Observation, inbox: Mapping[int, np.ndarray], step: int) -> NodeInputs:
         """`NodeInputs` from this node's observation and decoded inbox only (module docstring)."""
         spec, me = self.spec, self.spec.index
@@ -221,15 +255,17 @@ class ObservationCodec:
         next_hop = self.next_hops(observation)
         channel = self.channel_of(observation)
         lay = self.layout
-        # received power per sub-channel, from the neighbors heard (their power and channel)
+        # received power per sub-channel, from the neighbors heard (their power and channel), weighted
+        # by their airtime in the "mean" interference mode
         received = np.full(self.num_channels, noise)
+        airtime = {j: self.airtime_of(msg) for j, msg in inbox.items()}
         for j, msg in inbox.items():
             k = slot_of.get(j)
             p_j = float(msg[lay.power])
             if k is None or not p_j > 0.0:
                 continue
             c_j = int(np.clip(round(float(msg[lay.channel])), 0, self.num_channels - 1))
-            received += self.zeta[c_j, :] * gain[k] * p_j
+            received += self.zeta[c_j, :] * gain[k] * p_j * airtime[j]
         upstream = self.upstream(observation, inbox)
         in_links = []
         for j, per in sorted(upstream.items()):
@@ -241,6 +277,9 @@ class ObservationCodec:
             sinr = float(sinr_in[k])
             interference = gain[k] * p_j / sinr if p_j > 0.0 and sinr > 0.0 else noise + total_interference
             c_j = int(np.clip(round(float(msg[lay.channel])), 0, self.num_channels - 1))
+            if self.interference == "mean" and p_j > 0.0:  # the others' mean power on j's sub-channel
+                interference = max(received[c_j] - self.zeta[c_j, c_j] * gain[k] * p_j * airtime[j], noise)
+                sinr = gain[k] * p_j / interference
             in_links.append(InLink(tx=j, channel=c_j, gain=float(gain[k]), sinr=sinr,
                                    interference_w=float(max(interference, noise)), load_bps=float(sum(per.values())),
                                    sessions=tuple(sorted(per))))
@@ -248,8 +287,12 @@ class ObservationCodec:
         by_rx: dict[int, list[int]] = {}
         for s, nh in next_hop.items():
             by_rx.setdefault(nh, []).append(s)
+        own_power = float(dbm_to_w(float(phys["tx_power_dbm"][0])))
+        own_airtime = min(1.0, sum(carried.values()) / self.spec.channel.raw_bit_rate_bps)
         out_links = tuple(
-            OutLink(rx=nh, gain=float(gain[slot_of[nh]]), sinr=float(sinr_out[slot_of[nh]]),
+            OutLink(rx=nh, gain=float(gain[slot_of[nh]]),
+                    sinr=self._out_sinr(nh, float(gain[slot_of[nh]]), own_power, own_airtime, channel, inbox,
+                                        float(sinr_out[slot_of[nh]])),
                     load_bps=float(sum(carried.get(s, 0.0) for s in sessions)), sessions=tuple(sessions))
             for nh, sessions in sorted(by_rx.items()) if nh in slot_of
         )
@@ -270,4 +313,4 @@ class ObservationCodec:
         )
 
 
-__all__ = ["NO_PRICE", "TRAILER_PER_SESSION", "ObservationCodec", "dbm_to_w", "w_to_dbm"]
+__all__ = ["INTERFERENCE_MODES", "NO_PRICE", "TRAILER_PER_SESSION", "ObservationCodec", "dbm_to_w", "w_to_dbm"]

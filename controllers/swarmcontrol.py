@@ -155,7 +155,11 @@ class SwarmControlPolicy:
         solver = node.solver(**options)
         lo = float(directive.constraint("p_min_dbm", self.agent, spec.p_min_dbm))
         hi = float(directive.constraint("p_max_dbm", self.agent, spec.p_max_dbm))
-        codec = ObservationCodec(spec, solver.layout, (lo, hi), scheme=self.scheme)  # raises on a small message
+        # an SINR-target program sees the mean (airtime-weighted) interference of random access; rate
+        # programs see the all-on SINR (their backlog prices already carry what collisions cost)
+        mode = "mean" if directive.objective == "min_power" else "all_on"
+        codec = ObservationCodec(spec, solver.layout, (lo, hi), scheme=self.scheme,
+                                 interference=mode)  # raises on a small message
         self.program, self.node_program, self.role, self.solver, self.codec = program, node, node.role, solver, codec
         self.gap = fit_gap(spec.channel).gap_linear
         self.directive = directive

@@ -39,10 +39,11 @@ Backlog prices (``prices="backlog"``, what the SwarmControl policy runs on the e
 λ_l ← [λ_l + α·(load_l − c_l)]⁺ is, up to the scale α, the queue recursion Q ← [Q + (load − c)·Δt]⁺
 of the link's transmitter, with the link's *true* capacity c — the MAC's time sharing, collisions
 and the GMSK cliff included, which no closed-form c_l(SINR) captures. So in this mode a node does
-not integrate a modelled load − c but reads its measured backlog (LUT_L4) and prices its outgoing
-link l by the queueing delay λ_l = Σ_{s∈l} Q_i^s / max(Σ_{s∈l} f_i^s, f_0) − d_l (seconds; f the
-rate it sent on, f_0 = 1 kbit/s; d_l the least delay it has seen on the link, the bits in flight,
-as FAST TCP's base RTT), publishes it in ``out_price``, and sources set r_s = w_s·B/q_s with q_s the
+not integrate a modelled load − c but reads its measured backlog (LUT_L4) and prices its radio —
+one radio serves all its outgoing links in turn — by its queueing delay λ_i = Σ_s Q_i^s /
+max(Σ_s f_i^s, f_0) − d_i (seconds; f the rate it sent on, f_0 = 1 kbit/s; d_i the least delay it
+has seen, the bits in flight, as FAST TCP's base RTT), the same for every session it carries (a
+FIFO's delay), publishes it in ``out_price``, and sources set r_s = w_s·B/q_s with q_s the
 path's summed delay and B = ``backlog_target_bits`` (two packets): each session keeps about B bits
 queued along its path, the FAST-TCP equilibrium, which is proportionally fair (max Σ w_s log r_s).
 Where no queue builds (q_s = 0) the source grows by ``rate_growth`` per period. The receiver uses the
@@ -131,7 +132,7 @@ class LogRateSolver(GuardedSolver):
         if snr_floor_db is None:
             snr_floor_db = DEFAULT_SNR_FLOOR_DB if prices == "backlog" else None
         self.snr_floor = None if snr_floor_db is None else 10.0 ** (float(snr_floor_db) / 10.0)
-        self.base_delay: dict[int, float] = {}  # next hop -> least delay seen on that link (backlog mode)
+        self.base_delay: dict[int, float] = {}  # -1 -> least delay seen at this node's radio (backlog mode)
         self.lam: dict[int, float] = {}  # incoming link (by transmitter) -> λ_l
         self.path_price: dict[int, float] = {}  # session -> q_i^s
 
@@ -171,18 +172,21 @@ class LogRateSolver(GuardedSolver):
         return min(max(values), LAMBDA_CEIL) if values else 0.0
 
     def _own_backlog_prices(self, inputs: NodeInputs) -> dict[int, float]:
-        """session -> λ of the outgoing link it uses: Σ Q / max(Σ f, f_0) over the link's sessions (s)."""
-        prices: dict[int, float] = {}
-        for link in inputs.out_links:
-            backlog = sum(max(float(inputs.queue_bits.get(s, 0.0)), 0.0) for s in link.sessions)
-            served = sum(max(float(inputs.forwarded_bps.get(s, 0.0)), 0.0) for s in link.sessions)
-            delay = backlog / max(served, SERVICE_FLOOR_BPS)
-            if served > SERVICE_FLOOR_BPS:  # the base delay of bits in flight, as FAST TCP's baseRTT
-                self.base_delay[link.rx] = min(self.base_delay.get(link.rx, delay), delay)
-            lam = min(max(delay - self.base_delay.get(link.rx, 0.0), 0.0), LAMBDA_CEIL)
-            for s in link.sessions:
-                prices[s] = lam
-        return prices
+        """session -> λ of this node's radio: Σ Q / max(Σ f, f_0) − base over every session it sends (s).
+
+        One radio serves all of a node's outgoing links in turn, so its queueing delay is one price,
+        the same for every session it carries (a FIFO's delay): per-link delays would let a heavy session
+        crowd a light one out of a shared relay (the light one's small service inflates its own delay)."""
+        sessions = [s for link in inputs.out_links for s in link.sessions]
+        if not sessions:
+            return {}
+        backlog = sum(max(float(inputs.queue_bits.get(s, 0.0)), 0.0) for s in sessions)
+        served = sum(max(float(inputs.forwarded_bps.get(s, 0.0)), 0.0) for s in sessions)
+        delay = backlog / max(served, SERVICE_FLOOR_BPS)
+        if served > SERVICE_FLOOR_BPS:  # the base delay of bits in flight, as FAST TCP's baseRTT
+            self.base_delay[-1] = min(self.base_delay.get(-1, delay), delay)
+        lam = min(max(delay - self.base_delay.get(-1, 0.0), 0.0), LAMBDA_CEIL)
+        return dict.fromkeys(sessions, lam)
 
     # -- transmitter -----------------------------------------------------------------------------
     def _power(self, inputs: NodeInputs) -> float:

@@ -297,3 +297,31 @@ def test_routes_re_form_around_a_failed_relay_and_every_session_delivers_again()
                                                  for p in trace.snapshots[t].paths)]
     assert repaired and repaired[0] <= 45  # routes around it within 15 periods
     assert np.all(throughput[-10:].mean(axis=0) > 10e3)  # both sessions deliver again
+
+
+def test_mean_interference_mode_weights_neighbors_by_airtime_and_removes_the_own_share():
+    """The min_power programs' SINR: the others' mean power at the receiver (hand-worked numbers)."""
+    from decomposition.solvers.base import MessageLayout
+
+    env = _env()
+    env.reset(seed=0)
+    spec = controllers.spec_for(env, "S1")
+    layout = MessageLayout(spec.num_sessions, spec.channel.num_channels)
+    codec = ObservationCodec(spec, layout, interference="mean")
+    rb = spec.channel.raw_bit_rate_bps
+    msg = np.zeros(codec.required_message_size)
+    trailer = layout.size
+    msg[trailer:trailer + 2] = (4, -1)  # next hops
+    msg[trailer + 2:trailer + 4] = (0.25 * rb, 0.5 * rb)  # carried rates: airtime 0.75
+    assert codec.airtime_of(msg) == pytest.approx(0.75)
+    msg[trailer + 2:trailer + 4] = (rb, rb)
+    assert codec.airtime_of(msg) == 1.0  # capped
+    # receiver 2 announces 5e-12 W on sub-channel 0, of which this node's own share (gain 1e-9,
+    # 1 mW, airtime 0.2) is 2e-13 W: the link's SINR is 1e-12 / (5e-12 − 2e-13)
+    msg[layout.received] = (5e-12, 1e-13, 1e-13)
+    codec.sent_power_w = [1e-3, 1e-3]
+    sinr = codec._out_sinr(2, 1e-9, 1e-3, 0.2, 0, {2: msg}, measured=0.01)
+    assert sinr == pytest.approx(1e-12 / (5e-12 - 2e-13))
+    assert ObservationCodec(spec, layout)._out_sinr(2, 1e-9, 1e-3, 0.2, 0, {2: msg}, measured=0.01) == 0.01
+    with pytest.raises(ValueError, match="interference"):
+        ObservationCodec(spec, layout, interference="average")
