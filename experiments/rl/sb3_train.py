@@ -113,7 +113,11 @@ def build_model(config: TrainConfig, vec_env: Any) -> Any:
 
 
 def configure_logging(model: Any, config: TrainConfig, reset_num_timesteps: bool) -> None:
-    """TensorBoard + CSV logs (SB3's ``configure``); the tb run folder continues on resume."""
+    """TensorBoard + CSV logs (SB3's ``configure``); the tb run folder continues on resume.
+
+    SB3's CSV writer truncates ``progress.csv``, so on resume the earlier part is kept as
+    ``progress.until_<timesteps>.csv`` first.
+    """
     from stable_baselines3.common.logger import configure
     from stable_baselines3.common.utils import get_latest_run_id
 
@@ -121,6 +125,9 @@ def configure_logging(model: Any, config: TrainConfig, reset_num_timesteps: bool
     name = config.algo.upper()
     run_id = get_latest_run_id(str(tb_root), name) + (1 if reset_num_timesteps else 0)
     folder = tb_root / f"{name}_{max(run_id, 1)}"
+    csv = folder / "progress.csv"
+    if not reset_num_timesteps and csv.is_file():
+        csv.replace(folder / f"progress.until_{int(model.num_timesteps)}.csv")
     formats = ["csv", "tensorboard"]
     logger = configure(str(folder), formats)
     model.set_logger(logger)
@@ -163,7 +170,10 @@ def train(config: TrainConfig, resume: bool = False, progress: bool = True) -> T
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / "config.json", config.to_dict())
     meta = _meta(config)
-    vec_env = make_vec_env(config.env, config.num_envs, config.num_cpus, seed=config.seed)
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    # VecMonitor: per-agent episode returns of the (stochastic) rollouts -> rollout/ep_rew_mean in the logs
+    vec_env = VecMonitor(make_vec_env(config.env, config.num_envs, config.num_cpus, seed=config.seed))
     bc_report: dict[str, Any] | None = None
     start = latest_checkpoint(out) if resume else None
     try:

@@ -58,6 +58,8 @@ def test_a_short_seeded_run_beats_a_random_policy_and_is_reported_beside_the_bas
     assert summary["results"]["rl"]["mean_return"] == pytest.approx(res["rl"]["mean_return"])
     assert (tmp_path / "run" / "model.zip").is_file()
     assert list((tmp_path / "run" / "tb").glob("PPO_1/events.out.tfevents.*"))
+    header = (tmp_path / "run" / "tb" / "PPO_1" / "progress.csv").read_text().splitlines()[0].split(",")
+    assert {"rollout/ep_rew_mean", "train/loss"} <= set(header)
 
 
 def test_resume_continues_the_timestep_count_from_the_newest_checkpoint(tmp_path):
@@ -72,12 +74,16 @@ def test_resume_continues_the_timestep_count_from_the_newest_checkpoint(tmp_path
     assert names == ["model_160.zip", "model_320.zip"]
     evals = [json.loads(line)["timesteps"] for line in (out / "eval.jsonl").read_text().splitlines()]
     assert evals == [0, 160, 320]
+    csv_before = (out / "tb" / "PPO_1" / "progress.csv").read_text()
+    columns = set(csv_before.split("\n")[0].split(","))
+    assert {"eval/rl_return", "eval/random_return", "eval/rl_throughput_kbps"} <= columns
     rc = train_cli.main(["--resume", "--out", str(out), "--timesteps", "640", "--quiet"])
     assert rc == 0
     summary = json.loads((out / "summary.json").read_text())
     assert summary["timesteps"] == 640 and summary["resumed_from"].endswith("model_320.zip")
     assert (out / "checkpoints" / "model_640.zip").is_file()
     assert not list((out / "tb").glob("PPO_2"))  # the TensorBoard run continues in PPO_1
+    assert (out / "tb" / "PPO_1" / "progress.until_320.csv").read_text() == csv_before
     evals = [json.loads(line)["timesteps"] for line in (out / "eval.jsonl").read_text().splitlines()]
     assert evals == [0, 160, 320, 480, 640]
 
