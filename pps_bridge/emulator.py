@@ -196,7 +196,11 @@ class VehicleEmulator:
                 self._hold_here("LOITER")
         if (self.personality == "ardupilot" and self.target[0] == "velocity" and not self.landing
                 and now - self.last_velocity_cmd_s > self.config.guided_velocity_timeout_s):
-            self.target = ("position", self.position_m.copy())
+            # the guided velocity command timed out: brake to a stop, then hold where it stopped
+            if float(np.linalg.norm(self.velocity_mps)) < 0.02:
+                self.target = ("position", self.position_m.copy())
+            else:
+                self.target = ("velocity", np.zeros(3))
         if (self.armed and self.landed and self.landed_since_s is not None and not self.landing
                 and now - self.landed_since_s > AUTO_DISARM_AFTER_LANDING_S):
             self.armed = False

@@ -1,9 +1,9 @@
 """End to end: 8 emulated vehicles + 8 PPS nodes + the radio medium, separate processes on loopback.
 
-The default test flies best_response on s5 for 15 control periods; the slow ones fly SwarmControl
-for 30 periods, without and with 30 % peer packet loss. Each compares the network throughput the
-bridge ends at (mean of the last 5 periods) with the pure simulation of the same scenario,
-controller and seed (`controllers.run_episode` on the kinematic backend).
+All are slow (17 processes start on a 2-core machine: ≈ 45 CPU seconds of imports): best_response
+on s5 for 15 control periods, SwarmControl for 30, best_response for 30 with 30 % peer packet loss.
+Each compares the network throughput the bridge ends at (mean of the last 5 periods) with the
+pure simulation of the same scenario, controller and seed (`controllers.run_episode` on the kinematic backend).
 """
 
 from __future__ import annotations
@@ -45,6 +45,7 @@ def _check_flight(result):
         assert status["final_mode"] == "LAND"  # clean shutdown lands
 
 
+@pytest.mark.slow
 def test_best_response_swarm_matches_pure_simulation():
     result, _, b, s = _fly_and_compare("best_response", 15)
     _check_flight(result)
