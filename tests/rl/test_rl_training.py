@@ -109,3 +109,20 @@ def test_the_documented_longer_run_beats_random_and_no_control(tmp_path):
     assert res["rl"] > res["random"] + 500.0 and res["rl"] > res["no_control"]
     evals = [json.loads(line) for line in (tmp_path / "run" / "eval.jsonl").read_text().splitlines()]
     assert [e["timesteps"] for e in evals] == [0, 5000, 10000, 15000, 20000]
+
+
+def test_another_sb3_algorithm_by_name_trains_clones_and_checkpoints_its_replay_buffer(tmp_path):
+    out = tmp_path / "sac"
+    config = TrainConfig(env=EnvSpec("toy", max_periods=8, message_size=32), algo="sac", timesteps=200, num_envs=1,
+                         out=str(out), eval_seeds=(0,), eval_schemes=("random",), bc_episodes=1, bc_epochs=5,
+                         checkpoint_every=100, algo_kwargs={"learning_starts": 40, "buffer_size": 1000,
+                                                            "batch_size": 32})
+    result = train(config, progress=False)
+    assert result.timesteps == 200 and result.bc["value_first_loss"] is None  # SAC: the actor only
+    assert result.bc["final_loss"] < result.bc["first_loss"]
+    assert sorted(p.name for p in (out / "checkpoints").iterdir()) == [
+        "model_100.replay.pkl", "model_100.zip", "model_200.replay.pkl", "model_200.zip"]
+    from controllers.rl_policy import load_meta
+
+    assert load_meta(out / "model.zip").algo == "SAC"
+    assert np.isfinite(result.results["rl"]["mean_return"])
