@@ -118,24 +118,9 @@ def _run_node(args: argparse.Namespace) -> int:
     finally:
         if args.status_file:
             node.act_times()
-            write_json_atomic(args.status_file, _node_status(node, ready_s))
+            write_json_atomic(args.status_file, node.status(ready_s))
         node.close()
     return 0
-
-
-def _node_status(node: Any, ready_s: float | None) -> dict[str, Any]:
-    c = node.peers.codec.counters
-    d = node.driver
-    return {
-        "agent": node.spec.agent, "periods": node.stats.periods, "ready_s": ready_s,
-        "decision_failures": node.stats.decision_failures, "failsafe_events": node.stats.failsafe_events,
-        "act_time_s": node.stats.act_time_s, "telemetry_age_at_setpoint_s": node.stats.telemetry_age_at_setpoint_s,
-        "peer": {k: getattr(c, k) for k in ("accepted", "malformed", "unknown", "forged", "replayed", "stale", "sent",
-                                            "lost_injected")},
-        "inbox_out_of_range": node.inbox.out_of_range,
-        "setpoints_sent": d.setpoints_sent if d else 0, "mavlink_received": d.messages_received if d else 0,
-        "mavlink_bad_packets": d.link.bad_packets if d else 0, "final_mode": d.mode if d else "",
-    }
 
 
 # --- swarmcontrol-emulate -------------------------------------------------------------------------

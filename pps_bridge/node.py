@@ -232,6 +232,22 @@ class PpsNode:
         self.stats.act_time_s = list(self.decision.act_time_s)
         self.stats.decision_failures = self.decision.failures
 
+    def status(self, ready_s: float | None = None) -> dict[str, Any]:
+        """The node's counters, as the launcher and the tests read them (JSON-ready)."""
+        c = self.peers.codec.counters
+        d = self.driver
+        return {
+            "agent": self.spec.agent, "periods": self.stats.periods, "ready_s": ready_s,
+            "decision_failures": self.decision.failures, "failsafe_events": self.stats.failsafe_events,
+            "act_time_s": list(self.decision.act_time_s),
+            "telemetry_age_at_setpoint_s": self.stats.telemetry_age_at_setpoint_s,
+            "peer": {k: getattr(c, k) for k in ("accepted", "malformed", "unknown", "forged", "replayed", "stale",
+                                                "sent", "lost_injected")},
+            "inbox_out_of_range": self.inbox.out_of_range,
+            "setpoints_sent": d.setpoints_sent if d else 0, "mavlink_received": d.messages_received if d else 0,
+            "mavlink_bad_packets": d.link.bad_packets if d else 0, "final_mode": d.mode if d else "",
+        }
+
     def close(self) -> None:
         if self.driver is not None:
             self.driver.close()

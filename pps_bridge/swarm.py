@@ -165,3 +165,69 @@ def run_swarm(launch: SwarmLaunch, on_period: Callable[[dict[str, Any]], None] |
                 p.wait(timeout=5)
         for log in logs:
             log.close()
+
+
+def run_swarm_threads(launch: SwarmLaunch) -> dict[str, Any]:
+    """The same mission in this process: the medium, N emulators and N nodes as threads.
+
+    The code paths are those of `run_swarm` except the process boundaries (a quick check; the
+    emulated autopilots and the nodes still talk MAVLink 2, peer UDP and medium UDP on loopback).
+    """
+    import threading
+
+    import swarm_env
+    from pps_bridge.emulator import EmulatorConfig, EmulatorThread
+    from pps_bridge.launch import NodeOptions, build_node, fly_to_start
+    from pps_bridge.medium import MediumConfig, RadioMedium
+
+    scenario = swarm_env.scenarios.get(launch.scenario)
+    n = scenario.num_nodes
+    medium = RadioMedium(MediumConfig(launch.scenario, launch.seed, launch.periods, launch.speed,
+                                      join_timeout_s=launch.timeout_s,
+                                      env_options={"message_size": launch.message_size}))
+    base = launch.base_port or free_base_port(span=n + 1)
+    key = secrets.token_bytes(32)
+    stop = threading.Event()
+    nodes, emulators, threads = [], [], []
+    errors: list[BaseException] = []
+
+    def fly(node, start_m) -> None:
+        try:
+            fly_to_start(node, start_m, stop)
+            while not stop.is_set() and not node.radio.ended:
+                node.poll_once(0.005)
+            node.shutdown()
+        except BaseException as err:  # reported by the caller
+            errors.append(err)
+
+    try:
+        for i, nd in enumerate(scenario.nodes):
+            options = NodeOptions(scenario=launch.scenario, agent=i, controller=launch.controller,
+                                  policy_options=dict(launch.policy_options),
+                                  connection="none" if nd.static else "udpin:127.0.0.1:0", swarm_key=key,
+                                  peer_base_port=base, num_peers=n, peer_loss=launch.peer_loss,
+                                  medium=medium.address, message_size=launch.message_size, seed=launch.seed)
+            node, start_m = build_node(options)
+            nodes.append(node)
+            if node.driver is not None:
+                config = EmulatorConfig(index=i, personality=personality_of(launch.personality, i),
+                                        speed=launch.speed)
+                emulators.append(EmulatorThread(config, node.driver.link.local_address[1]).start())
+            threads.append(threading.Thread(target=fly, args=(node, start_m), daemon=True))
+        for t in threads:
+            t.start()
+        medium.serve()
+        for t in threads:
+            t.join(timeout=10)
+        if errors:
+            raise RuntimeError(f"a node failed: {errors[0]!r}") from errors[0]
+        return {"periods": medium.history, "nodes": {i: node.status() for i, node in enumerate(nodes)}}
+    finally:
+        stop.set()
+        for t in threads:
+            t.join(timeout=5)
+        for node in nodes:
+            node.close()
+        for emu in emulators:
+            emu.stop()
+        medium.close()

@@ -1,6 +1,7 @@
 """End to end: 8 emulated vehicles + 8 PPS nodes + the radio medium, separate processes on loopback.
 
-All are slow (17 processes start on a 2-core machine: ≈ 45 CPU seconds of imports): best_response
+The process runs are slow (17 processes start on a 2-core machine: ≈ 45 CPU seconds of imports), so
+the default test flies the same parts as threads of one process (`run_swarm_threads`). Slow: best_response
 on s5 for 15 control periods, SwarmControl for 30, best_response for 30 with 30 % peer packet loss.
 Each compares the network throughput the bridge ends at (mean of the last 5 periods) with the
 pure simulation of the same scenario, controller and seed (`controllers.run_episode` on the kinematic backend).
@@ -13,11 +14,11 @@ import pytest
 
 import swarm_env
 from pps_bridge.compare import pure_simulation, tail_mean
-from pps_bridge.swarm import SwarmLaunch, run_swarm
+from pps_bridge.swarm import SwarmLaunch, run_swarm, run_swarm_threads
 
 
-def _fly_and_compare(controller: str, periods: int, **launch):
-    result = run_swarm(SwarmLaunch("s5", controller, periods, seed=0, speed=4.0, timeout_s=400.0, **launch))
+def _fly_and_compare(controller: str, periods: int, runner=run_swarm, **launch):
+    result = runner(SwarmLaunch("s5", controller, periods, seed=0, speed=4.0, timeout_s=400.0, **launch))
     bridge = np.array([p["network_throughput_bps"] for p in result["periods"]])
     sim = pure_simulation("s5", controller, 0, periods)
     b, s = tail_mean(bridge), tail_mean(sim)
@@ -43,6 +44,14 @@ def _check_flight(result):
         assert status["periods"] >= len(result["periods"]) and status["decision_failures"] == 0
         assert status["peer"]["forged"] == status["peer"]["replayed"] == status["peer"]["malformed"] == 0
         assert status["final_mode"] == "LAND"  # clean shutdown lands
+
+
+def test_swarm_in_threads_matches_pure_simulation():
+    """The quick default version: the same 17 parts as threads of this process (MAVLink 2, peer and
+    medium traffic still on loopback UDP)."""
+    result, _, b, s = _fly_and_compare("best_response", 15, runner=run_swarm_threads)
+    _check_flight(result)
+    assert abs(b - s) <= 0.10 * s
 
 
 @pytest.mark.slow
