@@ -58,8 +58,8 @@ period it
 Messages (one vector per node per period; `decomposition.solvers.base.MessageLayout` then the
 route trailer of `controllers.observation_inputs`): position, power, sub-channel, the path price
 q_i^s and out price per session, the received power per sub-channel, one slot per incoming link
-(tx, c_l, λ_l, ψ_l, m_l), then the next hop, the carried rate and the route distance D_i^s per
-session, and its hop count to each destination: 5 + 2·S + K + 5·S + 4·S floats (30 on Scenario
+(tx, c_l, λ_l, ψ_l, m_l, T_l, w_l), then the next hop, the carried rate and the route distance D_i^s per
+session, and its hop count to each destination: 5 + 2·S + K + 7·S + 4·S floats (34 on Scenario
 3). The env's ``message_size`` must hold all of it; `reset` raises with the size to pass to ``parallel_env``.
 
 Static configuration. Compiling needs the scenario (the node table, the sessions, the initial
@@ -287,7 +287,7 @@ class SwarmControlPolicy:
         for j, msg in inbox.items():  # the links it transmits on, and the other links its neighbors receive
             if j not in where:
                 continue
-            for tx, ch, _lam, psi, m in lay.slots(msg):
+            for tx, ch, _lam, psi, m, *_ in lay.slots(msg):
                 if tx < 0:
                     continue
                 if round(tx) == me:
@@ -440,7 +440,7 @@ class SwarmControlPolicy:
             msg = inbox.get(nh)
             if msg is None:
                 continue
-            for tx, _c, lam, _psi, _m in lay.slots(msg):
+            for tx, _c, lam, *_ in lay.slots(msg):
                 if round(tx) == self.spec.index and lam > 0.0:
                     prices[s] = float(lam) * self.spec.channel.packet_bits  # s/bit → s per packet
         return prices

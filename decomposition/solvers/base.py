@@ -22,10 +22,13 @@ Message layout (:class:`MessageLayout`, S sessions, K sub-channels; all float32 
                                      s (min-power: the LP dual λ_l of that link), for its receiver
     received[c]             K        total power the sender's radio measures on sub-channel c,
                                      N + Σ_j ζ(c_j, c)·G_{j,i}·p_j (W)
-    in_link[k]              5·S      one slot per incoming link l (rx = sender): (tx(l), c_l, λ_l, ψ_l,
-                                     m_l) — the link's transmitter, its sub-channel, its congestion or
-                                     SINR price, its power weight ψ_l and its interference price
-                                     m_l = ψ_l / I_l; tx = −1 marks an empty slot
+    in_link[k]              7·S      one slot per incoming link l (rx = sender): (tx(l), c_l, λ_l, ψ_l,
+                                     m_l, T_l, w_l) — the link's transmitter, its sub-channel, its
+                                     congestion or SINR price, its power weight ψ_l, its interference
+                                     price m_l = ψ_l / I_l, the interference power T_l (W) one
+                                     concurrent transmitter may add before the link's packets fail,
+                                     and the link's collision weight w_l (backlog prices; 0 unused);
+                                     tx = −1 marks an empty slot
     ======================  =======  ==================================================================
 
 A node never has more than S incoming links (one per session at most, single-path routing), so S
@@ -41,7 +44,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 NO_PRICE = -1.0  # path_price / out_price entry of a node that does not carry that session
-SLOT_WIDTH = 5  # (tx, channel, lambda, psi, m)
+SLOT_WIDTH = 7  # (tx, channel, lambda, psi, m, tolerated interference, collision weight)
 
 
 @dataclass(frozen=True)
@@ -83,7 +86,7 @@ class MessageLayout:
 
     @property
     def size(self) -> int:
-        """MESSAGE_SIZE of this layout: 5 + 2·S + K + 5·S floats."""
+        """MESSAGE_SIZE of this layout: 5 + 2·S + K + 7·S floats."""
         return self.slots_start + SLOT_WIDTH * self.num_sessions
 
     def empty(self) -> np.ndarray:

@@ -53,6 +53,16 @@ not go below the power at which its own link's interference-free SNR, γ_floor·
 receiver's, reciprocity for G), drops under γ_floor = ``snr_floor_db`` (13 dB by default, the 1 %
 packet-error point of 1024-byte GMSK packets plus a margin): below it the link would die even alone.
 
+Collision prices (backlog mode, ``collision_prices=True``). Under random access a transmitter j
+that would drown link l's packets (ζ·G_{j,rx(l)}·p_j above what l tolerates) costs l the fraction
+a_j of its airtime: in the Lagrangian λ_l·(c_l·Π_j(1 − a_j·k_jl) − load_l) the shadow price of a_j is
+≈ λ_l·g_l, i.e. λ_l·a_l per unit of j's airtime in delay units, a_l = min(1, load_l/R_b). So every
+receiver publishes per in-link T_l = S_l/γ_c − N (γ_c the 50 % packet-error SINR) and w_l = λ_l·a_l,
+and every transmitter adds e_j = Σ_{l: it drowns l} w_l to the path price of the sessions it sends:
+a session pays for the losses its airtime causes to others, not only for its own queues, which is
+what keeps a heavy session from starving a light one it collides with (without it, the allocation
+is the selfish one: each session's own links look fine).
+
 ``max_sum_rate`` (``utility="linear"``) uses the same program with U(r) = r: prices start at
 1/H (marginal utility 1 per bit/s) and the source takes a multiplicative step toward the
 stationarity condition q_s = w_s, r_s ← clip(r_s·exp(b·clip(1 − q_s/w_s, −1, 1))), b = ``rate_gain``.
@@ -75,6 +85,7 @@ from decomposition.solvers.base import (
     NodeSolution,
 )
 from swarm_env.radio.capacity import capacity_sinr_derivative, fit_gap, shannon_capacity_bps
+from swarm_env.radio.gmsk import sinr_for_packet_error_rate
 from swarm_env.radio.params import ChannelParams
 from swarm_env.radio.sinr import channel_leakage_matrix
 
@@ -96,7 +107,7 @@ class LogRateSolver(GuardedSolver):
                  hop_hint: int = 3, weights: dict[int, float] | None = None,
                  rate_smoothing: float = 1.0, rate_gain: float = 0.1, price_floor: float = 1e-3,
                  prices: str = "model", backlog_target_bits: float = 2 * 8192.0, rate_growth: float = 1.25,
-                 snr_floor_db: float | None = None) -> None:
+                 snr_floor_db: float | None = None, collision_prices: bool = True) -> None:
         super().__init__(layout)
         self.params = channel
         self.gap = fit_gap(channel).gap_linear
@@ -132,6 +143,8 @@ class LogRateSolver(GuardedSolver):
         if snr_floor_db is None:
             snr_floor_db = DEFAULT_SNR_FLOOR_DB if prices == "backlog" else None
         self.snr_floor = None if snr_floor_db is None else 10.0 ** (float(snr_floor_db) / 10.0)
+        self.collision_prices = bool(collision_prices)
+        self.kill_sinr = float(sinr_for_packet_error_rate(0.5, channel))
         self.base_delay: dict[int, float] = {}  # -1 -> least delay seen at this node's radio (backlog mode)
         self.lam: dict[int, float] = {}  # incoming link (by transmitter) -> λ_l
         self.path_price: dict[int, float] = {}  # session -> q_i^s
@@ -148,7 +161,8 @@ class LogRateSolver(GuardedSolver):
                 lam = self._backlog_price_of(inputs, link.tx, link.sessions)
                 self.lam[link.tx] = lam
                 psi = lam * link.sinr * float(capacity_sinr_derivative(link.sinr, self.gap, self.params))
-                slots[k] = (link.tx, link.channel, lam, psi, psi / link.interference_w)
+                tolerated, weight = self._collision_terms(inputs, link, lam)
+                slots[k] = (link.tx, link.channel, lam, psi, psi / link.interference_w, tolerated, weight)
                 continue
             lam = self.lam.get(link.tx)
             if lam is None:  # log utility: q ≈ H/c gives r ≈ c/H; linear utility: marginal utility 1 per bit/s
@@ -159,8 +173,34 @@ class LogRateSolver(GuardedSolver):
             lam = min(max(lam, floor, LAMBDA_FLOOR), LAMBDA_CEIL)
             self.lam[link.tx] = lam
             psi = lam * link.sinr * float(capacity_sinr_derivative(link.sinr, self.gap, self.params))
-            slots[k] = (link.tx, link.channel, lam, psi, psi / link.interference_w)
+            slots[k] = (link.tx, link.channel, lam, psi, psi / link.interference_w, 0.0, 0.0)
         return slots
+
+    def _collision_terms(self, inputs: NodeInputs, link, lam: float) -> tuple[float, float]:
+        """(T_l, w_l) of an in-link: the interference one concurrent sender may add before its packets
+        fail, S_l/γ_c − N (γ_c: the 50 % packet-error SINR), and its collision weight λ_l·a_l, a_l =
+        min(1, load_l/R_b) the link's airtime: what one unit of another node's airtime costs it."""
+        signal = link.sinr * link.interference_w
+        tolerated = signal / self.kill_sinr - inputs.noise_w
+        weight = lam * min(1.0, link.load_bps / self.params.raw_bit_rate_bps)
+        return (tolerated, weight) if tolerated > 0.0 else (0.0, 0.0)
+
+    def _collision_price(self, inputs: NodeInputs) -> float:
+        """e_i = Σ w_l over the links whose receivers i's transmissions would drown (ζ·G·p_i > T_l):
+        the shadow price of this node's airtime in the others' random-access losses (seconds)."""
+        if not inputs.out_links or not inputs.tx_power_w > 0.0:
+            return 0.0
+        price = 0.0
+        for receiver, msg in inputs.inbox.items():
+            gain = inputs.neighbor_gain.get(receiver)
+            if gain is None:
+                continue
+            for tx, ch, _lam, _psi, _m, tolerated, weight in self.layout.slots(msg):
+                if tx < 0 or round(tx) == inputs.index or not (tolerated > 0.0 and weight > 0.0):
+                    continue
+                if self.zeta[inputs.channel, round(ch)] * gain * inputs.tx_power_w > tolerated:
+                    price += float(weight)
+        return min(price, LAMBDA_CEIL)
 
     def _backlog_price_of(self, inputs: NodeInputs, tx: int, sessions: tuple[int, ...]) -> float:
         """λ_l of the in-link from ``tx``: the queueing delay its transmitter published (0 if none)."""
@@ -201,7 +241,7 @@ class LogRateSolver(GuardedSolver):
             gain = inputs.neighbor_gain.get(sender)
             if gain is None:
                 continue
-            for tx, ch, _lam, psi, m in self.layout.slots(msg):
+            for tx, ch, _lam, psi, m, *_ in self.layout.slots(msg):
                 if tx < 0:
                     continue
                 if int(tx) == inputs.index:
@@ -238,6 +278,7 @@ class LogRateSolver(GuardedSolver):
         for s in inputs.destination_of:
             out[s] = 0.0
         own = self._own_backlog_prices(inputs) if self.prices == "backlog" else {}
+        collisions = self._collision_price(inputs) if self.prices == "backlog" and self.collision_prices else 0.0
         for s, nh in inputs.next_hop.items():
             msg = inputs.inbox.get(nh)
             if msg is None:
@@ -245,10 +286,10 @@ class LogRateSolver(GuardedSolver):
             downstream = float(msg[self.layout.path_price][s])
             if self.prices == "backlog":
                 if downstream >= 0.0 and s in own:
-                    out[s] = own[s] + downstream
+                    out[s] = own[s] + collisions + downstream
                 continue
             lam = None
-            for tx, _ch, lam_l, _psi, _m in self.layout.slots(msg):
+            for tx, _ch, lam_l, *_ in self.layout.slots(msg):
                 if int(tx) == inputs.index:
                     lam = float(lam_l)
             if lam is None or downstream < 0.0:

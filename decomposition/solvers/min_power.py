@@ -98,7 +98,7 @@ class MinPowerSolver(GuardedSolver):
             gain = inputs.neighbor_gain.get(sender)
             if gain is None:
                 continue
-            for tx, ch, _lam, _psi, mu in self.layout.slots(msg):
+            for tx, ch, _lam, _psi, mu, *_ in self.layout.slots(msg):
                 if tx >= 0 and int(tx) != inputs.index:
                     total += mu * self.zeta[inputs.channel, int(ch)] * gain
         return total
@@ -210,7 +210,7 @@ class MinPowerSolver(GuardedSolver):
         if inputs.out_links:  # θ of the links I interfere with
             for sender in heard:
                 gain = inputs.neighbor_gain[sender]
-                for tx, ch, _lam, mu, _m in self.layout.slots(inputs.inbox[sender]):
+                for tx, ch, _lam, mu, *_ in self.layout.slots(inputs.inbox[sender]):
                     if tx < 0 or int(tx) == me:
                         continue
                     z = self.zeta[inputs.channel, int(ch)]
@@ -258,7 +258,7 @@ class MinPowerSolver(GuardedSolver):
                 prices = [float(tx_msg[self.layout.out_price][s]) for s in link.sessions]
                 lam = max([p for p in prices if p >= 0.0], default=0.0)
             mu = self.gamma * lam
-            slots[k] = (link.tx, link.channel, lam, mu, mu)
+            slots[k] = (link.tx, link.channel, lam, mu, mu, 0.0, 0.0)
         msg[self.layout.slots_start:self.layout.size] = slots.ravel()
         rates = dict(inputs.source_rate_bps)
         return NodeSolution(power_w=power, rates_bps=rates, next_hop=hops, position_setpoint_m=setpoint), msg

@@ -12,7 +12,7 @@ from decomposition.directive import Directive
 
 
 def _env(periods: int = 30):
-    return swarm_env.parallel_env("s3", physics="kinematic", max_periods=periods, message_size=32)
+    return swarm_env.parallel_env("s3", physics="kinematic", max_periods=periods, message_size=34)
 
 
 def test_jotp_never_changes_next_hops_or_position():

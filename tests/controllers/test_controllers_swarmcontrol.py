@@ -13,7 +13,7 @@ from controllers.observation_inputs import ObservationCodec
 from controllers.swarmcontrol import SwarmControlPolicy
 from decomposition.directive import Directive
 
-MESSAGE_SIZE = 32  # s3: 22 floats of the layout (2 sessions, 3 sub-channels) + 8 of the route trailer, padded
+MESSAGE_SIZE = 34  # s3: 26 floats of the layout (2 sessions, 3 sub-channels) + 8 of the route trailer
 
 
 def _env(name: str = "s3", periods: int = 30, message_size: int = MESSAGE_SIZE):
@@ -50,7 +50,7 @@ def test_a_small_message_size_is_rejected_at_reset_with_the_size_to_use():
     env = _env(message_size=8)
     env.reset(seed=0)
     policy = SwarmControlPolicy(scenario=env.scenario)
-    with pytest.raises(ValueError, match=r"message_size=30"):
+    with pytest.raises(ValueError, match=r"message_size=34"):
         policy.reset("S1", controllers.spec_for(env, "S1"))
 
 
@@ -91,7 +91,7 @@ def test_inputs_built_from_the_observation_match_the_true_links():
 
 @pytest.mark.parametrize(("scheme", "scenario"), [("swarmcontrol", "s3"), ("swarmcontrol", "s5"), ("jotp", "s3")])
 def test_an_action_depends_only_on_the_observation(scheme, scenario):
-    env = _env(scenario, message_size=40)
+    env = _env(scenario, message_size=44)
     obs, _ = env.reset(seed=0)
     policies = controllers.make_policies(scheme, env, scenario=env.scenario)
     for agent, policy in policies.items():
@@ -198,7 +198,7 @@ def test_the_wire_format_round_trips_the_interference_prices():
     msg = lay.empty()
     msg[lay.received] = 3e-14
     slots = lay.slots(msg)
-    slots[0] = (2, 1, 1e-5, 3.0, 3.0 / 5e-14)
+    slots[0] = (2, 1, 1e-5, 3.0, 3.0 / 5e-14, 0.0, 0.0)
     msg[lay.slots_start:lay.size] = slots.ravel()
     wire = codec.encode(msg, {0: 6}, {0: 2e4})
     assert np.all(np.abs(wire) <= 1e6) and wire.shape == (MESSAGE_SIZE,)
@@ -255,7 +255,7 @@ def test_price_based_routing_switches_only_to_closer_neighbors_with_hysteresis()
 
 
 def test_motion_moves_free_relays_within_limits_and_never_moves_held_nodes():
-    env = _env("s5", periods=25, message_size=40)
+    env = _env("s5", periods=25, message_size=44)
     directive = Directive(objective="max_log_rate", layers=("physical", "network", "transport", "motion"))
     policies = controllers.make_policies("swarmcontrol", env, directive=directive, scenario=env.scenario)
     trace = controllers.run_episode(env, policies, seed=0)

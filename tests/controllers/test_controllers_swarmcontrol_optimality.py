@@ -20,7 +20,7 @@ DIRECTIVE = Directive(objective="max_log_rate", layers=("physical", "transport")
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_s3_objective_within_two_percent_of_the_centralized_optimum(seed):
-    env = swarm_env.parallel_env("s3", physics="kinematic", max_periods=200, message_size=32)
+    env = swarm_env.parallel_env("s3", physics="kinematic", max_periods=200, message_size=34)
     policies = controllers.make_policies("swarmcontrol", env, directive=DIRECTIVE, scenario=env.scenario,
                                          prices="model")
     trace = controllers.run_episode(env, policies, seed=seed)

@@ -69,7 +69,7 @@ def test_the_receiver_prices_its_in_link_with_the_transmitters_published_delay()
                         out_links=(), neighbor_gain={0: 1e-9}, next_hop={}, source_rate_bps={},
                         destination_of=(0,), inbox={0: upstream})
     _, msg = solver.step(inputs)
-    tx, _ch, lam, psi, m = LAYOUT.slots(msg)[0]
+    tx, _ch, lam, psi, m, tolerated, weight = LAYOUT.slots(msg)[0]
     assert (tx, lam) == (0.0, pytest.approx(0.25))
     # ψ = λ·SINR·dc/dSINR with dc/dSINR = W/(ln 2·(Γ + SINR)) below the cap, written out here
     from swarm_env.radio.capacity import fit_gap
@@ -77,6 +77,11 @@ def test_the_receiver_prices_its_in_link_with_the_transmitters_published_delay()
     expected_psi = 0.25 * sinr * CHANNEL.capacity_bandwidth_hz / (math.log(2.0) * (gap + sinr))
     assert psi == pytest.approx(expected_psi, rel=1e-6)
     assert m == pytest.approx(expected_psi / interference, rel=1e-6)
+    # collision terms: S/γ_c − N with S = SINR·I and γ_c the 50 % PER SINR; w = λ·load/R_b
+    from swarm_env.radio.gmsk import sinr_for_packet_error_rate
+    kill = float(sinr_for_packet_error_rate(0.5, CHANNEL))
+    assert tolerated == pytest.approx(sinr * interference / kill - 1e-13, rel=1e-6)
+    assert weight == pytest.approx(0.25 * 50e3 / CHANNEL.raw_bit_rate_bps, rel=1e-6)
     assert msg[LAYOUT.path_price][0] == 0.0  # the destination announces 0
 
 
@@ -86,7 +91,7 @@ def test_power_never_drops_below_the_interference_free_snr_floor():
     floor_w = 10.0 ** (DEFAULT_SNR_FLOOR_DB / 10.0) * noise / gain  # ≈ 2.0e-3 W
     # heavy interference prices from a neighbor and no own congestion push the power down ...
     victim = LAYOUT.empty()
-    victim[LAYOUT.slots_start:LAYOUT.slots_start + 5] = (2.0, 0.0, 1.0, 1.0, 1e12)
+    victim[LAYOUT.slots_start:LAYOUT.slots_start + 7] = (2.0, 0.0, 1.0, 1.0, 1e12, 0.0, 0.0)
     power = 0.01
     for _ in range(200):
         inputs = _inputs(queue=0.0, sent=100e3, rate=100e3, downstream_price=0.0, power_w=power, gain=gain,
@@ -105,3 +110,24 @@ def test_bad_backlog_options_are_reported_by_name():
     with pytest.raises(ValueError, match="needs utility 'log'"):
         LogRateSolver(LAYOUT, CHANNEL, optimizes_power=True, rate_sessions=(), rate_limits_bps={},
                       prices="backlog", utility="linear")
+
+
+def test_a_transmitter_pays_for_the_links_it_would_drown_and_only_those():
+    """e_i = Σ w_l over the announced links where ζ·G·p_i exceeds the tolerated interference T_l."""
+    solver = _solver()
+    gain, power = 1e-9, 0.01  # this node would put 1e-11 W at receivers 2 and 3
+    drowned = LAYOUT.empty()  # receiver 2's link from node 5 tolerates 5e-12 W: drowned, weight 0.4 s
+    drowned[LAYOUT.slots_start:LAYOUT.slots_start + 7] = (5.0, 0.0, 2.0, 1.0, 1.0, 5e-12, 0.4)
+    safe = LAYOUT.empty()  # receiver 3's link from node 6 tolerates 5e-11 W: not drowned
+    safe[LAYOUT.slots_start:LAYOUT.slots_start + 7] = (6.0, 0.0, 2.0, 1.0, 1.0, 5e-11, 0.9)
+    base = _inputs(queue=10e3, sent=100e3, rate=100e3, downstream_price=0.3, power_w=power, gain=gain)
+    inputs = NodeInputs(**{**base.__dict__, "inbox": {1: base.inbox[1], 2: drowned, 3: safe},
+                           "neighbor_gain": {1: gain, 2: gain, 3: gain}})
+    solver.step(inputs)  # first period: sets the base delay, own price 0
+    solution, msg = solver.step(inputs)
+    assert msg[LAYOUT.path_price][0] == pytest.approx(0.0 + 0.4 + 0.3)  # own delay + e_i + downstream
+    assert solution.rates_bps[0] == pytest.approx(B / 0.7)
+    off = _solver(collision_prices=False)
+    off.step(inputs)
+    _, msg = off.step(inputs)
+    assert msg[LAYOUT.path_price][0] == pytest.approx(0.3)

@@ -125,7 +125,7 @@ def test_rates_follow_path_prices_and_messages_have_the_layout_size(setup):
     scenario, state, roles = setup
     solver = make_node_solver(DIRECTIVE, roles[0], scenario)
     assert isinstance(solver, LogRateSolver)
-    assert solver.layout.size == 5 + 2 * 2 + scenario.channel.num_channels + 5 * 2
+    assert solver.layout.size == 5 + 2 * 2 + scenario.channel.num_channels + 7 * 2
     trace = run_distributed(DIRECTIVE, scenario, state, roles, iterations=60)
     assert trace.rates_bps.shape == (60, 2) and trace.power_w.shape == (60, scenario.num_nodes)
     assert np.all(trace.rates_bps >= 1e3) and np.all(trace.rates_bps <= 2.5e5)
