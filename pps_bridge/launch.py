@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from pps_bridge.decision import DecisionPlane
 from pps_bridge.frames import VehicleFrame
@@ -46,6 +47,7 @@ class NodeOptions:
     land_after_s: float = 10.0
     require_peers: bool = True
     fence_margin_m: float = 0.5
+    telemetry_hz: float = 50.0  # LOCAL_POSITION_NED rate asked of the autopilot (fresher positions)
 
 
 def build_node(o: NodeOptions) -> tuple[PpsNode, np.ndarray]:
@@ -73,7 +75,9 @@ def build_node(o: NodeOptions) -> tuple[PpsNode, np.ndarray]:
     watchdog = Watchdog(o.heartbeat_timeout_s, o.peer_timeout_s, o.solution_timeout_s, o.land_after_s,
                         require_peers=o.require_peers and n > 1)
     node = PpsNode(DecisionPlane(policy, spec, register), register, radio, peers, driver,
-                   fixed_position_m=start_m if driver is None else None, watchdog=watchdog, on_exit=o.on_exit)
+                   fixed_position_m=start_m if driver is None else None, watchdog=watchdog, on_exit=o.on_exit,
+                   position_report_hz=o.telemetry_hz)
+    node.telemetry_hz = o.telemetry_hz
     return node, start_m
 
 
@@ -85,6 +89,9 @@ def fly_to_start(node: PpsNode, start_m: np.ndarray, stop: threading.Event | Non
     if driver is None:
         return 0.0
     driver.connect(timeout_s)
+    rate = getattr(node, "telemetry_hz", 0.0)
+    if rate > 0:
+        driver.request_message_interval(mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED, rate)
     driver.takeoff(float(start_m[2]))
     driver.set_position_target(start_m)
     deadline = time.monotonic() + timeout_s
