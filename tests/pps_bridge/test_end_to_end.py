@@ -85,3 +85,34 @@ def test_best_response_swarm_converges_with_30_percent_peer_loss():
     lossy = tail_mean(pure_simulation("s5", "best_response", 0, 30, message_loss=0.3))
     print(f"pure simulation with 30 % message loss ends at {lossy / 1e3:.1f} kbit/s")
     assert abs(b - lossy) <= 0.15 * lossy
+
+
+@pytest.mark.slow
+def test_rl_policy_flies_on_the_bridge(tmp_path):
+    """An RL policy (PPO cloned from best_response, `experiments.rl.bc`) runs on every node of the
+    bridge with the environment's observation and action; its throughput is reported beside the
+    pure simulation's (a cloned policy's argmax routing is sensitive to small input differences, so
+    no 10 % bound is asserted here)."""
+    sb3 = pytest.importorskip("stable_baselines3")
+    pytest.importorskip("supersuit")
+    from controllers.rl_policy import FlatMeta, save_model
+    from experiments.rl.bc import collect, fit
+    from experiments.rl.envs import EnvSpec, make_vec_env
+
+    spec = EnvSpec(scenario="s5", max_periods=30, message_size=8)
+    vec = make_vec_env(spec, num_envs=1, num_cpus=1, seed=0)
+    model = sb3.PPO("MlpPolicy", vec, n_steps=16, batch_size=64, n_epochs=1, seed=0, device="cpu")
+    fit(model, collect(spec, seeds=[0, 1], teacher="best_response"), epochs=60)
+    vec.close()
+    path = save_model(model, tmp_path / "model", FlatMeta.of(spec.make_flat(), "PPO", spec.env_options()))
+    result = run_swarm(SwarmLaunch("s5", "rl", 15, seed=0, speed=2.0, timeout_s=400.0, message_size=8,
+                                   policy_options={"model": str(path)}))
+    bridge = np.array([p["network_throughput_bps"] for p in result["periods"]])
+    sim = pure_simulation("s5", "rl", 0, 15, message_size=8, model=str(path))
+    print(f"\nrl (BC from best_response) on s5, 15 periods: bridge ends at {tail_mean(bridge) / 1e3:.1f} kbit/s, "
+          f"pure simulation at {tail_mean(sim) / 1e3:.1f} kbit/s; first 8 periods "
+          f"{np.round(bridge[:8] / 1e3, 1).tolist()} vs {np.round(sim[:8] / 1e3, 1).tolist()}")
+    for status in result["nodes"].values():
+        assert status["periods"] >= 15 and status["decision_failures"] == 0
+        assert status["final_mode"] == "LAND"
+    np.testing.assert_allclose(bridge[:5], sim[:5], rtol=0.10)
