@@ -148,8 +148,11 @@ class PpsNode:
             self.hover_target_m = None
             self.driver.set_position_target(keep_separation(action["position_m"], near, sep))
         elif mode == MOTION_VELOCITY:
+            # "this velocity for one control period" (the environment's meaning) becomes the position it
+            # leads to: a late or lost next decision then never lets the vehicle run on
             self.hover_target_m = None
-            self.driver.set_velocity_target(action["velocity_mps"])
+            v = self.driver.guard.velocity(action["velocity_mps"], here)
+            self.driver.set_position_target(keep_separation(here + v * self.spec.control_period_s, near, sep))
         tel = self.driver.telemetry
         if tel is not None:
             self.stats.telemetry_age_at_setpoint_s.append(time.monotonic() - tel.received_s)
