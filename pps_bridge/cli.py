@@ -77,6 +77,11 @@ def node_parser() -> argparse.ArgumentParser:
     p.add_argument("--solution-timeout", type=float, default=5.0)
     p.add_argument("--land-after", type=float, default=10.0, help="seconds of failsafe hold before landing")
     p.add_argument("--fence-margin", type=float, default=0.5, help="geofence = scenario room shrunk by this (m)")
+    p.add_argument("--origin", type=float, nargs=3, default=(0.0, 0.0, 0.0), metavar=("X", "Y", "Z"),
+                   help="the swarm's origin in the scenario frame (m)")
+    p.add_argument("--home-offset", type=float, nargs=3, default=None, metavar=("DX", "DY", "DZ"),
+                   help="this vehicle's home (EKF origin) minus the swarm origin, scenario frame (m); "
+                        "default: below its start position, (x, y, 0) - origin")
     p.add_argument("--max-wall-s", type=float, default=3600.0)
     p.add_argument("--status-file", help="write the node's counters here (JSON) at exit")
     return p
@@ -106,7 +111,8 @@ def _run_node(args: argparse.Namespace) -> int:
         num_peers=args.num_peers, peer_loss=args.peer_loss, medium=args.medium, message_size=args.message_size,
         seed=args.seed, stream_hz=args.stream_hz, on_exit=args.on_exit, heartbeat_timeout_s=args.heartbeat_timeout,
         peer_timeout_s=args.peer_timeout, solution_timeout_s=args.solution_timeout, land_after_s=args.land_after,
-        fence_margin_m=args.fence_margin)
+        fence_margin_m=args.fence_margin, origin_m=tuple(args.origin),
+        home_offset_m=None if args.home_offset is None else tuple(args.home_offset))
     node, start_m = build_node(options)
     stop = _stop_on_signals()
     t0 = time.monotonic()

@@ -48,6 +48,9 @@ class NodeOptions:
     require_peers: bool = True
     fence_margin_m: float = 0.5
     telemetry_hz: float = 50.0  # LOCAL_POSITION_NED rate asked of the autopilot (fresher positions)
+    origin_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # the swarm's origin in the scenario frame
+    home_offset_m: tuple[float, float, float] | None = None  # home - origin; None: the start position's
+    # ground point, (x, y, 0), where the emulated vehicles start
 
 
 def build_node(o: NodeOptions) -> tuple[PpsNode, np.ndarray]:
@@ -65,7 +68,10 @@ def build_node(o: NodeOptions) -> tuple[PpsNode, np.ndarray]:
     driver = None
     if o.connection != "none":
         link = parse_connection(o.connection, source_system=index + 1, source_component=191)
-        frame = VehicleFrame.for_home([start_m[0], start_m[1], 0.0])
+        origin = np.asarray(o.origin_m, dtype=float)
+        offset = (np.array([start_m[0], start_m[1], 0.0]) - origin if o.home_offset_m is None
+                  else np.asarray(o.home_offset_m, dtype=float))
+        frame = VehicleFrame(origin, offset)
         driver = MavlinkMotionDriver(link, frame, guard, register=register, stream_hz=o.stream_hz,
                                      target_system=index + 1).start()
     peers = PeerEndpoint(PeerCodec(o.swarm_key, index, n), (o.peer_host, o.peer_base_port + index),
