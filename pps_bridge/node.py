@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from pps_bridge.decision import DecisionPlane
+from pps_bridge.decision import SOLUTION_LAYOUT, DecisionPlane
 from pps_bridge.errors import BridgeError, bridge_error
 from pps_bridge.modes import HOLD_MODE, LAND_MODE
 from pps_bridge.motion_driver import MavlinkMotionDriver
@@ -117,9 +117,13 @@ class PpsNode:
         if action is None:
             self.stats.decision_failures += 1
             return None
-        self.apply(action, obs)
+        self.apply(self.solution(), obs)
         self.stats.periods += 1
         return action
+
+    def solution(self) -> dict[str, Any]:
+        """The current solution, read back from LUT_S0…S4 (what the data plane applies)."""
+        return {k: self.register[table].get(k) for table, keys in SOLUTION_LAYOUT.items() for k in keys}
 
     def apply(self, action: dict[str, Any], obs: dict[str, Any]) -> None:
         """The data plane: motion, radio, network/transport, peers."""
