@@ -115,8 +115,8 @@ def _sweep(args: argparse.Namespace, argv: Sequence[str]) -> int:
     line = _outcome_line(outcome, len(specs), wall_s)
     revisions = sorted({str(r["summary"].get("git_revision")) for r in records})
     if len(revisions) > 1:
-        line += (f" Runs come from {len(revisions)} code revisions ({', '.join(revisions)}): resumed runs keep "
-                 "the results of the code they ran with.")
+        line += (f" The runs were made at {len(revisions)} git revisions (the checkout changed during the sweep or "
+                 f"between resumed sweeps; see git_revision in runs.csv).")
     report = write_report(out_dir, study.TITLE, command, study.protocol(sweep, args), body,
                           [*plots, *tables, store.out_dir / "manifest.json"], outcome.errors, line)
     print(f"{line}\nreport: {report}", file=sys.stderr)

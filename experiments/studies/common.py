@@ -36,7 +36,8 @@ def add_sweep_arguments(parser: argparse.ArgumentParser, defaults: Defaults) -> 
     parser.add_argument("--window", type=int, default=None,
                         help="final periods the metrics average over (default: a third of the periods)")
     parser.add_argument("--full", action="store_true", help="the paper's protocol (more seeds, longer runs)")
-    parser.add_argument("--physics", default="kinematic", help=f"flight backend: {', '.join(PHYSICS)}")
+    parser.add_argument("--physics", default="kinematic",
+                        help=f"flight backend: {', '.join(PHYSICS)} (default kinematic)")
     parser.add_argument("--model", default=None, help="trained model for the 'rl' scheme (a path)")
 
 
