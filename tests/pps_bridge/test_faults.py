@@ -131,5 +131,10 @@ def test_stale_solution_holds_and_forged_or_replayed_peers_are_dropped():
         h.stepping.set()  # fresh solutions again: back to offboard control
         h.run(3.0)
         assert h.node.safety_state == SAFE_OK and h.emu.emulator.mode == "OFFBOARD"
+        h.stop.set()
+        h.thread.join(timeout=5)
+        h.node.on_exit = "hold"  # a clean shutdown that hands control back to the autopilot
+        h.node.shutdown()
+        assert h.emu.emulator.mode == "LOITER" and not h.emu.emulator.landed
     finally:
         h.close()
