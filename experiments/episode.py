@@ -141,5 +141,7 @@ def execute(spec: RunSpec) -> dict[str, Any]:
     busy_s = float(sum(sum(t.values()) for t in trace.act_time_s) + sum(trace.step_time_s))
     record["summary"].update({"message_size": int(message_size), "wall_s": wall_s, "setup_s": wall_s - busy_s,
                               "git_revision": git_revision()})
+    if spec.controller in DIRECTIVE_SCHEMES:  # the layers the directive optimized (the default resolved)
+        record["summary"]["layers"] = " ".join(spec.layers or default_layers(scenario))
     record["events"] = event_log
     return record

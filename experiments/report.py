@@ -44,7 +44,7 @@ def mean_steps(records: Sequence[dict[str, Any]], column: str) -> tuple[np.ndarr
 def fmt(value: float | None, digits: int = 1, scale: float = 1.0) -> str:
     if value is None or not np.isfinite(value):
         return "n/a"
-    return f"{value / scale:.{digits}f}"
+    return f"{round(value / scale, digits) + 0.0:.{digits}f}"  # + 0.0: no "-0"
 
 
 def pct(value: float | None, digits: int = 0) -> str:

@@ -23,9 +23,10 @@ class Estimate:
     def format(self, scale: float = 1.0, digits: int = 1) -> str:
         if self.n == 0 or not math.isfinite(self.mean):
             return "n/a"
+        mean = round(self.mean / scale, digits) + 0.0  # + 0.0: no "-0.0"
         if self.n < 2 or not math.isfinite(self.half_width):
-            return f"{self.mean / scale:.{digits}f}"
-        return f"{self.mean / scale:.{digits}f} ± {self.half_width / scale:.{digits}f}"
+            return f"{mean:.{digits}f}"
+        return f"{mean:.{digits}f} ± {self.half_width / scale:.{digits}f}"
 
 
 def mean_ci(values: Sequence[float], confidence: float = CONFIDENCE) -> Estimate:
