@@ -88,3 +88,24 @@ def test_train_without_the_rl_extra_says_what_to_install(monkeypatch, capsys):
     assert cli.main(["train", "--help"]) == cli.EXIT_USAGE
     err = capsys.readouterr().err
     assert "rl" in err and "pip install" in err
+
+
+def _specs(argv: list[str]):
+    args = cli._parser().parse_args(argv)
+    return cli.STUDIES[args.command].build_specs(args)
+
+
+def test_defaults_and_full_protocol():
+    sweep, specs = _specs(["compare"])
+    assert len(specs) == 6 * 4 * 3 and {s.periods for s in specs} == {60} and {s.window for s in specs} == {20}
+    assert {s.physics for s in specs} == {"kinematic"}
+    sweep, specs = _specs(["compare", "--full"])
+    assert len(specs) == 6 * 4 * 10 and {s.periods for s in specs} == {180} and sweep.seeds == tuple(range(10))
+    _, specs = _specs(["switch", "--full"])
+    assert {s.stop_s for s in specs if s.stop_s is not None} == {180.0} and {s.periods for s in specs} == {360}
+    _, specs = _specs(["relay", "--full"])
+    assert len(specs) == 2 * 10 and {s.periods for s in specs} == {240}  # 10 × 4-min runs per objective
+    _, specs = _specs(["flight", "--full"])
+    assert len(specs) == 2 * 4 * 10 and {s.periods for s in specs} == {120}  # 10 × 2-min flights
+    _, specs = _specs(["scale"])
+    assert sorted({s.scenario for s in specs}) == sorted(f"swarm{n}" for n in (8, 16, 32, 64, 128, 256, 500))
