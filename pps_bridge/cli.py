@@ -251,14 +251,18 @@ def demo_main(argv: list[str] | None = None) -> int:
 
     print(f"swarmcontrol-demo: {args.scenario}, {args.controller}, starting the medium, vehicles and nodes ...",
           flush=True)
+    from pps_bridge.compare import tail_mean
+
     result = run_swarm(launch, on_period=show)
-    print(f"bridge: final network throughput {result['periods'][-1]['network_throughput_bps'] / 1e3:.1f} kbit/s "
-          f"(logs in {result['workdir']})")
+    bridge = tail_mean([p["network_throughput_bps"] for p in result["periods"]])
+    print(f"bridge: network throughput ends at {bridge / 1e3:.1f} kbit/s (mean of the last 5 periods; "
+          f"logs in {result['workdir']})")
     if args.compare:
         from pps_bridge.compare import pure_simulation
 
-        sim = pure_simulation(args.scenario, args.controller, args.seed, args.periods)
-        print(f"pure simulation: final network throughput {sim[-1] / 1e3:.1f} kbit/s")
+        sim = tail_mean(pure_simulation(args.scenario, args.controller, args.seed, args.periods,
+                                        message_loss=args.peer_loss))
+        print(f"pure simulation: ends at {sim / 1e3:.1f} kbit/s ({100 * (bridge - sim) / max(sim, 1e-9):+.1f} %)")
     return 0
 
 
