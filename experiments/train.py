@@ -17,7 +17,7 @@ DEFAULTS = {
     "scenario": "toy", "objective": "max_log_rate", "physics": "kinematic", "periods": 60, "message_size": None,
     "algo": "PPO", "timesteps": 20_000, "seed": 0, "out": "runs/rl", "num_envs": 2, "num_cpus": 1,
     "eval_every": 0, "eval_seeds": "100,101,102", "checkpoint_every": 0, "bc_episodes": 0, "bc_epochs": 100,
-    "algo_kwargs": "{}", "torch_threads": 1, "iterations": 2,
+    "algo_kwargs": "{}", "env_options": "{}", "torch_threads": 1, "iterations": 2,
 }
 
 
@@ -30,6 +30,7 @@ def parser() -> argparse.ArgumentParser:
     add("--physics", choices=("kinematic", "pybullet"), help="flight backend (default kinematic)")
     add("--periods", type=int, help=f"control periods per episode (default {DEFAULTS['periods']})")
     add("--message-size", type=int, help="floats per message (default: 32, or more if SwarmControl/JOTP need it)")
+    add("--env-options", help='JSON of other swarm_env.parallel_env options, e.g. \'{"reward_split": "local"}\'')
     add("--algo", help="SB3 algorithm by name: PPO (default), A2C, SAC, TD3, DDPG, or sb3-contrib's")
     add("--algo-kwargs", help='JSON of extra algorithm options, e.g. \'{"learning_rate": 1e-4}\'')
     add("--timesteps", type=int, help="total SB3 timesteps = agent-steps (default 20000)")
@@ -54,6 +55,17 @@ def _value(args: argparse.Namespace, name: str):
     return DEFAULTS[name] if got is None else got
 
 
+def _json_object(args: argparse.Namespace, name: str) -> dict:
+    flag = "--" + name.replace("_", "-")
+    try:
+        value = json.loads(_value(args, name))
+    except json.JSONDecodeError as err:
+        raise SystemExit(f"{flag}: got {getattr(args, name)!r}; allowed: a JSON object ({err})") from None
+    if not isinstance(value, dict):
+        raise SystemExit(f"{flag}: got {getattr(args, name)!r}; allowed: a JSON object")
+    return value
+
+
 def _config(args: argparse.Namespace):
     from experiments.rl.envs import EnvSpec, teacher_message_size
     from experiments.rl.sb3_train import TrainConfig
@@ -65,15 +77,11 @@ def _config(args: argparse.Namespace):
         seeds = tuple(int(s) for s in str(_value(args, "eval_seeds")).split(",") if s.strip())
     except ValueError:
         raise SystemExit(f"--eval-seeds: got {args.eval_seeds!r}; allowed: comma-separated integers") from None
-    try:
-        algo_kwargs = json.loads(_value(args, "algo_kwargs"))
-    except json.JSONDecodeError as err:
-        raise SystemExit(f"--algo-kwargs: got {args.algo_kwargs!r}; allowed: a JSON object ({err})") from None
-    if not isinstance(algo_kwargs, dict):
-        raise SystemExit(f"--algo-kwargs: got {args.algo_kwargs!r}; allowed: a JSON object")
+    algo_kwargs = _json_object(args, "algo_kwargs")
+    env_options = _json_object(args, "env_options")
     env = EnvSpec(scenario=_value(args, "scenario"), objective=_value(args, "objective"),
                   physics=_value(args, "physics"), max_periods=_value(args, "periods"),
-                  message_size=message_size)
+                  message_size=message_size, options=env_options)
     return TrainConfig(env=env, algo=_value(args, "algo"), timesteps=_value(args, "timesteps"),
                        seed=_value(args, "seed"), out=_value(args, "out"), num_envs=_value(args, "num_envs"),
                        num_cpus=_value(args, "num_cpus"), eval_every=_value(args, "eval_every"), eval_seeds=seeds,

@@ -93,6 +93,10 @@ def test_the_cli_names_bad_options(tmp_path, capsys):
     assert "algo: got 'PPX'" in capsys.readouterr().err
     with pytest.raises(SystemExit, match="--eval-seeds"):
         train_cli.main(["--eval-seeds", "a,b", "--out", str(tmp_path / "y")])
+    with pytest.raises(SystemExit, match="--env-options"):
+        train_cli.main(["--env-options", "[1]", "--out", str(tmp_path / "w")])
+    assert train_cli.main(["--env-options", '{"reward_split": "nope"}', "--out", str(tmp_path / "v"), "--quiet"]) == 2
+    assert "reward_split" in capsys.readouterr().err
     with pytest.raises(SystemExit, match="--resume"):
         train_cli.main(["--resume", "--out", str(tmp_path / "none")])
     assert train_cli.main(["--timesteps", "0", "--out", str(tmp_path / "z"), "--quiet"]) == 2
