@@ -82,6 +82,8 @@ def node_parser() -> argparse.ArgumentParser:
     p.add_argument("--home-offset", type=float, nargs=3, default=None, metavar=("DX", "DY", "DZ"),
                    help="this vehicle's home (EKF origin) minus the swarm origin, scenario frame (m); "
                         "default: below its start position, (x, y, 0) - origin")
+    p.add_argument("--time-scale", type=float, default=1.0,
+                   help="vehicle seconds per wall second: the emulators' --speed (1 on real drones)")
     p.add_argument("--max-wall-s", type=float, default=3600.0)
     p.add_argument("--status-file", help="write the node's counters here (JSON) at exit")
     return p
@@ -111,7 +113,7 @@ def _run_node(args: argparse.Namespace) -> int:
         num_peers=args.num_peers, peer_loss=args.peer_loss, medium=args.medium, message_size=args.message_size,
         seed=args.seed, stream_hz=args.stream_hz, on_exit=args.on_exit, heartbeat_timeout_s=args.heartbeat_timeout,
         peer_timeout_s=args.peer_timeout, solution_timeout_s=args.solution_timeout, land_after_s=args.land_after,
-        fence_margin_m=args.fence_margin, origin_m=tuple(args.origin),
+        fence_margin_m=args.fence_margin, origin_m=tuple(args.origin), time_scale=args.time_scale,
         home_offset_m=None if args.home_offset is None else tuple(args.home_offset))
     node, start_m = build_node(options)
     stop = _stop_on_signals()

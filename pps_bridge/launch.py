@@ -11,6 +11,7 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from pps_bridge.decision import DecisionPlane
+from pps_bridge.errors import bridge_error
 from pps_bridge.frames import VehicleFrame
 from pps_bridge.mavlink_link import parse_connection
 from pps_bridge.motion_driver import MavlinkMotionDriver
@@ -48,6 +49,7 @@ class NodeOptions:
     require_peers: bool = True
     fence_margin_m: float = 0.5
     telemetry_hz: float = 50.0  # LOCAL_POSITION_NED rate asked of the autopilot (fresher positions)
+    time_scale: float = 1.0  # vehicle seconds per wall second (the emulators' --speed; 1 on real drones)
     origin_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # the swarm's origin in the scenario frame
     home_offset_m: tuple[float, float, float] | None = None  # home - origin; None: the start position's
     # ground point, (x, y, 0), where the emulated vehicles start
@@ -55,6 +57,8 @@ class NodeOptions:
 
 def build_node(o: NodeOptions) -> tuple[PpsNode, np.ndarray]:
     """The node and the scenario position it must fly to before the mission starts."""
+    if not (isinstance(o.time_scale, (int, float)) and 0 < o.time_scale < float("inf")):
+        raise bridge_error("time_scale", o.time_scale, "a finite number > 0 (vehicle seconds per wall second)")
     spec, policy, scenario = configure_node(o.scenario, o.agent, o.controller, env_options(o.message_size),
                                             **o.policy_options)
     index = spec.index
@@ -84,6 +88,7 @@ def build_node(o: NodeOptions) -> tuple[PpsNode, np.ndarray]:
                    fixed_position_m=start_m if driver is None else None, watchdog=watchdog, on_exit=o.on_exit,
                    position_report_hz=o.telemetry_hz)
     node.telemetry_hz = o.telemetry_hz
+    node.time_scale = float(o.time_scale)
     return node, start_m
 
 

@@ -99,6 +99,8 @@ class PpsNode:
             p = np.asarray(fixed_position_m, dtype=float)
             register["LUT_L0"].write_many({"position_m": p, "velocity_mps": np.zeros(3)}, "fixed")
         self.fixed = fixed_position_m is not None
+        self.time_scale = 1.0  # vehicle (flight) seconds per wall second: > 1 against sped-up emulators
+        self.velocity_until_s = math.inf
 
     # --- one period ---------------------------------------------------------------------------
     def on_measurement(self, meas: RadioMeasurement) -> dict[str, Any] | None:
@@ -139,6 +141,7 @@ class PpsNode:
         if self.driver is None:
             return
         mode = int(action["motion_mode"])
+        self.velocity_until_s = math.inf
         here = np.asarray(obs["L0_motion"]["position_m"], dtype=float)
         net = obs["L3_network"]
         near = np.asarray(net["neighbor_position_m"], dtype=float)[np.asarray(net["neighbor_in_range"], dtype=bool)]
@@ -152,11 +155,13 @@ class PpsNode:
             self.hover_target_m = None
             self.driver.set_position_target(keep_separation(action["position_m"], near, sep))
         elif mode == MOTION_VELOCITY:
-            # "this velocity for one control period" (the environment's meaning) becomes the position it
-            # leads to: a late or lost next decision then never lets the vehicle run on
+            # "this velocity for one control period" (the environment's meaning): streamed until the
+            # period is over, then the vehicle holds where it is, so a late or lost next decision never
+            # lets it run on
             self.hover_target_m = None
-            v = self.driver.guard.velocity(action["velocity_mps"], here)
-            self.driver.set_position_target(keep_separation(here + v * self.spec.control_period_s, near, sep))
+            self.driver.set_velocity_target(action["velocity_mps"])
+            self.velocity_until_s = time.monotonic() + self.spec.control_period_s / self.time_scale
+            return
         tel = self.driver.telemetry
         if tel is not None:
             self.stats.telemetry_age_at_setpoint_s.append(time.monotonic() - tel.received_s)
@@ -206,7 +211,16 @@ class PpsNode:
             self.inbox.offer(m)
             self.last_peer_s = time.monotonic()
 
+    def end_velocity_period(self) -> None:
+        """A velocity action lasts one control period: then hold the position reached."""
+        if time.monotonic() < self.velocity_until_s or self.driver is None or self.driver.telemetry is None:
+            return
+        self.velocity_until_s = math.inf
+        if self.safety_state == SAFE_OK:
+            self.driver.set_position_target(self.driver.telemetry.position_m)
+
     def poll_once(self, timeout_s: float = 0.01) -> None:
+        self.end_velocity_period()
         self.poll_peers()
         self.report_position()
         meas = self.radio.measure(timeout_s)

@@ -120,7 +120,8 @@ def run_swarm(launch: SwarmLaunch, on_period: Callable[[dict[str, Any]], None] |
                                       "--peer-base-port", str(base + 100), "--num-peers", str(n),
                                       "--medium", f"127.0.0.1:{medium_port}", "--seed", str(launch.seed),
                                       "--message-size", str(launch.message_size), "--peer-loss", str(launch.peer_loss),
-                                      "--status-file", os.path.join(workdir, f"node{i}.json"), *opts,
+                                      "--status-file", os.path.join(workdir, f"node{i}.json"),
+                                      "--time-scale", str(launch.speed), *opts,
                                       *launch.extra_node_args))
             node_procs.append(procs[-1])
         deadline = time.monotonic() + launch.timeout_s
@@ -207,6 +208,7 @@ def run_swarm_threads(launch: SwarmLaunch) -> dict[str, Any]:
                                   connection="none" if nd.static else "udpin:127.0.0.1:0", swarm_key=key,
                                   peer_base_port=base, num_peers=n, peer_loss=launch.peer_loss,
                                   medium=medium.address, message_size=launch.message_size, seed=launch.seed)
+            options.time_scale = launch.speed
             node, start_m = build_node(options)
             nodes.append(node)
             if node.driver is not None:
