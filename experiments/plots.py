@@ -109,7 +109,7 @@ def node_bars(path: Path, title: str, nodes: Sequence[str], panels: Mapping[str,
         ax.set_ylabel(ylabels[panel])
         ax.set_title(panel, fontsize=10)
         ax.grid(axis="y", alpha=0.3)
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.suptitle(title)
     return save(fig, path)
 

@@ -101,6 +101,10 @@ def report(records: list[dict[str, Any]], sweep: Sweep, args: argparse.Namespace
             parts += [f"### {sc}, {c}: per node (mean of the last {sweep.window} periods)", "",
                       markdown_table(["node", *(f"power {o} (dBm)" for o in runs),
                                       *(f"forwarded {o} (kbit/s)" for o in runs)], node_rows), ""]
+            idle = [n for i, n in enumerate(nodes) if all(fwd[o][i] <= 0 for o in runs)]
+            if idle:
+                parts += [f"{', '.join(idle)} forward nothing under any objective (off every route); their power "
+                          "is the setting they keep, not radiated power.", ""]
             target = PAPER_RELAY["node"]
             others = [o for o in runs if o != ref]
             if target in nodes and ref in runs and others:
