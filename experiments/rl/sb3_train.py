@@ -148,11 +148,13 @@ def _baselines(config: TrainConfig, progress: bool) -> dict[str, Any]:
     schemes = [s for s in config.eval_schemes if s != "rl"]
     if path.is_file():
         raw = json.loads(path.read_text())
-        if raw.get("seeds") == list(config.eval_seeds) and set(schemes) <= set(raw["results"]):
+        same = raw.get("seeds") == list(config.eval_seeds) and raw.get("env") == config.env.to_dict()
+        if same and set(schemes) <= set(raw["results"]):
             return {s: SchemeResult(s, tuple(r["seeds"]), tuple(r["returns"]), tuple(r["throughput_bps"]))
                     for s, r in raw["results"].items() if s in schemes}
     results = evaluate(config.env, schemes, config.eval_seeds, progress=progress)
-    write_json(path, {"seeds": list(config.eval_seeds), "results": {s: r.to_dict() for s, r in results.items()}})
+    write_json(path, {"seeds": list(config.eval_seeds), "env": config.env.to_dict(),
+                      "results": {s: r.to_dict() for s, r in results.items()}})
     return results
 
 
@@ -167,6 +169,9 @@ def train(config: TrainConfig, resume: bool = False, progress: bool = True) -> T
 
     torch.set_num_threads(config.torch_threads)  # the machine's cores are shared with the env workers
     out = Path(config.out)
+    if not resume and latest_checkpoint(out) is not None:
+        raise ValueError(f"out: {str(out)!r} already holds a run ({latest_checkpoint(out)}); allowed: --resume "
+                         "to continue it, or another (empty) folder")
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / "config.json", config.to_dict())
     meta = _meta(config)

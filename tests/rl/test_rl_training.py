@@ -77,6 +77,8 @@ def test_resume_continues_the_timestep_count_from_the_newest_checkpoint(tmp_path
     csv_before = (out / "tb" / "PPO_1" / "progress.csv").read_text()
     columns = set(csv_before.split("\n")[0].split(","))
     assert {"eval/rl_return", "eval/random_return", "eval/rl_throughput_kbps"} <= columns
+    with pytest.raises(ValueError, match="already holds a run"):
+        train(config, progress=False)
     rc = train_cli.main(["--resume", "--out", str(out), "--timesteps", "640", "--quiet"])
     assert rc == 0
     summary = json.loads((out / "summary.json").read_text())
