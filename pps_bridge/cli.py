@@ -27,6 +27,13 @@ def _host_port(text: str) -> tuple[str, int]:
         raise argparse.ArgumentTypeError(f"address: got {text!r}; allowed: HOST:PORT") from None
 
 
+def _peer_list(text: str) -> list[tuple[str, int]]:
+    try:
+        return [_host_port(a) for a in text.split(",")]
+    except argparse.ArgumentTypeError:
+        raise BridgeError(f"peers: got {text!r}; allowed: HOST:PORT,HOST:PORT,... one per node") from None
+
+
 def _swarm_key(path: str | None) -> bytes:
     if path:
         with open(path, "rb") as f:
@@ -64,6 +71,9 @@ def node_parser() -> argparse.ArgumentParser:
     p.add_argument("--swarm-key-file", help=f"file with the swarm key (else hex in ${KEY_ENV})")
     p.add_argument("--peer-base-port", type=int, default=14640, help="node j listens for peers at this + j")
     p.add_argument("--peer-host", default="127.0.0.1")
+    p.add_argument("--peers", default=None,
+                   help="HOST:PORT,HOST:PORT,... where each node (in index order) listens for peer messages; "
+                        "default: --peer-host with --peer-base-port + index")
     p.add_argument("--num-peers", type=int, default=None, help="swarm size (default: the scenario's)")
     p.add_argument("--peer-loss", type=float, default=0.0, help="drop this fraction of outgoing peer packets")
     p.add_argument("--medium", type=_host_port, default=("127.0.0.1", 14740), help="radio medium HOST:PORT")
@@ -93,7 +103,7 @@ def node_main(argv: list[str] | None = None) -> int:
     args = node_parser().parse_args(argv)
     try:
         return _run_node(args)
-    except BridgeError as err:
+    except ValueError as err:  # BridgeError, swarm_env's errors, bad --policy-options JSON
         print(f"swarmcontrol-node: {err}", file=sys.stderr)
         return 2
 
@@ -110,7 +120,9 @@ def _run_node(args: argparse.Namespace) -> int:
         scenario=args.scenario, agent=args.agent, controller=args.controller,
         policy_options=json.loads(args.policy_options), connection=args.connection,
         swarm_key=_swarm_key(args.swarm_key_file), peer_base_port=args.peer_base_port, peer_host=args.peer_host,
-        num_peers=args.num_peers, peer_loss=args.peer_loss, medium=args.medium, message_size=args.message_size,
+        num_peers=len(args.peers.split(",")) if args.peers else args.num_peers, peer_loss=args.peer_loss,
+        peer_addresses=_peer_list(args.peers) if args.peers else None,
+        medium=args.medium, message_size=args.message_size,
         seed=args.seed, stream_hz=args.stream_hz, on_exit=args.on_exit, heartbeat_timeout_s=args.heartbeat_timeout,
         peer_timeout_s=args.peer_timeout, solution_timeout_s=args.solution_timeout, land_after_s=args.land_after,
         fence_margin_m=args.fence_margin, origin_m=tuple(args.origin), time_scale=args.time_scale,

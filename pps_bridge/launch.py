@@ -35,6 +35,8 @@ class NodeOptions:
     swarm_key: bytes = b""
     peer_base_port: int = 14640
     peer_host: str = "127.0.0.1"
+    # where every node listens for peer messages, index j → (host, port); None: peer_host:peer_base_port + j
+    peer_addresses: list[tuple[str, int]] | None = None
     num_peers: int | None = None
     peer_loss: float = 0.0
     medium: tuple[str, int] = ("127.0.0.1", 14740)
@@ -78,8 +80,15 @@ def build_node(o: NodeOptions) -> tuple[PpsNode, np.ndarray]:
         frame = VehicleFrame(origin, offset)
         driver = MavlinkMotionDriver(link, frame, guard, register=register, stream_hz=o.stream_hz,
                                      target_system=index + 1).start()
-    peers = PeerEndpoint(PeerCodec(o.swarm_key, index, n), (o.peer_host, o.peer_base_port + index),
-                         [(o.peer_host, o.peer_base_port + j) for j in range(n)],
+    if o.peer_addresses is not None:
+        addresses = [(str(h), int(p)) for h, p in o.peer_addresses]
+        if len(addresses) != n:
+            raise bridge_error("peer_addresses", f"{len(addresses)} addresses", f"{n}, one per node")
+        bind = ("0.0.0.0", addresses[index][1])
+    else:
+        addresses = [(o.peer_host, o.peer_base_port + j) for j in range(n)]
+        bind = addresses[index]
+    peers = PeerEndpoint(PeerCodec(o.swarm_key, index, n), bind, addresses,
                          loss_prob=o.peer_loss, seed=o.seed * 1000 + index)
     radio = SimulatedRadio(index, o.medium, spec.p_min_dbm, spec.p_max_dbm)
     watchdog = Watchdog(o.heartbeat_timeout_s, o.peer_timeout_s, o.solution_timeout_s, o.land_after_s,

@@ -23,6 +23,9 @@ def test_node_cli_errors_name_the_field(monkeypatch, capsys):
     assert "agent: got 'Z9'" in capsys.readouterr().err
     assert node_main(["--agent", "R1", "--connection", "none", "--controller", "nope"]) == 2
     assert "controller: got 'nope'" in capsys.readouterr().err
+    assert node_main(["--agent", "R1", "--connection", "none", "--controller", "best_response",
+                      "--peers", "127.0.0.1:9,nohost"]) == 2
+    assert "peers: got" in capsys.readouterr().err
     assert main([]) == 2 and main(["fly"]) == 2
 
 
