@@ -47,6 +47,15 @@ def resolve_scenario(name: str) -> Scenario:
     raise UsageError(f"scenario: got {name!r}; allowed: {', '.join(scenario_names())} or swarm<N> (N >= 2)")
 
 
+def file_digest(path: str) -> str:
+    """sha1 of a file's bytes (a model file named in a run: retraining it changes the run's key)."""
+    digest = hashlib.sha1()
+    with open(path, "rb") as handle:
+        for chunk in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(chunk)
+    return digest.hexdigest()[:16]
+
+
 def check_choice(option: str, values: list[str] | tuple[str, ...], allowed: tuple[str, ...],
                  extra: str = "") -> None:
     bad = [v for v in values if v not in allowed]
@@ -99,6 +108,7 @@ class RunSpec:
     switch_objective: str | None = None
     switch_s: float | None = None
     model: str | None = None
+    model_digest: str | None = None  # sha1 of the model file: a retrained model is a new run
     message_size: int | None = None
     window: int = 20
     max_seconds: float | None = None

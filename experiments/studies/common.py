@@ -3,10 +3,18 @@
 from __future__ import annotations
 
 import argparse
+import os
 from dataclasses import dataclass
 from typing import Any
 
-from experiments.spec import DEFAULT_MIN_SINR_DB, UsageError, check_choice, check_scenarios, controller_names
+from experiments.spec import (
+    DEFAULT_MIN_SINR_DB,
+    UsageError,
+    check_choice,
+    check_scenarios,
+    controller_names,
+    file_digest,
+)
 from swarm_env.environment.config import PHYSICS
 
 
@@ -58,6 +66,7 @@ class Sweep:
     window: int
     physics: str
     model: str | None
+    model_digest: str | None = None
 
 
 def resolve(args: argparse.Namespace, defaults: Defaults) -> Sweep:
@@ -80,8 +89,14 @@ def resolve(args: argparse.Namespace, defaults: Defaults) -> Sweep:
     check_choice("--physics", [args.physics], PHYSICS)
     if "rl" in controllers and args.model is None:
         raise UsageError("--model: got nothing; allowed: the path of a trained model (needed by the 'rl' scheme)")
+    digest = None
+    if "rl" in controllers:
+        if not os.path.isfile(args.model):
+            raise UsageError(f"--model: got {args.model!r}; allowed: an existing model file (a zip from "
+                             "swarmcontrol train)")
+        digest = file_digest(args.model)
     return Sweep(scenarios, controllers, tuple(range(args.first_seed, args.first_seed + seeds)), periods, window,
-                 args.physics, args.model)
+                 args.physics, args.model, digest)
 
 
 def protocol_lines(sweep: Sweep, extra: list[str] | None = None) -> list[str]:
@@ -97,4 +112,5 @@ def protocol_lines(sweep: Sweep, extra: list[str] | None = None) -> list[str]:
 
 def common_fields(sweep: Sweep, controller: str) -> dict[str, Any]:
     return {"periods": sweep.periods, "physics": sweep.physics, "window": sweep.window,
-            "model": sweep.model if controller == "rl" else None}
+            "model": sweep.model if controller == "rl" else None,
+            "model_digest": sweep.model_digest if controller == "rl" else None}

@@ -64,6 +64,11 @@ def test_other_bad_values(capsys, tmp_path):
                                         "--seeds", "1", "--periods", "1", "--engine", "slurm"], tmp_path)
 
 
+def test_rl_needs_an_existing_model(capsys, tmp_path):
+    err = _fail(capsys, ["compare", "--controllers", "rl", "--model", str(tmp_path / "missing.zip")], tmp_path)
+    assert ("--model" in err and "missing.zip" in err) if "rl" in controllers.policy_names() else "--controllers" in err
+
+
 def test_list_shows_everything(capsys):
     assert cli.main(["list"]) == cli.EXIT_OK
     out = capsys.readouterr().out
