@@ -7,10 +7,12 @@ import os
 from dataclasses import dataclass
 from typing import Any
 
+from experiments.episode import DIRECTIVE_SCHEMES
 from experiments.spec import (
     DEFAULT_MIN_SINR_DB,
     UsageError,
     check_choice,
+    check_layers,
     check_scenarios,
     controller_names,
     file_digest,
@@ -47,6 +49,9 @@ def add_sweep_arguments(parser: argparse.ArgumentParser, defaults: Defaults) -> 
     parser.add_argument("--physics", default="kinematic",
                         help=f"flight backend: {', '.join(PHYSICS)} (default kinematic)")
     parser.add_argument("--model", default=None, help="trained model for the 'rl' scheme (a path)")
+    parser.add_argument("--layers", nargs="+", default=None,
+                        help="layers SwarmControl's directive optimizes (default: motion physical network "
+                             "transport where nodes may fly, else physical network transport)")
 
 
 def add_min_sinr_argument(parser: argparse.ArgumentParser) -> None:
@@ -67,6 +72,7 @@ class Sweep:
     physics: str
     model: str | None
     model_digest: str | None = None
+    layers: tuple[str, ...] = ()
 
 
 def resolve(args: argparse.Namespace, defaults: Defaults) -> Sweep:
@@ -95,8 +101,10 @@ def resolve(args: argparse.Namespace, defaults: Defaults) -> Sweep:
             raise UsageError(f"--model: got {args.model!r}; allowed: an existing model file (a zip from "
                              "swarmcontrol train)")
         digest = file_digest(args.model)
+    layers = tuple(args.layers or ())
+    check_layers(layers)
     return Sweep(scenarios, controllers, tuple(range(args.first_seed, args.first_seed + seeds)), periods, window,
-                 args.physics, args.model, digest)
+                 args.physics, args.model, digest, layers)
 
 
 def protocol_lines(sweep: Sweep, extra: list[str] | None = None) -> list[str]:
@@ -113,4 +121,5 @@ def protocol_lines(sweep: Sweep, extra: list[str] | None = None) -> list[str]:
 def common_fields(sweep: Sweep, controller: str) -> dict[str, Any]:
     return {"periods": sweep.periods, "physics": sweep.physics, "window": sweep.window,
             "model": sweep.model if controller == "rl" else None,
-            "model_digest": sweep.model_digest if controller == "rl" else None}
+            "model_digest": sweep.model_digest if controller == "rl" else None,
+            "layers": sweep.layers if controller in DIRECTIVE_SCHEMES else ()}

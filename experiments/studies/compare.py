@@ -60,9 +60,10 @@ def build_specs(args: argparse.Namespace) -> tuple[Sweep, list[RunSpec]]:
 
 
 def protocol(sweep: Sweep, args: argparse.Namespace) -> list[str]:
-    return protocol_lines(sweep, [f"objective: {args.objective}; SwarmControl's directive optimizes motion, "
-                                  "physical, network and transport where nodes may fly, else the last three "
-                                  "(hold mode), as in the paper"])
+    layers = (f"SwarmControl's directive optimizes {', '.join(sweep.layers)} (--layers)" if sweep.layers else
+              "SwarmControl's directive optimizes motion, physical, network and transport where nodes may fly, "
+              "else the last three (hold mode), as in the paper")
+    return protocol_lines(sweep, [f"objective: {args.objective}; {layers}"])
 
 
 def second_best(scenario: str, means: dict[str, float]) -> tuple[str | None, float]:
