@@ -133,7 +133,8 @@ def _run_ray(todo: Sequence[RunSpec], execute: Execute, finish: Callable[[RunSpe
     try:
         import ray
     except ImportError as exc:
-        raise UsageError("--engine ray: Ray is not installed; install the extra: pip install -e '.[ray]'") from exc
+        raise UsageError("--engine: got 'ray' but Ray is not installed in this Python; allowed: local, or install "
+                         "Ray (pip install 'ray>=2.9', or the [ray] extra's own venv, see docs/rl.md)") from exc
     started_here = not ray.is_initialized()
     if started_here:
         if address:
