@@ -2,7 +2,8 @@
 
 The process runs are slow (17 processes start on a 2-core machine: ≈ 45 CPU seconds of imports), so
 the default test flies the same parts as threads of one process (`run_swarm_threads`). Slow: best_response
-on s5 for 15 control periods, SwarmControl for 30, best_response for 30 with 30 % peer packet loss.
+on s5 for 15 control periods, SwarmControl for 30, best_response for 30 with 30 % peer packet loss,
+an RL policy cloned from SwarmControl for 30.
 Each compares the network throughput the bridge ends at (mean of the last 5 periods) with the
 pure simulation of the same scenario, controller and seed (`controllers.run_episode` on the kinematic backend).
 """
@@ -89,31 +90,30 @@ def test_best_response_swarm_converges_with_30_percent_peer_loss():
 
 @pytest.mark.slow
 def test_rl_policy_flies_on_the_bridge(tmp_path):
-    """An RL policy (PPO cloned from best_response, `experiments.rl.bc`) runs on every node of the
-    bridge with the environment's observation and action; its throughput is reported beside the pure
-    simulation's. The first periods must agree; no 10 % bound on the end: a cloned policy's argmax
-    routing flips on small input differences (measured: −12 % and +7 % with two motion rules)."""
+    """An RL policy (PPO cloned from SwarmControl, `experiments.rl.bc`) runs on every node of the
+    bridge with the environment's observation and action, and ends within 10 % of the pure
+    simulation of the same model, scenario and seed (measured: +0.1 % over 30 periods)."""
     sb3 = pytest.importorskip("stable_baselines3")
     pytest.importorskip("supersuit")
     from controllers.rl_policy import FlatMeta, save_model
     from experiments.rl.bc import collect, fit
     from experiments.rl.envs import EnvSpec, make_vec_env
 
-    spec = EnvSpec(scenario="s5", max_periods=30, message_size=8)
+    size = 33  # what SwarmControl (the teacher) needs on s5
+    spec = EnvSpec(scenario="s5", max_periods=30, message_size=size)
     vec = make_vec_env(spec, num_envs=1, num_cpus=1, seed=0)
     model = sb3.PPO("MlpPolicy", vec, n_steps=16, batch_size=64, n_epochs=1, seed=0, device="cpu")
-    fit(model, collect(spec, seeds=[0, 1], teacher="best_response"), epochs=60)
+    fit(model, collect(spec, seeds=[0, 1], teacher="swarmcontrol"), epochs=60)
     vec.close()
     path = save_model(model, tmp_path / "model", FlatMeta.of(spec.make_flat(), "PPO", spec.env_options()))
-    result = run_swarm(SwarmLaunch("s5", "rl", 15, seed=0, speed=2.0, timeout_s=400.0, message_size=8,
+    result = run_swarm(SwarmLaunch("s5", "rl", 30, seed=0, speed=2.0, timeout_s=500.0, message_size=size,
                                    policy_options={"model": str(path)}))
     bridge = np.array([p["network_throughput_bps"] for p in result["periods"]])
-    sim = pure_simulation("s5", "rl", 0, 15, message_size=8, model=str(path))
-    print(f"\nrl (BC from best_response) on s5, 15 periods: bridge ends at {tail_mean(bridge) / 1e3:.1f} kbit/s, "
-          f"pure simulation at {tail_mean(sim) / 1e3:.1f} kbit/s; first 8 periods "
-          f"{np.round(bridge[:8] / 1e3, 1).tolist()} vs {np.round(sim[:8] / 1e3, 1).tolist()}")
+    sim = pure_simulation("s5", "rl", 0, 30, message_size=size, model=str(path))
+    b, s = tail_mean(bridge), tail_mean(sim)
+    print(f"\nrl (BC from swarmcontrol) on s5, 30 periods: bridge ends at {b / 1e3:.1f} kbit/s, "
+          f"pure simulation at {s / 1e3:.1f} kbit/s ({100 * (b - s) / max(s, 1e-9):+.1f} %)")
     for status in result["nodes"].values():
-        assert status["periods"] >= 15 and status["decision_failures"] == 0
+        assert status["periods"] >= 30 and status["decision_failures"] == 0
         assert status["final_mode"] == "LAND"
-    np.testing.assert_allclose(bridge[:5], sim[:5], rtol=0.10)
-    assert tail_mean(bridge) > 0
+    assert s > 0 and abs(b - s) <= 0.10 * s
