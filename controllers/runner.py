@@ -24,6 +24,7 @@ class Trace:
     act_time_s: list[dict[str, float]] = field(default_factory=list)  # per step, per agent
     step_time_s: list[float] = field(default_factory=list)  # env.step wall time
     status: list[dict[str, Any]] = field(default_factory=list)  # policies' own reports (e.g. solver failures)
+    budget_stop: dict[str, Any] | None = None  # set when ``max_seconds`` ended the episode early
 
     def throughput_bps(self) -> np.ndarray:
         """(T, S) delivered rate per session per step."""
@@ -40,12 +41,16 @@ EventHook = Callable[[int, Any, Mapping[str, Policy]], None]
 
 
 def run_episode(env: Any, policies: Mapping[str, Policy], seed: int | None = None, *, max_steps: int | None = None,
-                progress: bool = False, events: Mapping[int, EventHook] | None = None) -> Trace:
+                progress: bool = False, events: Mapping[int, EventHook] | None = None,
+                max_seconds: float | None = None) -> Trace:
     """Reset ``env`` with ``seed``, configure every policy, and step until truncation (or ``max_steps``).
 
     ``events``: step index -> ``hook(step, env, policies)``, called before the policies act at that
     step — an operator's mid-mission action (fail a node, push a new directive to every node).
+    ``max_seconds``: end after the first step at which that much wall time (reset included) has
+    passed; ``trace.budget_stop`` then says when.
     """
+    began = time.perf_counter()
     missing = [a for a in env.possible_agents if a not in policies]
     if missing:
         raise ValueError(f"policies: no policy for agents {missing}; allowed: a mapping with every agent")
@@ -77,5 +82,9 @@ def run_episode(env: Any, policies: Mapping[str, Policy], seed: int | None = Non
         trace.act_time_s.append(timings)
         trace.status.append(status)
         bar.update(1)
+        elapsed = time.perf_counter() - began
+        if max_seconds is not None and elapsed > max_seconds and len(trace.snapshots) < total:
+            trace.budget_stop = {"step": len(trace.snapshots), "max_seconds": max_seconds, "elapsed_s": elapsed}
+            break
     bar.close()
     return trace
