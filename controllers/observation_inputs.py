@@ -233,7 +233,7 @@ class ObservationCodec:
         # the receiver summed the power of this node's broadcast it had then: about 2 message ages ago
         lag = 2 * self._age.get(rx, 1)
         counted = self.sent_power_w[-lag] if len(self.sent_power_w) >= lag else power_w
-        interference = max(announced - gain * counted * airtime, float(effective_noise_w(self.spec.channel)))
+        interference = max(announced - gain * counted * airtime, self.noise_ref_w)
         return gain * power_w / interference
 
     def build(self, observation: Observation, inbox: Mapping[int, np.ndarray], step: int) -> NodeInputs:

@@ -64,7 +64,6 @@ def run_episode(env: Any, policies: Mapping[str, Policy], seed: int | None = Non
         hook = (events or {}).get(len(trace.snapshots))
         if hook is not None:
             hook(len(trace.snapshots), env, policies)
-            observations = {agent: observations[agent] for agent in env.agents if agent in observations}
         actions, timings, status = {}, {}, {}
         for agent in env.agents:
             start = time.perf_counter()

@@ -155,26 +155,27 @@ class LogRateSolver(GuardedSolver):
         slots = np.zeros((self.layout.num_sessions, SLOT_WIDTH))
         slots[:, 0] = -1.0
         for k, link in enumerate(inputs.in_links[: self.layout.num_sessions]):
-            cap = float(shannon_capacity_bps(link.sinr, self.gap, self.params))
-            cap = max(cap, 1e-3)
             if self.prices == "backlog":
                 lam = self._backlog_price_of(inputs, link.tx, link.sessions)
-                self.lam[link.tx] = lam
-                psi = lam * link.sinr * float(capacity_sinr_derivative(link.sinr, self.gap, self.params))
                 tolerated, weight = self._collision_terms(inputs, link, lam)
-                slots[k] = (link.tx, link.channel, lam, psi, psi / link.interference_w, tolerated, weight)
-                continue
-            lam = self.lam.get(link.tx)
-            if lam is None:  # log utility: q ≈ H/c gives r ≈ c/H; linear utility: marginal utility 1 per bit/s
-                lam = 1.0 / (self.hop_hint * cap) if self.utility == "log" else 1.0 / self.hop_hint
             else:
-                lam *= math.exp(self.price_gain * min(max(link.load_bps / cap - 1.0, -1.0), 1.0))
-            floor = self.price_floor / (self.hop_hint * cap) if self.utility == "log" else self.price_floor
-            lam = min(max(lam, floor, LAMBDA_FLOOR), LAMBDA_CEIL)
+                lam = self._model_price(link)
+                tolerated, weight = 0.0, 0.0
             self.lam[link.tx] = lam
             psi = lam * link.sinr * float(capacity_sinr_derivative(link.sinr, self.gap, self.params))
-            slots[k] = (link.tx, link.channel, lam, psi, psi / link.interference_w, 0.0, 0.0)
+            slots[k] = (link.tx, link.channel, lam, psi, psi / link.interference_w, tolerated, weight)
         return slots
+
+    def _model_price(self, link) -> float:
+        """λ_l ← λ_l·exp(a·clip(load/c − 1, −1, 1)) with c from the measured SINR, floored and capped."""
+        cap = max(float(shannon_capacity_bps(link.sinr, self.gap, self.params)), 1e-3)
+        lam = self.lam.get(link.tx)
+        if lam is None:  # log utility: q ≈ H/c gives r ≈ c/H; linear utility: marginal utility 1 per bit/s
+            lam = 1.0 / (self.hop_hint * cap) if self.utility == "log" else 1.0 / self.hop_hint
+        else:
+            lam *= math.exp(self.price_gain * min(max(link.load_bps / cap - 1.0, -1.0), 1.0))
+        floor = self.price_floor / (self.hop_hint * cap) if self.utility == "log" else self.price_floor
+        return min(max(lam, floor, LAMBDA_FLOOR), LAMBDA_CEIL)
 
     def _collision_terms(self, inputs: NodeInputs, link, lam: float) -> tuple[float, float]:
         """(T_l, w_l) of an in-link: the interference one concurrent sender may add before its packets
@@ -272,12 +273,11 @@ class LogRateSolver(GuardedSolver):
         return math.exp(float(np.clip(y + step, lo, hi)))
 
     # -- path prices and sources -----------------------------------------------------------------
-    def _path_prices(self, inputs: NodeInputs) -> np.ndarray:
+    def _path_prices(self, inputs: NodeInputs, own: dict[int, float]) -> np.ndarray:
         """q_i^s = λ_{(i,nh)} + q_nh^s from the next hop's message; 0 at destinations."""
         out = np.full(self.layout.num_sessions, NO_PRICE)
         for s in inputs.destination_of:
             out[s] = 0.0
-        own = self._own_backlog_prices(inputs) if self.prices == "backlog" else {}
         collisions = self._collision_price(inputs) if self.prices == "backlog" and self.collision_prices else 0.0
         for s, nh in inputs.next_hop.items():
             msg = inputs.inbox.get(nh)
@@ -327,15 +327,15 @@ class LogRateSolver(GuardedSolver):
         msg = self.layout.empty()
         msg[self.layout.position] = inputs.position_m
         slots = self._receiver(inputs)
-        path_price = self._path_prices(inputs)
+        own = self._own_backlog_prices(inputs) if self.prices == "backlog" else {}
+        path_price = self._path_prices(inputs, own)
         rates = self._rates(inputs, path_price)
         power = self._power(inputs)
         msg[self.layout.power] = power if inputs.out_links else 0.0  # 0: not transmitting
         msg[self.layout.channel] = inputs.channel
         msg[self.layout.path_price] = path_price
-        if self.prices == "backlog":
-            for s, lam in self._own_backlog_prices(inputs).items():
-                msg[self.layout.out_price][s] = lam
+        for s, lam in own.items():  # backlog prices only
+            msg[self.layout.out_price][s] = lam
         msg[self.layout.received] = inputs.received_power_w
         msg[self.layout.slots_start:self.layout.size] = slots.ravel()
         solution = NodeSolution(power_w=power, rates_bps=rates, next_hop=dict(inputs.next_hop))

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import pytest
 import sympy as sp
 
@@ -93,12 +91,8 @@ def test_fixed_next_hop_from_the_directive():
 def test_compile_and_instantiate_scale():
     d = Directive("min_power", ["motion", "physical", "network"], constraints={"min_sinr_db": 10.0})
     scenario = scenarios.swarm(200)
-    compile_directive(d, scenario)  # warm the symbolic caches
-    start = time.perf_counter()
     programs = compile_directive(d, scenario).instantiate_all()
-    elapsed = time.perf_counter() - start
-    assert len(programs) == 200
-    assert elapsed < 5.0  # generous: ~0.1 s on the dev machine, the benchmark reports the real figure
+    assert len(programs) == 200  # its speed is measured by `python -m decomposition.bench_compile`
 
 
 def test_next_hop_candidates_carry_the_session_and_get_closer():
