@@ -76,6 +76,10 @@ def node_parser() -> argparse.ArgumentParser:
                         "default: --peer-host with --peer-base-port + index")
     p.add_argument("--num-peers", type=int, default=None, help="swarm size (default: the scenario's)")
     p.add_argument("--peer-loss", type=float, default=0.0, help="drop this fraction of outgoing peer packets")
+    p.add_argument("--peer-deadline", type=float, default=0.25,
+                   help="fraction of the control period the decision waits, after the radio's measurement, for "
+                        "the last round's messages of the neighbors heard then (0: no wait; late ones count "
+                        "in the next round)")
     p.add_argument("--medium", type=_host_port, default=("127.0.0.1", 14740), help="radio medium HOST:PORT")
     p.add_argument("--radio", default="sim", choices=("sim", "soapy", "uhd"))
     p.add_argument("--message-size", type=int, default=64)
@@ -121,6 +125,7 @@ def _run_node(args: argparse.Namespace) -> int:
         policy_options=json.loads(args.policy_options), connection=args.connection,
         swarm_key=_swarm_key(args.swarm_key_file), peer_base_port=args.peer_base_port, peer_host=args.peer_host,
         num_peers=len(args.peers.split(",")) if args.peers else args.num_peers, peer_loss=args.peer_loss,
+        peer_deadline=args.peer_deadline,
         peer_addresses=_peer_list(args.peers) if args.peers else None,
         medium=args.medium, message_size=args.message_size,
         seed=args.seed, stream_hz=args.stream_hz, on_exit=args.on_exit, heartbeat_timeout_s=args.heartbeat_timeout,

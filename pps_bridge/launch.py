@@ -15,7 +15,7 @@ from pps_bridge.errors import bridge_error
 from pps_bridge.frames import VehicleFrame
 from pps_bridge.mavlink_link import parse_connection
 from pps_bridge.motion_driver import MavlinkMotionDriver
-from pps_bridge.node import PpsNode
+from pps_bridge.node import DEFAULT_PEER_DEADLINE, PpsNode
 from pps_bridge.peer import PeerCodec, PeerEndpoint
 from pps_bridge.radio import SimulatedRadio
 from pps_bridge.register import RegisterPlane
@@ -39,6 +39,9 @@ class NodeOptions:
     peer_addresses: list[tuple[str, int]] | None = None
     num_peers: int | None = None
     peer_loss: float = 0.0
+    # the decision waits up to this fraction of the control period for the last round's messages of the
+    # neighbors heard then (a late message is used in the next round)
+    peer_deadline: float = DEFAULT_PEER_DEADLINE
     medium: tuple[str, int] = ("127.0.0.1", 14740)
     message_size: int = 64
     seed: int = 0
@@ -95,7 +98,7 @@ def build_node(o: NodeOptions) -> tuple[PpsNode, np.ndarray]:
                         require_peers=o.require_peers and n > 1)
     node = PpsNode(DecisionPlane(policy, spec, register), register, radio, peers, driver,
                    fixed_position_m=start_m if driver is None else None, watchdog=watchdog, on_exit=o.on_exit,
-                   position_report_hz=o.telemetry_hz)
+                   position_report_hz=o.telemetry_hz, peer_deadline=o.peer_deadline)
     node.telemetry_hz = o.telemetry_hz
     node.time_scale = float(o.time_scale)
     return node, start_m

@@ -9,11 +9,15 @@ what its radio and network stack would measure: its `L1_physical`, `L3_network` 
 view (gains and SINR per neighbor, noise, interference, neighbor table, queues, throughput), cut
 by `swarm_env.environment.observations.build_views` exactly as in the environment.
 
-Pacing: period k closes when every node's settings for k have arrived (or ``settings_timeout_s``
-passed: the missing nodes keep their last settings) and at least ``control_period_s / speed`` of
-wall time has elapsed since it opened, so vehicles fly about one control period of their
-(``speed``-times faster) flight time per period. The per-period network throughput is written
-atomically to ``results_path`` as JSON.
+Pacing: period k closes when every node's settings for k have arrived and, from every node whose
+settings say it samples rounds (``"samples": true``), its position at the end of period k (a
+``pos`` report tagged with the period: the vehicle's position one control period of flight time
+after it applied its decision) — or after ``settings_timeout_s``: the missing nodes keep their
+last settings and positions — and at least ``control_period_s / speed`` of wall time has elapsed
+since it opened. The world steps at the sampled positions, so the measurements of period k + 1
+are those of the positions each node itself observes at the end of period k. Untagged position
+reports (the stream before the mission) count only for nodes that do not sample rounds. The
+per-period network throughput is written atomically to ``results_path`` as JSON.
 """
 
 from __future__ import annotations
@@ -122,6 +126,10 @@ class RadioMedium:
         self.reported = np.zeros(self.n, dtype=bool)
         self.settings: dict[int, dict[str, Any]] = {}
         self.settings_period = np.full(self.n, -1)
+        # round sampling: a node whose settings say ``samples`` reports its position at the end of
+        # each period (tagged with the period); the period closes on those samples
+        self.samples_rounds = np.zeros(self.n, dtype=bool)
+        self.sample_period = np.full(self.n, -1)
         self.period = -1
         self.history: list[dict[str, Any]] = []
         self.bad_datagrams = 0
@@ -155,13 +163,24 @@ class RadioMedium:
         self.addresses[node] = addr
         kind = msg["t"]
         if kind == "pos":
-            if self.flight.report(node, msg.get("p", ()), msg.get("v", ())):
+            period = msg.get("period")
+            if period is not None and not isinstance(period, int):
+                self.bad_datagrams += 1
+            elif period is None and self.sample_period[node] >= 0:
+                return  # a round-sampling node's stream report: the period's sample stands
+            elif period is not None and period < self.sample_period[node]:
+                return  # an older period's sample arriving late
+            elif self.flight.report(node, msg.get("p", ()), msg.get("v", ())):
                 self.reported[node] = True
+                if period is not None:
+                    self.sample_period[node] = period
             else:
                 self.bad_datagrams += 1
         elif kind == "set" and isinstance(msg.get("period"), int):
             self.settings[node] = msg
             self.settings_period[node] = max(self.settings_period[node], msg["period"])
+            if msg.get("samples") is True:
+                self.samples_rounds[node] = True
 
     def _send(self, node: int, message: dict[str, Any]) -> None:
         addr = self.addresses.get(node)
@@ -233,12 +252,21 @@ class RadioMedium:
             "positions_m": snap.positions_m.tolist(),
             "tx_power_dbm": self.world.tx_power_dbm.tolist(),
             "wall_s": time.monotonic() - self.started_wall_s,
-            "late_nodes": [self.agents[i] for i in range(self.n) if self.settings_period[i] < self.period],
+            "late_nodes": [self.agents[i] for i in range(self.n) if not self._closed_by(i)],
         }
         self.history.append(record)
         self.period += 1
         self._broadcast()
         return record
+
+    def _closed_by(self, i: int) -> bool:
+        """Node i has sent what the current period needs: its settings and, if it samples rounds,
+        its end-of-period position."""
+        return bool(self.settings_period[i] >= self.period
+                    and (not self.samples_rounds[i] or self.sample_period[i] >= self.period))
+
+    def waiting(self) -> bool:
+        return not all(self._closed_by(i) for i in range(self.n))
 
     def serve(self) -> list[dict[str, Any]]:
         """Wait for every node, run ``periods`` control periods, tell the nodes it is over, save results."""
@@ -249,7 +277,7 @@ class RadioMedium:
         for _ in range(c.periods):
             opened = time.monotonic()
             deadline = opened + c.settings_timeout_s
-            while (self.settings_period < self.period).any() and time.monotonic() < deadline:
+            while self.waiting() and time.monotonic() < deadline:
                 self._receive(0.01)
             while time.monotonic() < opened + wall_period:
                 self._receive(max(0.0, opened + wall_period - time.monotonic()))

@@ -38,6 +38,9 @@ from pps_bridge.safety import SAFE_HOLD, SAFE_LAND, SAFE_OK, Watchdog, keep_sepa
 from swarm_env.environment.actions import MOTION_HOVER, MOTION_POSITION, MOTION_VELOCITY
 
 ON_EXIT = ("land", "hold")
+MAX_EXTRAPOLATION_S = 0.1  # wall seconds a telemetry report is moved on by its velocity at most
+ROUND_LOG = 1000  # the last rounds' records kept in the status
+DEFAULT_PEER_DEADLINE = 0.25  # the decision waits at most this fraction of the control period for peer messages
 
 
 @dataclass
@@ -47,6 +50,10 @@ class NodeStats:
     failsafe_events: list[tuple[float, str, str]] = field(default_factory=list)
     act_time_s: list[float] = field(default_factory=list)
     telemetry_age_at_setpoint_s: list[float] = field(default_factory=list)
+    rounds: list[dict[str, Any]] = field(default_factory=list)  # per period: what the decision used
+    late_messages: int = 0  # peer messages that arrived after the round they were meant for was decided
+    deadline_misses: int = 0  # rounds decided at the deadline without every expected neighbor's message
+    peer_wait_s: list[float] = field(default_factory=list)  # per round: measurement → decision wait
 
 
 class NetworkTransport:
@@ -67,8 +74,8 @@ class NetworkTransport:
         self.set_rate = np.asarray(set_rate, dtype=np.int8)
         self.source_rate_bps = np.asarray(source_rate_bps, dtype=float)
 
-    def apply(self, radio: SimulatedRadio, period: int) -> None:
-        radio.send_settings(period, self.next_hop, self.set_rate, self.source_rate_bps)
+    def apply(self, radio: SimulatedRadio, period: int, samples: bool = False) -> None:
+        radio.send_settings(period, self.next_hop, self.set_rate, self.source_rate_bps, samples=samples)
 
 
 class PpsNode:
@@ -76,9 +83,12 @@ class PpsNode:
 
     def __init__(self, decision: DecisionPlane, register: RegisterPlane, radio: SimulatedRadio,
                  peers: PeerEndpoint, driver: MavlinkMotionDriver | None, *, fixed_position_m: Any = None,
-                 watchdog: Watchdog | None = None, on_exit: str = "land", position_report_hz: float = 20.0) -> None:
+                 watchdog: Watchdog | None = None, on_exit: str = "land", position_report_hz: float = 20.0,
+                 peer_deadline: float = DEFAULT_PEER_DEADLINE, round_sampling: bool = True) -> None:
         if on_exit not in ON_EXIT:
             raise bridge_error("on_exit", on_exit, ON_EXIT)
+        if not (isinstance(peer_deadline, (int, float)) and 0.0 <= peer_deadline < 1.0):
+            raise bridge_error("peer_deadline", peer_deadline, "a fraction of the control period in [0, 1)")
         if driver is None and fixed_position_m is None:
             raise bridge_error("driver", None, "a motion driver, or fixed_position_m for a ground node")
         self.decision, self.register, self.radio, self.peers, self.driver = decision, register, radio, peers, driver
@@ -101,26 +111,87 @@ class PpsNode:
         self.fixed = fixed_position_m is not None
         self.time_scale = 1.0  # vehicle (flight) seconds per wall second: > 1 against sped-up emulators
         self.velocity_until_s = math.inf
+        self.peer_deadline = float(peer_deadline)
+        self.round_sampling = bool(round_sampling)
+        self._waiting: tuple[RadioMeasurement, float, dict[int, bool]] | None = None  # (meas, deadline, hears)
+        self._heard_last: set[int] | None = None  # None: no round yet, expect every neighbor in range
+        self.decided_period = -1
+        self.sample_due_s = math.inf
+        self.sample_period = -1
 
     # --- one period ---------------------------------------------------------------------------
+    def wall_period_s(self) -> float:
+        return self.spec.control_period_s / self.time_scale
+
     def on_measurement(self, meas: RadioMeasurement) -> dict[str, Any] | None:
+        """Open round ``meas.period``: decide now if every expected peer message is in, else wait for
+        them (in `poll_once`) until the peer deadline. Returns the action if it decided now."""
         self.poll_peers()  # everything that arrived while we waited for the radio
+        if self.period < 0:  # the mission starts now: the peer watchdog counts from here
+            self.last_peer_s = max(self.last_peer_s, time.monotonic())
+        slots = np.asarray(meas.network["neighbor_id"], dtype=np.int64)
+        in_range = np.asarray(meas.network["neighbor_in_range"], dtype=bool)
+        hears = {int(j): bool(r) for j, r in zip(slots, in_range, strict=True)}
+        self._waiting = (meas, meas.received_s + self.peer_deadline * self.wall_period_s(), hears)
+        return self._decide_if_ready()
+
+    def expected_peers(self, period: int, hears: dict[int, bool]) -> set[int]:
+        """The neighbors whose round ``period - 1`` message this round waits for: those in radio range
+        now that were heard last round (every one in range before any round was heard)."""
+        near = {j for j, ok in hears.items() if ok and j != self.spec.index}
+        return near if self._heard_last is None else near & self._heard_last
+
+    def missing_peers(self) -> set[int]:
+        if self._waiting is None:
+            return set()
+        meas, _, hears = self._waiting
+        have = {m.sender for m in self.inbox.pending if m.period >= meas.period - 1}
+        have |= {int(j) for j in np.flatnonzero(self.inbox.sent_period >= meas.period - 1)}
+        return self.expected_peers(meas.period, hears) - have
+
+    def _decide_if_ready(self, now: float | None = None) -> dict[str, Any] | None:
+        if self._waiting is None:
+            return None
+        now = time.monotonic() if now is None else now
+        meas, deadline, hears = self._waiting
+        missing = self.missing_peers()
+        if missing and now < deadline:
+            return None
+        if missing:
+            self.stats.deadline_misses += 1
+        self._waiting = None
+        self.stats.peer_wait_s.append(now - meas.received_s)
+        return self._decide(meas, hears)
+
+    def _decide(self, meas: RadioMeasurement, hears: dict[int, bool]) -> dict[str, Any] | None:
         stamp = self.register.clock()
         for table, values in (("LUT_L1", meas.physical), ("LUT_L3", meas.network), ("LUT_L4", meas.transport)):
             self.register[table].write_many({k: np.asarray(v) for k, v in values.items()}, "radio", stamp)
-        slots = np.asarray(meas.network["neighbor_id"], dtype=np.int64)
-        in_range = np.asarray(meas.network["neighbor_in_range"], dtype=bool)
-        self.inbox.deliver(meas.period, {int(j): bool(r) for j, r in zip(slots, in_range, strict=True)})
-        if self.period < 0:  # the mission starts now: the peer watchdog counts from here
-            self.last_peer_s = max(self.last_peer_s, time.monotonic())
-        self.period = meas.period
-        obs = build_observation(self.spec.observation_space, self.register, self.inbox, meas.period, self.spec.hold)
+        self.inbox.deliver(meas.period, hears)
+        self._heard_last = {int(j) for j in np.flatnonzero(self.inbox.sent_period == meas.period - 1)}
+        self.period = self.decided_period = meas.period
+        obs = build_observation(self.spec.observation_space, self.register, self.inbox, meas.period, self.spec.hold,
+                                round_period=meas.period - 1 if self.round_sampling else None)
         action = self.decision.decide(obs, meas.period)
-        if action is None:
+        if len(self.stats.rounds) >= ROUND_LOG:
+            del self.stats.rounds[0]
+        self.stats.rounds.append({
+            "period": meas.period, "meas_wall_s": meas.received_s, "decided_wall_s": time.monotonic(),
+            "msg_sent_period": self.inbox.sent_period.tolist(), "pending": len(self.inbox.pending),
+            "position_m": np.asarray(obs["L0_motion"]["position_m"]).tolist(),
+            "target_m": None if action is None else np.asarray(action["position_m"]).tolist(),
+            "waited_s": self.stats.peer_wait_s[-1],
+            "mode": None if action is None else int(action["motion_mode"]),
+            "tx_power_dbm": None if action is None else float(np.asarray(action["tx_power_dbm"]).ravel()[0]),
+            "next_hop": None if action is None else np.asarray(action["next_hop"]).tolist(),
+            "rate": None if action is None else np.asarray(action["source_rate_bps"]).tolist()})
+        if action is not None:
+            self.apply(self.solution(), obs)
+            self.stats.periods += 1
+        else:
             self.stats.decision_failures += 1
-            return None
-        self.apply(self.solution(), obs)
-        self.stats.periods += 1
+        # the period's flight: one control period of vehicle time from now, then the end-of-period sample
+        self.sample_due_s, self.sample_period = time.monotonic() + self.wall_period_s(), meas.period
         return action
 
     def solution(self) -> dict[str, Any]:
@@ -135,7 +206,7 @@ class PpsNode:
         self.peers.send(self.period, np.asarray(action["message"], dtype=np.float32))
         self.radio.set_tx_power_dbm(float(np.asarray(action["tx_power_dbm"]).ravel()[0]))
         self.network.update(action["next_hop"], action["set_rate"], action["source_rate_bps"])
-        self.network.apply(self.radio, self.period)
+        self.network.apply(self.radio, self.period, samples=self.round_sampling)
 
     def _apply_motion(self, action: dict[str, Any], obs: dict[str, Any]) -> None:
         if self.driver is None:
@@ -197,8 +268,10 @@ class PpsNode:
 
     # --- the loop -------------------------------------------------------------------------------
     def report_position(self) -> None:
+        """The position stream to the medium (until the first end-of-period sample, with round sampling)."""
         now = time.monotonic()
-        if now - self._last_report_s < self._report_every_s:
+        if now - self._last_report_s < self._report_every_s or (self.round_sampling and self.sample_period >= 0
+                                                                and self.sample_due_s == math.inf):
             return
         l0 = self.register["LUT_L0"]
         p, v = l0.get("position_m", default=None), l0.get("velocity_mps", default=None)
@@ -206,8 +279,31 @@ class PpsNode:
             self.radio.report_position(p, v)
             self._last_report_s = now
 
+    def sample_round(self, now: float | None = None) -> None:
+        """At the end of the period's flight: the vehicle's position and velocity become the round's
+        motion state (LUT_L0 ``round_*``: what the next decision observes) and go to the medium,
+        tagged with the period (the medium steps the air at these positions)."""
+        now = time.monotonic() if now is None else now
+        if not self.round_sampling or now < self.sample_due_s:
+            return
+        self.sample_due_s = math.inf
+        l0 = self.register["LUT_L0"]
+        p, v = l0.get("position_m", default=None), l0.get("velocity_mps", default=None)
+        if p is None or v is None:
+            return
+        tel = None if self.driver is None else self.driver.telemetry
+        if tel is not None:  # the position at the sample instant: the last report moved on by its velocity
+            age_s = min(max(now - tel.received_s, 0.0), MAX_EXTRAPOLATION_S)
+            p = np.asarray(tel.position_m, dtype=float) + np.asarray(tel.velocity_mps, dtype=float) * (
+                age_s * self.time_scale)
+            v = np.asarray(tel.velocity_mps, dtype=float)
+        l0.write_many({"round_position_m": p, "round_velocity_mps": v, "round_period": self.sample_period}, "round")
+        self.radio.report_position(p, v, self.sample_period)
+
     def poll_peers(self) -> None:
         for m in self.peers.poll():
+            if m.period < self.decided_period:
+                self.stats.late_messages += 1  # missed its round: used in the next one (deliver keeps it)
             self.inbox.offer(m)
             self.last_peer_s = time.monotonic()
 
@@ -221,10 +317,18 @@ class PpsNode:
 
     def poll_once(self, timeout_s: float = 0.01) -> None:
         self.end_velocity_period()
+        self.sample_round()
         self.poll_peers()
         self.report_position()
+        if self._waiting is not None:  # a round waits for peer messages: poll briefly, keep the timers
+            self._decide_if_ready()
+            timeout_s = min(timeout_s, 0.001)
+        timeout_s = min(timeout_s, max(0.0, self.sample_due_s - time.monotonic()))
         meas = self.radio.measure(timeout_s)
-        if meas is not None and meas.period > self.period:
+        if meas is not None and meas.period > max(self.period, self._waiting[0].period if self._waiting else -1):
+            if self._waiting is not None:  # the next round opened before this one decided: decide it now
+                self._waiting = (self._waiting[0], -math.inf, self._waiting[2])
+                self._decide_if_ready()
             self.on_measurement(meas)
         self.check_safety()
 
@@ -264,7 +368,9 @@ class PpsNode:
             "telemetry_age_at_setpoint_s": self.stats.telemetry_age_at_setpoint_s,
             "peer": {k: getattr(c, k) for k in ("accepted", "malformed", "unknown", "forged", "replayed", "stale",
                                                 "sent", "lost_injected")},
-            "inbox_out_of_range": self.inbox.out_of_range,
+            "inbox_out_of_range": self.inbox.out_of_range, "rounds": self.stats.rounds,
+            "late_messages": self.stats.late_messages, "deadline_misses": self.stats.deadline_misses,
+            "peer_wait_s": self.stats.peer_wait_s,
             "setpoints_sent": d.setpoints_sent if d else 0, "mavlink_received": d.messages_received if d else 0,
             "mavlink_bad_packets": d.link.bad_packets if d else 0, "final_mode": d.mode if d else "",
         }

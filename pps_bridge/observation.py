@@ -77,12 +77,19 @@ def _cast(space: spaces.Space, value: Any) -> Any:
 
 
 def build_observation(space: spaces.Dict, register: RegisterPlane, inbox: PeerInbox, period: int,
-                      hold: bool) -> dict[str, Any]:
-    """The node's observation for ``period`` (raises `StaleEntryError` if a table lacks a key)."""
+                      hold: bool, round_period: int | None = None) -> dict[str, Any]:
+    """The node's observation for ``period`` (raises `StaleEntryError` if a table lacks a key).
+
+    ``round_period``: take the motion state from the end-of-period sample of that period (LUT_L0
+    ``round_position_m``/``round_velocity_mps``, the positions the radio measured) where there is one,
+    else the newest telemetry."""
     l0 = register["LUT_L0"]
+    prefix = ""
+    if round_period is not None and l0.get("round_period", default=None) == round_period:
+        prefix = "round_"
     raw: dict[str, Any] = {"L0_motion": {
-        "position_m": l0.get("position_m"),
-        "velocity_mps": l0.get("velocity_mps"),
+        "position_m": l0.get(prefix + "position_m"),
+        "velocity_mps": l0.get(prefix + "velocity_mps"),
         "battery_fraction": [l0.get("battery_fraction", default=1.0)],
         "hold": [1.0 if hold else 0.0],
     }}

@@ -103,14 +103,19 @@ class SimulatedRadio:
         with contextlib.suppress(OSError):  # the medium is not up yet: the same as a packet lost in the air
             self.sock.sendto(wire.encode({"node": self.node_index, **message}), self.medium_address)
 
-    def report_position(self, position_m: np.ndarray, velocity_mps: np.ndarray) -> None:
-        self._send({"t": "pos", "p": np.asarray(position_m, float), "v": np.asarray(velocity_mps, float)})
+    def report_position(self, position_m: np.ndarray, velocity_mps: np.ndarray, period: int | None = None) -> None:
+        """The vehicle's position; with ``period``: its position at the end of that control period."""
+        msg = {"t": "pos", "p": np.asarray(position_m, float), "v": np.asarray(velocity_mps, float)}
+        if period is not None:
+            msg["period"] = int(period)
+        self._send(msg)
 
     def send_settings(self, period: int, next_hop: np.ndarray, set_rate: np.ndarray,
-                      source_rate_bps: np.ndarray) -> None:
+                      source_rate_bps: np.ndarray, samples: bool = False) -> None:
+        """The node's settings for ``period``; ``samples``: its end-of-period position will follow."""
         self._send({"t": "set", "period": int(period), "tx_power_dbm": [self.tx_power_dbm],
                     "next_hop": np.asarray(next_hop, dtype=int), "set_rate": np.asarray(set_rate, dtype=int),
-                    "source_rate_bps": np.asarray(source_rate_bps, dtype=float)})
+                    "source_rate_bps": np.asarray(source_rate_bps, dtype=float), "samples": bool(samples)})
 
     def measure(self, timeout_s: float) -> RadioMeasurement | None:
         """The newest measurement that arrives within ``timeout_s`` (None if none)."""
