@@ -2,7 +2,8 @@
 
 The process runs are slow (17 processes start on a 2-core machine: ≈ 45 CPU seconds of imports), so
 the default test flies the same parts as threads of one process (`run_swarm_threads`). Slow: best_response
-on s5 for 15 control periods, SwarmControl for 30, best_response for 30 with 30 % peer packet loss,
+on s5 for 15 control periods, SwarmControl for 30 (its end figure is still open, see SC_END_OPEN),
+best_response for 30 with 30 % peer packet loss,
 an RL policy cloned from SwarmControl for 30.
 Each compares the network throughput the bridge ends at (mean of the last 5 periods) with the
 pure simulation of the same scenario, controller and seed (`controllers.run_episode` on the kinematic backend).
@@ -64,14 +65,26 @@ def test_best_response_swarm_matches_pure_simulation():
         assert status["failsafe_events"] == []
 
 
+SC_END_OPEN = (
+    "issue 7 open: with synchronous rounds the bridge follows the simulation period by period "
+    "(within 0.4 kbit/s) to period 17 (23 in most runs), but from period 13 the simulation's flight "
+    "backend slows R2 and R3 by its swarm-wide separation barrier, which the emulated autopilots (one "
+    "vehicle each) lack; positions differ by 0.2-0.4 m and SwarmControl's routes differ from period 24. "
+    "End figure measured -1.7, -24.8, -3.1, -11.3, -11.2 % (seed 0), -18.5 % (seed 1)")
+
+
 @pytest.mark.slow
-@pytest.mark.xfail(strict=False, reason=(
-    "issue 7 open: SwarmControl's end state on s5 is not settled after 30 periods and reacts to a peer message "
-    "that misses its period; measured -0.8 %, -25.8 %, -46.2 % against the pure simulation on three runs"))
 def test_swarmcontrol_swarm_matches_pure_simulation():
-    result, _, b, s = _fly_and_compare("swarmcontrol", 30)
+    """SwarmControl on the bridge: every round decided with its round's peer messages and the first 12
+    periods equal to the simulation's (asserted); the end figure within 10 % is still open (xfail)."""
+    result, bridge, b, s = _fly_and_compare("swarmcontrol", 30)
     _check_flight(result)
-    assert abs(b - s) <= 0.10 * s
+    for status in result["nodes"].values():  # synchronous rounds: every decision had its round's messages
+        assert status["deadline_misses"] == 0 and status["late_messages"] == 0
+    # before the vehicles come within the separation barrier the runs match period by period
+    np.testing.assert_allclose(bridge[:12], pure_simulation("s5", "swarmcontrol", 0, 12), rtol=0.02)
+    if abs(b - s) > 0.10 * s:
+        pytest.xfail(SC_END_OPEN)
 
 
 @pytest.mark.slow
