@@ -72,9 +72,128 @@ def collapse(expr: sp.Expr, distinct: set[frozenset]) -> sp.Expr:
     return sp.simplify(expr) if expr.has(sp.KroneckerDelta) else expr
 
 
+class _UnsupportedError(Exception):
+    """An expression outside the grammar `index_diff` knows; `gradient` then falls back to sympy's diff."""
+
+
+def _index_match(a: sp.Indexed, v: sp.Indexed, distinct: set[frozenset] | None, bound: frozenset) -> bool:
+    """δ(a, v) over the index positions: True (the same instance) or False (different, or different at a
+    position summed over, which the enclosing Sum resolves); raises when undecidable.
+    ``distinct`` None: structural identity (a partial derivative w.r.t. the atom ``v`` itself)."""
+    if distinct is None:
+        return a == v
+    if len(a.indices) != len(v.indices):
+        raise _UnsupportedError(a)
+    undecided = False
+    for ai, vi in zip(a.indices, v.indices, strict=True):
+        if ai == vi:
+            continue
+        if ai in bound or frozenset((ai, vi)) in distinct or (ai.is_Integer and vi.is_Integer):
+            return False
+        undecided = True
+    if undecided:
+        raise _UnsupportedError(a)
+    return True
+
+
+def _zero_self_interference(expr: sp.Expr) -> sp.Expr:
+    """χ_ikm = 0 when m is an end of its own link."""
+    ends = [a for a in expr.atoms(sp.Indexed) if a.base == sym.chi and a.indices[2] in a.indices[:2]]
+    return expr.xreplace(dict.fromkeys(ends, sp.S.Zero)) if ends else expr
+
+
+def index_diff(expr: sp.Expr, v: sp.Indexed, distinct: set[frozenset] | None,
+               bound: frozenset = frozenset()) -> sp.Expr:
+    """∂expr/∂v for the NCP's grammar (Add, Mul, Pow with a constant exponent, log, G, Indexed, Sum).
+
+    The Kronecker deltas are resolved while differentiating instead of afterwards: an atom with the
+    same indices gives 1, one with a known-distinct index (``distinct``: pairs of indices) gives 0, and
+    an atom indexed by a Sum's dummy m gives δ(m, c), which folds the sum (Σ_m f(m) δ(m, c) = f(c));
+    χ_ikm with m an end of its link is 0. No sympy ``Derivative`` machinery, assumptions or simplify
+    runs, which makes it ~20x faster than ``sp.diff`` + `collapse` on θ and the capacity constraint;
+    anything else raises `_UnsupportedError` (then `gradient` uses sympy).
+    """
+    zero = sp.S.Zero
+    if expr.is_Number or isinstance(expr, (sp.Symbol, sp.Idx)):
+        return zero
+    if isinstance(expr, sp.Indexed):
+        if expr.base != v.base:
+            return zero
+        return sp.S.One if _index_match(expr, v, distinct, bound) else zero
+    if expr.is_Add:
+        return sp.Add(*(index_diff(a, v, distinct, bound) for a in expr.args))
+    if expr.is_Mul:
+        args = expr.args
+        terms = []
+        for n, factor in enumerate(args):
+            d = index_diff(factor, v, distinct, bound)
+            if d != 0:
+                terms.append(product(*args[:n], d, *args[n + 1:]))
+        return sp.Add(*terms)
+    if expr.is_Pow:
+        b, e = expr.args
+        if not (e.is_Number or isinstance(e, sp.Symbol)):
+            raise _UnsupportedError(expr)
+        d = index_diff(b, v, distinct, bound)
+        return zero if d == 0 else product(e, b ** (e - 1), d)
+    if isinstance(expr, sp.log) and len(expr.args) == 1:
+        d = index_diff(expr.args[0], v, distinct, bound)
+        return zero if d == 0 else product(d, sp.Pow(expr.args[0], -1, evaluate=False))
+    if isinstance(expr, sp.core.function.AppliedUndef) and expr.func == sym.G:
+        hit = False
+        for arg in expr.args:
+            if not isinstance(arg, sp.Indexed):
+                raise _UnsupportedError(expr)
+            hit |= arg.base == v.base and _index_match(arg, v, distinct, bound)
+        return sp.Derivative(expr, v) if hit else zero
+    if isinstance(expr, sp.Sum):
+        if len(expr.limits) != 1:
+            raise _UnsupportedError(expr)
+        limit = expr.limits[0]
+        dummy, body = limit[0], expr.function
+        atoms = [a for a in body.atoms(sp.Indexed) if a.base == v.base and dummy in a.indices]
+        if distinct is None:
+            if atoms:  # a summed atom may be v itself: not a structural derivative
+                raise _UnsupportedError(expr)
+            inner = index_diff(body, v, None, bound)
+            return zero if inner == 0 else sp.Sum(inner, limit)
+        inner = index_diff(body, v, distinct, bound | {dummy})
+        out = [sp.Sum(inner, limit)] if inner != 0 else []
+        for atom in atoms:  # Σ_m ∂f/∂a(m) δ(a(m), v): the sum folds at m = v's index
+            value = None
+            for ai, vi in zip(atom.indices, v.indices, strict=True):
+                if ai == dummy:
+                    if value is not None and value != vi:
+                        raise _UnsupportedError(atom)
+                    value = vi
+                elif ai != vi:
+                    if not (ai in bound or frozenset((ai, vi)) in distinct or (ai.is_Integer and vi.is_Integer)):
+                        raise _UnsupportedError(atom)
+                    value = None
+                    break
+            if value is None:
+                continue
+            part = _zero_self_interference(index_diff(body, atom, None, bound).xreplace({dummy: value}))
+            for der in part.atoms(sp.Derivative):  # a folded ∂G/∂π_c with c at both ends is ambiguous
+                if sum(a == der.variables[0] for a in der.expr.args) > 1:
+                    raise _UnsupportedError(der)
+            if part != 0:
+                out.append(part)
+        return sp.Add(*out)
+    raise _UnsupportedError(expr)
+
+
 def gradient(expr: sp.Expr, wrt: sp.Indexed, distinct_indices: tuple[sp.Expr, ...]) -> sp.Expr:
-    """∂expr/∂wrt with the deltas resolved, the listed indices taken pairwise distinct."""
-    return collapse(sp.diff(expr, wrt), _distinct(*distinct_indices))
+    """∂expr/∂wrt with the deltas resolved, the listed indices taken pairwise distinct.
+
+    `index_diff` does it in one pass over the generic expression; outside its grammar (a custom
+    objective's functions) sympy's ``diff`` runs and `collapse` resolves the deltas it leaves.
+    """
+    distinct = _distinct(*distinct_indices)
+    try:
+        return index_diff(expr, wrt, distinct)
+    except _UnsupportedError:
+        return collapse(sp.diff(expr, wrt), distinct)
 
 
 @lru_cache(maxsize=8)
@@ -128,9 +247,7 @@ def role_terms(family: ConstraintFamily) -> tuple[RoleTerm, ...]:
     def add(role: str, base: sp.IndexedBase, grad: sp.Expr, dv: sp.Expr, price_idx: tuple, sums: tuple) -> None:
         if grad == 0:
             return
-        term = price[price_idx] * at_iterate(grad) * dv
-        for dummy, lo, hi in sums:
-            term = sp.Sum(term, (dummy, lo, hi))
+        term = new_sum(product(price[price_idx], at_iterate(grad), dv), *sums)
         out.append(RoleTerm(family.name, role, str(base.label), grad, term))
 
     # node i transmits on (i, k): blocks w.r.t. its own p_i, x_ik, π_i, summed over receivers k
@@ -138,11 +255,11 @@ def role_terms(family: ConstraintFamily) -> tuple[RoleTerm, ...]:
         grad = gradient(g, base[idx], (i, j, k))
         add("transmitter", base, grad, _delta(base, *idx), (i, k), ((k, *nodes),))
     # node i receives on (j, i): the π_k block with (i, k) -> (j, i)
-    grad = gradient(g, sym.pi[k], (i, j, k)).xreplace({i: j, k: i})  # simultaneous
+    grad = rename(gradient(g, sym.pi[k], (i, j, k)), {i: j, k: i})  # simultaneous
     add("receiver", sym.pi, grad, _delta(sym.pi, i), (j, i), ((j, *nodes),))
     # node i interferes with (j, k): the p_m, π_m blocks with (i, k, m) -> (j, k, i)
     for base in (sym.p, sym.pi):
-        grad = gradient(g, base[j], (i, j, k)).xreplace({i: j, j: i})  # simultaneous swap
+        grad = rename(gradient(g, base[j], (i, j, k)), {i: j, j: i})  # simultaneous swap
         add("interferer", base, grad, _delta(base, i), (j, k), ((j, *nodes), (k, *nodes)))
     # node i is the source of session q carried on (i', k): the r_q block
     if g.has(sym.r):
@@ -204,14 +321,110 @@ def proximal(bases: tuple[str, ...]) -> sp.Expr:
     return sym.tau / 2 * sp.Add(*(parts[b] for b in bases))
 
 
+def _new_sum(function: sp.Expr, limits: tuple[sp.Tuple, ...]) -> sp.Sum:
+    """A Sum over already-processed limits, without re-processing them (sympy's constructor
+    re-folds Piecewise over the whole body on every call)."""
+    obj = sp.Expr.__new__(sp.Sum)
+    obj._args = (function, *limits)
+    obj.is_commutative = function.is_commutative
+    return obj
+
+
+def new_sum(function: sp.Expr, *limits: tuple) -> sp.Expr:
+    """Σ over ``(dummy, lo, hi)`` limits, one Sum for all of them (as sympy denests), body as built."""
+    if function == 0:
+        return sp.S.Zero
+    return _new_sum(function, tuple(sp.Tuple(*lim) for lim in limits))
+
+
+def product(*factors: sp.Expr) -> sp.Expr:
+    """The product as is (unevaluated), its numeric coefficient first as the printers expect.
+
+    The factors of the linearized terms are large and already canonical; sympy's Mul would flatten
+    them again and rebuild every power, each with fresh assumption queries.
+    """
+    coeff, rest = sp.S.One, []
+    for f in factors:
+        for a in sp.Mul.make_args(f):
+            if a.is_Number:
+                coeff *= a
+            else:
+                rest.append(a)
+    if coeff == 0:
+        return sp.S.Zero
+    args = rest if coeff == 1 else [coeff, *rest]
+    if not args:
+        return coeff
+    return args[0] if len(args) == 1 else sp.Mul._from_args(tuple(args))
+
+
+def total(*terms: sp.Expr) -> sp.Expr:
+    """The sum as is (unevaluated), zeros dropped: like `product`, for the large linearized terms."""
+    args = tuple(t for t in terms if t != 0)
+    if not args:
+        return sp.S.Zero
+    return args[0] if len(args) == 1 else sp.Add._from_args(args)
+
+
+def rename(expr: sp.Expr, mapping: dict[sp.Basic, sp.Basic]) -> sp.Expr:
+    """``expr.xreplace(mapping)`` for a *renaming* (an IndexedBase for another, an index for another).
+
+    A renaming keeps the tree's structure, so the tree is rebuilt as is (``evaluate=False``): no
+    canonicalization and no assumption queries, which ``xreplace`` repeats on every Add, Pow and log
+    it rebuilds. The result is equal to the xreplace one up to the order of Add/Mul arguments.
+    """
+    memo: dict[sp.Basic, sp.Basic] = {}
+
+    def walk(e: sp.Basic) -> sp.Basic:
+        if e in mapping:
+            return mapping[e]
+        if not e.args:
+            return e
+        if e in memo:
+            return memo[e]
+        args = tuple(walk(a) for a in e.args)
+        if args == e.args:
+            out = e
+        elif e.is_Add or e.is_Mul:
+            out = e.func._from_args(args, e.is_commutative)
+        elif e.is_Pow:
+            out = sp.Pow(*args, evaluate=False)
+        elif isinstance(e, sp.Indexed):
+            out = sp.Indexed(*args)
+        elif isinstance(e, sp.Sum):
+            out = _new_sum(args[0], args[1:])
+        elif isinstance(e, sp.Derivative):
+            out = sp.Derivative(*args, evaluate=False)
+        elif isinstance(e, sp.Function):
+            out = e.func(*args, evaluate=False)
+        else:
+            out = e.func(*args)
+        memo[e] = out
+        return out
+
+    return walk(expr)
+
+
+_ITERATE = {sym.p: sym.p_t, sym.x: sym.x_t, sym.pi: sym.pi_t, sym.r: sym.r_t}
+
+
 def at_iterate(expr: sp.Expr) -> sp.Expr:
     """expr evaluated at the iterate v^t (every variable replaced by its current value)."""
-    return expr.xreplace({sym.p: sym.p_t, sym.x: sym.x_t, sym.pi: sym.pi_t, sym.r: sym.r_t})
+    return rename(expr, _ITERATE)
 
 
+@lru_cache(maxsize=32)
 def _at_iterate(family: ConstraintFamily) -> sp.Expr:
     """g̃_ik at its own linearization point v^t, which is g_ik(v^t): what the receiver measures."""
     return at_iterate(family.expr)
+
+
+def subproblem_pieces(f_i: sp.Expr, terms: tuple[RoleTerm, ...] | list[RoleTerm],
+                      bases: tuple[str, ...]) -> tuple[sp.Expr, ...]:
+    """The addends of f_i − Γ_i + τ/2 ‖v_i − v_i^t‖² over the blocks ``bases`` (the template's
+    printer and the role specialization work addend by addend)."""
+    return (f_i, *(product(sp.S.NegativeOne, t.term) for t in terms if t.base in bases),
+            proximal(bases) if bases else sp.S.Zero)
 
 
 def decompose_ncp(ncp: NCP, optimized_bases: tuple[str, ...]) -> Decomposition:
@@ -220,11 +433,13 @@ def decompose_ncp(ncp: NCP, optimized_bases: tuple[str, ...]) -> Decomposition:
     terms: list[RoleTerm] = []
     for fam in coupled:
         terms.extend(t for t in role_terms(fam) if t.base in optimized_bases)
-    Gamma_i = sp.Add(*(t.term for t in terms))
+    Gamma_i = total(*(t.term for t in terms))
     f_i, coupled_obj = own_objective(ncp)
-    sub = f_i - Gamma_i + proximal(optimized_bases)
+    sub = total(*subproblem_pieces(f_i, terms, optimized_bases))
     step = sym.alpha / sp.sqrt(sym.t_iter)
-    updates = {f.name: sym.positive_part(PRICE_OF[f.name][sym.i, sym.k] - step * _at_iterate(f)) for f in coupled}
+    updates = {f.name: sym.positive_part(total(PRICE_OF[f.name][sym.i, sym.k],
+                                               product(sp.S.NegativeOne, step, _at_iterate(f))))
+               for f in coupled}
     local = tuple(f.name for f in ncp.constraints if f.name not in PRICE_OF)
     return Decomposition(ncp, f_i, tuple(terms), Gamma_i, sub, updates,
                          {f.name: _at_iterate(f) for f in coupled}, local, coupled_obj)

@@ -75,8 +75,12 @@ def theta(tx: sp.Expr = sym.i, rx: sp.Expr = sym.k) -> sp.Expr:
 
 
 def capacity(tx: sp.Expr = sym.i, rx: sp.Expr = sym.k) -> sp.Expr:
-    """c_ik = W log2(1 + SINR_ik / Γ), the optimizers' smooth capacity model."""
-    return sym.W * sp.log(1 + sym.sinr(tx, rx) / sym.Gamma, 2)
+    """c_ik = W log2(1 + SINR_ik / Γ), the optimizers' smooth capacity model.
+
+    The log is built unevaluated: its argument cannot simplify, and sympy's log would spend most of
+    the NCP's construction time proving so through assumption queries on the interference Sum.
+    """
+    return sym.W * sp.log(1 + sym.sinr(tx, rx) / sym.Gamma, evaluate=False) / sp.log(2)
 
 
 def session_load(tx: sp.Expr = sym.i, rx: sp.Expr = sym.k) -> sp.Expr:

@@ -19,7 +19,7 @@ import sympy as sp
 from sympy.printing.str import StrPrinter
 
 from decomposition import symbols as sym
-from decomposition.decompose import Decomposition
+from decomposition.decompose import Decomposition, rename, subproblem_pieces
 from decomposition.ncp import ConstraintFamily
 
 _INDEX_NAMES = {sym.i: "self"}
@@ -113,6 +113,36 @@ def to_text(expr: sp.Expr) -> str:
     return KeywordPrinter({"order": "none"}).doprint(expr)  # args order: canonical, no costly sorting
 
 
+# what the printer and the specializer derived, by expression: shared by all shapes and directives
+# until `clear_caches` (which `decomposition.compile.clear_symbolic_caches` calls)
+_TEXTS: dict[sp.Basic, str] = {}
+_FROZEN: dict[tuple[sp.Basic, frozenset[str]], sp.Expr] = {}
+_OWN_BASES: dict[sp.Basic, frozenset[str]] = {}
+
+
+def clear_caches() -> None:
+    _TEXTS.clear()
+    _FROZEN.clear()
+    _OWN_BASES.clear()
+
+
+def _text(expr: sp.Expr) -> str:
+    if expr not in _TEXTS:
+        _TEXTS[expr] = to_text(expr)
+    return _TEXTS[expr]
+
+
+def _sum_text(terms: tuple[sp.Expr, ...]) -> str:
+    """The printed sum of ``terms``, written term by term (each printed once, then cached)."""
+    out = ""
+    for term in terms:
+        if term == 0:
+            continue
+        t = _text(term)
+        out = t if not out else (f"{out} - {t[1:]}" if t.startswith("-") else f"{out} + {t}")
+    return out or "0"
+
+
 @dataclass(frozen=True)
 class RoleShape:
     """The parts of a role that change the program text (cache key of `specialize`)."""
@@ -128,19 +158,36 @@ def _drop_zero_sums(expr: sp.Expr) -> sp.Expr:
     return expr.replace(lambda e: isinstance(e, sp.Sum) and e.function == 0, lambda e: sp.S.Zero)
 
 
+# a node's own blocks as they appear in the generic expressions, and their values at the iterate
+_OWN_ATOMS = {"pi": (sym.pi[sym.i], sym.pi_t[sym.i]), "p": (sym.p[sym.i], sym.p_t[sym.i]),
+              "x": (sym.x[sym.i, sym.k], sym.x_t[sym.i, sym.k]), "r": (sym.r[sym.q], sym.r_t[sym.q])}
+
+
+def frozen_bases(shape: RoleShape) -> frozenset[str]:
+    """The blocks a role does not optimize."""
+    return frozenset(b for b, on in (("pi", shape.optimizes_location), ("p", shape.optimizes_power),
+                                     ("x", shape.chooses_route), ("r", shape.optimizes_rate)) if not on)
+
+
+def _freeze(expr: sp.Expr, frozen: frozenset[str]) -> sp.Expr:
+    reps = {_OWN_ATOMS[b][0]: _OWN_ATOMS[b][1] for b in frozen}
+    return _drop_zero_sums(expr.xreplace(reps)) if reps else expr
+
+
 def specialize_expr(expr: sp.Expr, shape: RoleShape) -> sp.Expr:
     """Freeze the blocks a role does not optimize at their current values (the paper's Fig. 4)."""
-    i, k, q = sym.i, sym.k, sym.q
-    reps: dict[sp.Basic, sp.Basic] = {}
-    if not shape.optimizes_location:
-        reps[sym.pi[i]] = sym.pi_t[i]
-    if not shape.optimizes_power:
-        reps[sym.p[i]] = sym.p_t[i]
-    if not shape.chooses_route:
-        reps[sym.x[i, k]] = sym.x_t[i, k]
-    if not shape.optimizes_rate:
-        reps[sym.r[q]] = sym.r_t[q]
-    return _drop_zero_sums(expr.xreplace(reps)) if reps else expr
+    return _freeze(expr, frozen_bases(shape))
+
+
+def _specialized(expr: sp.Expr, shape: RoleShape) -> sp.Expr:
+    """`specialize_expr`, computed once per expression and set of frozen blocks it contains."""
+    if expr not in _OWN_BASES:
+        atoms = expr.atoms(sp.Indexed)
+        _OWN_BASES[expr] = frozenset(b for b, (atom, _) in _OWN_ATOMS.items() if atom in atoms)
+    key = (expr, frozen_bases(shape) & _OWN_BASES[expr])
+    if key not in _FROZEN:
+        _FROZEN[key] = _freeze(expr, key[1])
+    return _FROZEN[key]
 
 
 def _has_own_variable(expr: sp.Expr) -> bool:
@@ -150,7 +197,7 @@ def _has_own_variable(expr: sp.Expr) -> bool:
 
 def _constraint_line(fam: ConstraintFamily, expr: sp.Expr) -> str:
     rel = "==" if fam.equality else ">="
-    return f"  {fam.name}: {to_text(expr)} {rel} 0"
+    return f"  {fam.name}: {_text(expr)} {rel} 0"
 
 
 @dataclass(frozen=True)
@@ -173,30 +220,38 @@ _VAR_LINES = {
 
 
 def program_body(dec: Decomposition, shape: RoleShape | None, bases: tuple[str, ...]) -> ProgramBody:
-    """Template (shape None) or role-specialized body, printed with keywords."""
-    sub = dec.subproblem if shape is None else specialize_expr(dec.subproblem, shape)
+    """Template (shape None) or role-specialized body, printed with keywords.
+
+    The sub-problem is specialized addend by addend: a linearized term ν ∇g(v^t)ᵀ(v_i − v_i^t) of a
+    block the role does not optimize is zero (v_i = v_i^t), the own objective f_i has that block
+    frozen, and the proximal term keeps the optimized blocks only — the same expression as
+    `specialize_expr` of the whole sub-problem, each addend printed once for all roles.
+    """
     keep = bases if shape is None else tuple(
         b for b, on in (("p", shape.optimizes_power), ("x", shape.chooses_route), ("pi", shape.optimizes_location),
                         ("r", shape.optimizes_rate)) if on and b in bases)
+    f_i = dec.own_objective if shape is None else _specialized(dec.own_objective, shape)
+    pieces = subproblem_pieces(f_i, dec.role_terms, keep)
     lines = []
     for fam in dec.ncp.constraints:
         if fam.name in dec.price_updates:
             continue
-        expr = fam.expr if shape is None else specialize_expr(fam.expr, shape)
+        expr = fam.expr if shape is None else _specialized(fam.expr, shape)
         if _has_own_variable(expr) or (fam.name == "rate_min" and "r" in keep) or (
                 fam.name == "rate_max" and "r" in keep):
             if fam.indices == (sym.s,):
                 expr = expr.xreplace({sym.s: sym.q})
             lines.append(_constraint_line(fam, expr))
     updates = tuple(f"  {'MSG.lambda' if name == 'sinr' else 'MSG.mu'}[j,self] := "
-                    f"{to_text(expr.xreplace({sym.i: sym.j, sym.k: sym.i}))}"
+                    f"{_text(rename(expr, {sym.i: sym.j, sym.k: sym.i}))}"
                     for name, expr in dec.price_updates.items() if shape is None or shape.receives_links)
-    text = " ".join((to_text(sub), *updates, *lines))
+    objective = _sum_text(pieces)
+    text = " ".join((objective, *updates, *lines))
     used = {tok.split("[")[0] for tok in re.split(r"[\s()*+/-]+", text) if tok.startswith("MSG.")}
     if "MSR.gain_grad" in text or "MSR.intf_grad" in text:
         used.add("MSG.location")  # the gain gradient needs the other end's location
     used = sorted(used)
-    objective = to_text(sub) if keep else "(nothing: the node optimizes no variable)"
+    objective = objective if keep else "(nothing: the node optimizes no variable)"
     return ProgramBody(tuple(_VAR_LINES[b] for b in keep), objective, tuple(lines), updates, tuple(used))
 
 
