@@ -15,9 +15,7 @@ from __future__ import annotations
 import time
 from dataclasses import replace
 
-from decomposition import program as program_module
-from decomposition.compile import compile_directive
-from decomposition.decompose import _cached, role_terms, theta_gradient_blocks
+from decomposition.compile import clear_symbolic_caches, compile_directive
 from decomposition.directive import Directive
 from decomposition.state import NetworkState
 from swarm_env import scenarios
@@ -28,10 +26,7 @@ DIRECTIVE = Directive(objective="min_power", layers=("motion", "physical", "netw
 
 def run_once(scenario, state, cold: bool) -> tuple[float, int]:
     if cold:
-        _cached.cache_clear()
-        role_terms.cache_clear()
-        theta_gradient_blocks.cache_clear()
-        program_module._BODIES.clear()
+        clear_symbolic_caches()
     start = time.perf_counter()
     program = compile_directive(DIRECTIVE, scenario, state=state)
     programs = program.instantiate_all()

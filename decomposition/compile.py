@@ -7,6 +7,11 @@ and per-node sub-problems lazily).
 
 from __future__ import annotations
 
+import sympy.core.cache
+
+from decomposition import decompose as _decompose_module
+from decomposition import program as _program_module
+from decomposition import template as _template_module
 from decomposition.decompose import decompose
 from decomposition.detection import IndexSets
 from decomposition.directive import Directive
@@ -33,3 +38,16 @@ def compile_directive(directive: Directive, scenario: Scenario | str, *, state: 
 
 
 compile = compile_directive
+
+
+def clear_symbolic_caches() -> None:
+    """Forget everything the symbolic stages derived, so the next compile is *cold* (as for a directive
+    this process has never seen): decompositions, role terms, gradient blocks, at-iterate families,
+    printed and specialized bodies, and sympy's own expression cache."""
+    _decompose_module._cached.cache_clear()
+    _decompose_module.role_terms.cache_clear()
+    _decompose_module.theta_gradient_blocks.cache_clear()
+    _decompose_module._at_iterate.cache_clear()
+    _program_module._BODIES.clear()
+    _template_module.clear_caches()
+    sympy.core.cache.clear_cache()
