@@ -70,7 +70,7 @@ SC_END_OPEN = (
     "(within 0.4 kbit/s) to period 17 (23 in most runs), but from period 13 the simulation's flight "
     "backend slows R2 and R3 by its swarm-wide separation barrier, which the emulated autopilots (one "
     "vehicle each) lack; positions differ by 0.2-0.4 m and SwarmControl's routes differ from period 24. "
-    "End figure measured -1.7, -24.8, -3.1, -11.3, -11.2 % (seed 0), -18.5 % (seed 1)")
+    "End figure measured -1.7, -24.8, -3.1, -11.3, -11.2, -9.2 % (seed 0), -18.5 % (seed 1)")
 
 
 @pytest.mark.slow
