@@ -48,6 +48,8 @@ def clear_symbolic_caches() -> None:
     _decompose_module.role_terms.cache_clear()
     _decompose_module.theta_gradient_blocks.cache_clear()
     _decompose_module._at_iterate.cache_clear()
+    _decompose_module._proximal_part.cache_clear()
+    _decompose_module.proximal.cache_clear()
     _program_module._BODIES.clear()
     _template_module.clear_caches()
     sympy.core.cache.clear_cache()

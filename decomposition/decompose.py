@@ -135,7 +135,7 @@ def index_diff(expr: sp.Expr, v: sp.Indexed, distinct: set[frozenset] | None,
         if not (e.is_Number or isinstance(e, sp.Symbol)):
             raise _UnsupportedError(expr)
         d = index_diff(b, v, distinct, bound)
-        return zero if d == 0 else product(e, b ** (e - 1), d)
+        return zero if d == 0 else product(e, sp.Pow(b, e - 1, evaluate=False) if e != 2 else b, d)
     if isinstance(expr, sp.log) and len(expr.args) == 1:
         d = index_diff(expr.args[0], v, distinct, bound)
         return zero if d == 0 else product(d, sp.Pow(expr.args[0], -1, evaluate=False))
@@ -243,11 +243,12 @@ def role_terms(family: ConstraintFamily) -> tuple[RoleTerm, ...]:
     g = family.expr
     out: list[RoleTerm] = []
     nodes = (0, sym.n_nodes - 1)
+    memo: dict[sp.Basic, sp.Basic] = {}  # at_iterate of the blocks' common subexpressions, once
 
     def add(role: str, base: sp.IndexedBase, grad: sp.Expr, dv: sp.Expr, price_idx: tuple, sums: tuple) -> None:
         if grad == 0:
             return
-        term = new_sum(product(price[price_idx], at_iterate(grad), dv), *sums)
+        term = new_sum(product(price[price_idx], at_iterate(grad, memo), dv), *sums)
         out.append(RoleTerm(family.name, role, str(base.label), grad, term))
 
     # node i transmits on (i, k): blocks w.r.t. its own p_i, x_ik, π_i, summed over receivers k
@@ -309,16 +310,24 @@ class Decomposition:
     coupled_objective_terms: tuple[str, ...]
 
 
+@lru_cache(maxsize=8)
+def _proximal_part(base: str) -> sp.Expr:
+    i, k = sym.i, sym.k
+    # squares built as is: (v − v^t)² cannot simplify, and sympy's Pow would query assumptions to prove it
+    if base == "p":
+        return sp.Pow(_delta(sym.p, i), 2, evaluate=False)
+    if base == "x":
+        return new_sum(sp.Pow(_delta(sym.x, i, k), 2, evaluate=False), (k, 0, sym.n_nodes - 1))
+    if base == "pi":
+        return sym.sqnorm(_delta(sym.pi, i))
+    return new_sum(product(sym.own[sym.q, i], sp.Pow(_delta(sym.r, sym.q), 2, evaluate=False)),
+                   (sym.q, 0, sym.n_sessions - 1))
+
+
+@lru_cache(maxsize=32)
 def proximal(bases: tuple[str, ...]) -> sp.Expr:
     """τ/2 ‖v_i − v_i^t‖² over the node's variable blocks."""
-    i, k = sym.i, sym.k
-    parts = {
-        "p": _delta(sym.p, i) ** 2,
-        "x": sp.Sum(_delta(sym.x, i, k) ** 2, (k, 0, sym.n_nodes - 1)),
-        "pi": sym.sqnorm(_delta(sym.pi, i)),
-        "r": sp.Sum(sym.own[sym.q, i] * _delta(sym.r, sym.q) ** 2, (sym.q, 0, sym.n_sessions - 1)),
-    }
-    return sym.tau / 2 * sp.Add(*(parts[b] for b in bases))
+    return sym.tau / 2 * sp.Add(*(_proximal_part(b) for b in bases))
 
 
 def _new_sum(function: sp.Expr, limits: tuple[sp.Tuple, ...]) -> sp.Sum:
@@ -338,10 +347,11 @@ def new_sum(function: sp.Expr, *limits: tuple) -> sp.Expr:
 
 
 def product(*factors: sp.Expr) -> sp.Expr:
-    """The product as is (unevaluated), its numeric coefficient first as the printers expect.
+    """The product unevaluated (`symbols.canonical_mul`), numeric coefficients multiplied out.
 
-    The factors of the linearized terms are large and already canonical; sympy's Mul would flatten
-    them again and rebuild every power, each with fresh assumption queries.
+    The factors of the derivatives and linearized terms are large and already canonical; sympy's
+    Mul would flatten them again and rebuild every power, each with fresh assumption queries.
+    Powers of a common base are not combined (the chain rule here never makes any).
     """
     coeff, rest = sp.S.One, []
     for f in factors:
@@ -352,10 +362,9 @@ def product(*factors: sp.Expr) -> sp.Expr:
                 rest.append(a)
     if coeff == 0:
         return sp.S.Zero
-    args = rest if coeff == 1 else [coeff, *rest]
-    if not args:
+    if not rest:
         return coeff
-    return args[0] if len(args) == 1 else sp.Mul._from_args(tuple(args))
+    return sym.canonical_mul(*rest) if coeff == 1 else sym.canonical_mul(coeff, *rest)
 
 
 def total(*terms: sp.Expr) -> sp.Expr:
@@ -366,14 +375,15 @@ def total(*terms: sp.Expr) -> sp.Expr:
     return args[0] if len(args) == 1 else sp.Add._from_args(args)
 
 
-def rename(expr: sp.Expr, mapping: dict[sp.Basic, sp.Basic]) -> sp.Expr:
+def rename(expr: sp.Expr, mapping: dict[sp.Basic, sp.Basic],
+           memo: dict[sp.Basic, sp.Basic] | None = None) -> sp.Expr:
     """``expr.xreplace(mapping)`` for a *renaming* (an IndexedBase for another, an index for another).
 
     A renaming keeps the tree's structure, so the tree is rebuilt as is (``evaluate=False``): no
     canonicalization and no assumption queries, which ``xreplace`` repeats on every Add, Pow and log
     it rebuilds. The result is equal to the xreplace one up to the order of Add/Mul arguments.
     """
-    memo: dict[sp.Basic, sp.Basic] = {}
+    memo = {} if memo is None else memo  # shared by calls with the same mapping
 
     def walk(e: sp.Basic) -> sp.Basic:
         if e in mapping:
@@ -383,7 +393,7 @@ def rename(expr: sp.Expr, mapping: dict[sp.Basic, sp.Basic]) -> sp.Expr:
         if e in memo:
             return memo[e]
         args = tuple(walk(a) for a in e.args)
-        if args == e.args:
+        if all(a is b for a, b in zip(args, e.args, strict=True)):
             out = e
         elif e.is_Add or e.is_Mul:
             out = e.func._from_args(args, e.is_commutative)
@@ -408,9 +418,9 @@ def rename(expr: sp.Expr, mapping: dict[sp.Basic, sp.Basic]) -> sp.Expr:
 _ITERATE = {sym.p: sym.p_t, sym.x: sym.x_t, sym.pi: sym.pi_t, sym.r: sym.r_t}
 
 
-def at_iterate(expr: sp.Expr) -> sp.Expr:
+def at_iterate(expr: sp.Expr, memo: dict[sp.Basic, sp.Basic] | None = None) -> sp.Expr:
     """expr evaluated at the iterate v^t (every variable replaced by its current value)."""
-    return rename(expr, _ITERATE)
+    return rename(expr, _ITERATE, memo)
 
 
 @lru_cache(maxsize=32)

@@ -77,10 +77,12 @@ def theta(tx: sp.Expr = sym.i, rx: sp.Expr = sym.k) -> sp.Expr:
 def capacity(tx: sp.Expr = sym.i, rx: sp.Expr = sym.k) -> sp.Expr:
     """c_ik = W log2(1 + SINR_ik / Γ), the optimizers' smooth capacity model.
 
-    The log is built unevaluated: its argument cannot simplify, and sympy's log would spend most of
-    the NCP's construction time proving so through assumption queries on the interference Sum.
+    Built unevaluated, in sympy's canonical order (the same expression as the evaluated one): nothing
+    in it simplifies, and sympy's log, Pow and Mul would spend most of the NCP's construction time
+    proving so through assumption queries on the interference Sum.
     """
-    return sym.W * sp.log(1 + sym.sinr(tx, rx) / sym.Gamma, evaluate=False) / sp.log(2)
+    ratio = sym.canonical_add(sp.S.One, sym.canonical_mul(sym.sinr(tx, rx), sp.Pow(sym.Gamma, -1)))
+    return sym.canonical_mul(sym.W, sp.Pow(sp.log(2), -1), sp.log(ratio, evaluate=False))
 
 
 def session_load(tx: sp.Expr = sym.i, rx: sp.Expr = sym.k) -> sp.Expr:

@@ -16,6 +16,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import sympy as sp
+from sympy.core.add import _addsort
+from sympy.core.mul import _mulsort
 
 # index-set sizes: nodes and sessions
 n_nodes = sp.Symbol("n", integer=True, positive=True)
@@ -104,8 +106,37 @@ def interference(link_tx: sp.Expr, link_rx: sp.Expr) -> sp.Expr:
     return sp.Sum(chi[link_tx, link_rx, m] * gain(m, link_rx) * p[m], (m, 0, n_nodes - 1))
 
 
+def canonical_mul(*factors: sp.Expr) -> sp.Expr:
+    """The product in sympy's canonical argument order, without evaluating it.
+
+    For factors that do not combine (no common bases, at most one number): the result equals the
+    evaluated Mul, but none of the assumption queries that sympy's Mul and Pow make to find that out
+    (on a Sum of interference terms each costs milliseconds) is made.
+    """
+    args: list[sp.Expr] = []
+    for f in factors:
+        args.extend(sp.Mul.make_args(f))
+    if len(args) == 1:
+        return args[0]
+    _mulsort(args)
+    return sp.Mul._from_args(args)
+
+
+def canonical_add(*terms: sp.Expr) -> sp.Expr:
+    """The sum in sympy's canonical argument order, without evaluating it (terms that do not combine)."""
+    args: list[sp.Expr] = []
+    for t in terms:
+        args.extend(sp.Add.make_args(t))
+    if len(args) == 1:
+        return args[0]
+    _addsort(args)
+    return sp.Add._from_args(args)
+
+
 def sinr(link_tx: sp.Expr, link_rx: sp.Expr) -> sp.Expr:
-    return gain(link_tx, link_rx) * p[link_tx] / (N + interference(link_tx, link_rx))
+    """G_ik p_i / (N + Σ_m χ_ikm G_mk p_m), built without evaluation (`canonical_mul`)."""
+    return canonical_mul(gain(link_tx, link_rx), p[link_tx],
+                         sp.Pow(N + interference(link_tx, link_rx), -1, evaluate=False))
 
 
 @dataclass(frozen=True)

@@ -118,12 +118,12 @@ def to_text(expr: sp.Expr) -> str:
 _TEXTS: dict[sp.Basic, str] = {}
 _FROZEN: dict[tuple[sp.Basic, frozenset[str]], sp.Expr] = {}
 _OWN_BASES: dict[sp.Basic, frozenset[str]] = {}
+_HAS_OWN: dict[sp.Basic, bool] = {}
 
 
 def clear_caches() -> None:
-    _TEXTS.clear()
-    _FROZEN.clear()
-    _OWN_BASES.clear()
+    for cache in (_TEXTS, _FROZEN, _OWN_BASES, _HAS_OWN):
+        cache.clear()
 
 
 def _text(expr: sp.Expr) -> str:
@@ -191,8 +191,10 @@ def _specialized(expr: sp.Expr, shape: RoleShape) -> sp.Expr:
 
 
 def _has_own_variable(expr: sp.Expr) -> bool:
-    return any(isinstance(a, sp.Indexed) and str(a.base.label) in sym.VARIABLE_BASES
-               and (a.indices[0] == sym.i or str(a.base.label) == "r") for a in expr.atoms(sp.Indexed))
+    if expr not in _HAS_OWN:
+        _HAS_OWN[expr] = any(str(a.base.label) in sym.VARIABLE_BASES and (a.indices[0] == sym.i or str(
+            a.base.label) == "r") for a in expr.atoms(sp.Indexed))
+    return _HAS_OWN[expr]
 
 
 def _constraint_line(fam: ConstraintFamily, expr: sp.Expr) -> str:
