@@ -4,10 +4,13 @@
 
 Prints, per swarm size, the time of the network state (radio gains; measured by the nodes anyway,
 so not counted), then directive -> every node program ready (validate, NCP, decomposition, index
-sets, ``instantiate_all``): *cold* with every symbolic cache cleared (a directive this process has
-never seen), *warm* with the symbolic work cached (recompiling after a change of the scenario, the
-network state or the directive's numbers, holds and fixed hops), and *recompile*: a directive with
-a different hold set and speed limit. Targets: < 100 ms at 8 nodes, < 2 s at 1000 nodes.
+sets, ``instantiate_all``): *cold* with every symbolic cache cleared (`compile.clear_symbolic_caches`,
+sympy's own expression cache included: a directive this process has never seen), *warm* with the
+symbolic work cached (recompiling after a change of the scenario, the network state or the
+directive's numbers, holds and fixed hops), and *recompile*: a directive with a different hold set
+and speed limit. Then the cold figure of the rate directive (``max_log_rate``, physical +
+transport) on s3. Targets: < 100 ms at 8 nodes, < 2 s at 1000 nodes. The s1 row's cold figure is
+the first compile of the process, so it also carries sympy's one-time first-call costs.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from swarm_env import scenarios
 
 DIRECTIVE = Directive(objective="min_power", layers=("motion", "physical", "network"),
                       constraints={"min_sinr_db": 10.0})
+RATE_DIRECTIVE = Directive(objective="max_log_rate", layers=("physical", "transport"))
 
 
 def run_once(scenario, state, cold: bool) -> tuple[float, int]:
@@ -52,6 +56,13 @@ def main() -> None:
         warm = min(run_once(scenario, state, cold=False)[0] for _ in range(3))
         again = min(recompile_once(scenario, state, 0.5 + 0.1 * r) for r in range(3))
         print(f"{name:>10} {n:>6} {t_state:>10.3f} {cold:>9.3f} {warm:>9.3f} {again:>14.3f}")
+    s3 = scenarios.get("s3")
+    state = NetworkState.from_scenario(s3)
+    clear_symbolic_caches()
+    start = time.perf_counter()
+    programs = compile_directive(RATE_DIRECTIVE, s3, state=state).instantiate_all()
+    print(f"s3 ({len(programs)} nodes), {RATE_DIRECTIVE.objective} on {'+'.join(RATE_DIRECTIVE.layers)}: "
+          f"cold {time.perf_counter() - start:.3f} s")
 
 
 if __name__ == "__main__":

@@ -11,6 +11,14 @@ the gradient blocks are computed *once*, symbolically, for each role a node can 
 so each node solves  min_{v_i ∈ V_i}  ±f_i(v_i) − Γ_i + τ/2 ‖v_i − v_i^t‖²  (the DPL proximal term keeps
 the linear sub-problem bounded), and the receivers update ν_l(t) = [ν_l(t−1) − α(t) g̃_l(t−1)]⁺ with
 α(t) = α_0/√t. Because the blocks are generic in the indices, none of this grows with the swarm.
+
+The blocks are differentiated by `index_diff`, which resolves the Kronecker deltas of indexed
+derivatives while it differentiates (Σ_m f(m) δ(m, j) = f(j), known-distinct indices give 0), and the
+linearized terms are assembled unevaluated (`product`, `total`, `rename`): sympy's own ``diff`` +
+``simplify`` and its re-evaluation of every rebuilt Add/Pow (assumption queries on the interference
+Sum) were what made a cold compile cost a quarter of a second. The gradients are the expressions
+sympy's ``diff`` gives (with the deltas collapsed); the assembled sub-problem is the same up to the
+order of its addends.
 """
 
 from __future__ import annotations

@@ -5,9 +5,11 @@ node's own index prints as ``self``, its variables as ``opt_var.*``, its registe
 ``MSR.*`` / ``NET.*`` and its neighbors' values as ``MSG.*``. The interference sums become the
 measured ``MSR.intf`` (at the node's own receiver) or the received ``MSG.intf`` (a neighbor's).
 
-`specialize` applies a node's role symbolically (hold mode: π_i ↦ π_i^t, i.e. HW.location; fixed
+`specialize_expr` applies a node's role symbolically (hold mode: π_i ↦ π_i^t, i.e. HW.location; fixed
 next hop: x_ik ↦ x_ik^t; no power/rate: likewise); the result depends only on the role's *shape*,
-so it is cached and shared by every node with that shape.
+so it is cached and shared by every node with that shape. `program_body` specializes and prints the
+sub-problem addend by addend (a linearized term of a frozen block is zero), each addend printed
+once for all shapes (the caches are emptied by `clear_caches`).
 """
 
 from __future__ import annotations

@@ -110,3 +110,43 @@ def test_next_hop_candidates_carry_the_session_and_get_closer():
         if inst.base == "x":
             a = sets.index[inst.index[0]]
             assert sets.index[inst.index[1]] in sets.choice_links(a), name
+
+
+@pytest.mark.parametrize("objective", ["min_power", "max_log_rate"])
+def test_index_diff_equals_sympy_diff_on_the_coupling_families(objective):
+    """The one-pass differentiator gives sympy's diff with the Kronecker deltas collapsed, block by block."""
+    from decomposition.decompose import PRICE_OF, _distinct, collapse, index_diff
+
+    i, j, k, q = sym.i, sym.j, sym.k, sym.q
+    ncp = build_ncp(Directive(objective, ["physical", "transport"], constraints={"min_sinr_db": 5.0}))
+    families = [f for f in ncp.constraints if f.name in PRICE_OF]
+    assert families
+    distinct = _distinct(i, j, k)
+    for fam in families:
+        for wrt in (sym.p[i], sym.p[j], sym.p[k], sym.x[i, k], sym.x[j, k], sym.pi[i], sym.pi[j], sym.pi[k],
+                    sym.r[q]):
+            fast = index_diff(fam.expr, wrt, distinct)
+            assert fast == collapse(sp.diff(fam.expr, wrt), distinct), (fam.name, wrt)
+
+
+def test_gradient_outside_the_grammar_falls_back_to_sympy():
+    from decomposition.decompose import _distinct, _UnsupportedError, collapse, gradient, index_diff
+
+    i, j, k = sym.i, sym.j, sym.k
+    expr = sym.sqnorm(sym.pi[i] - sym.pi[j]) * sym.p[i]
+    with pytest.raises(_UnsupportedError):
+        index_diff(expr, sym.pi[i], _distinct(i, j, k))
+    assert gradient(expr, sym.pi[i], (i, j, k)) == collapse(sp.diff(expr, sym.pi[i]), _distinct(i, j, k))
+
+
+def test_clear_symbolic_caches_makes_the_next_compile_cold():
+    from decomposition.compile import clear_symbolic_caches
+
+    d = Directive("max_log_rate", ["physical", "transport"])
+    first = compile_directive(d, "s3")
+    text = first.template
+    assert compile_directive(d, "s3").decomposition is first.decomposition  # warm: the cached object
+    clear_symbolic_caches()
+    again = compile_directive(d, "s3")
+    assert again.decomposition is not first.decomposition  # derived again
+    assert again.decomposition.subproblem == first.decomposition.subproblem and again.template == text
