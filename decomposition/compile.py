@@ -50,6 +50,7 @@ def clear_symbolic_caches() -> None:
     _decompose_module._at_iterate.cache_clear()
     _decompose_module._proximal_part.cache_clear()
     _decompose_module.proximal.cache_clear()
+    _decompose_module._ATOMS.clear()
     _program_module._BODIES.clear()
     _template_module.clear_caches()
     sympy.core.cache.clear_cache()

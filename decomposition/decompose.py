@@ -106,8 +106,19 @@ def _index_match(a: sp.Indexed, v: sp.Indexed, distinct: set[frozenset] | None, 
 
 def _zero_self_interference(expr: sp.Expr) -> sp.Expr:
     """χ_ikm = 0 when m is an end of its own link."""
+    if not expr.has(sym.chi):
+        return expr
     ends = [a for a in expr.atoms(sp.Indexed) if a.base == sym.chi and a.indices[2] in a.indices[:2]]
     return expr.xreplace(dict.fromkeys(ends, sp.S.Zero)) if ends else expr
+
+
+_ATOMS: dict[sp.Basic, frozenset] = {}  # the Indexed atoms of the Sum bodies differentiated (cleared with the caches)
+
+
+def _indexed_atoms(expr: sp.Expr) -> frozenset:
+    if expr not in _ATOMS:
+        _ATOMS[expr] = frozenset(expr.atoms(sp.Indexed))
+    return _ATOMS[expr]
 
 
 def index_diff(expr: sp.Expr, v: sp.Indexed, distinct: set[frozenset] | None,
@@ -159,7 +170,7 @@ def index_diff(expr: sp.Expr, v: sp.Indexed, distinct: set[frozenset] | None,
             raise _UnsupportedError(expr)
         limit = expr.limits[0]
         dummy, body = limit[0], expr.function
-        atoms = [a for a in body.atoms(sp.Indexed) if a.base == v.base and dummy in a.indices]
+        atoms = [a for a in _indexed_atoms(body) if a.base == v.base and dummy in a.indices]
         if distinct is None:
             if atoms:  # a summed atom may be v itself: not a structural derivative
                 raise _UnsupportedError(expr)
@@ -181,7 +192,7 @@ def index_diff(expr: sp.Expr, v: sp.Indexed, distinct: set[frozenset] | None,
                     break
             if value is None:
                 continue
-            part = _zero_self_interference(index_diff(body, atom, None, bound).xreplace({dummy: value}))
+            part = _zero_self_interference(rename(index_diff(body, atom, None, bound), {dummy: value}))
             for der in part.atoms(sp.Derivative):  # a folded ∂G/∂π_c with c at both ends is ambiguous
                 if sum(a == der.variables[0] for a in der.expr.args) > 1:
                     raise _UnsupportedError(der)
@@ -335,7 +346,7 @@ def _proximal_part(base: str) -> sp.Expr:
 @lru_cache(maxsize=32)
 def proximal(bases: tuple[str, ...]) -> sp.Expr:
     """τ/2 ‖v_i − v_i^t‖² over the node's variable blocks."""
-    return sym.tau / 2 * sp.Add(*(_proximal_part(b) for b in bases))
+    return sym.canonical_mul(sp.S.Half, sym.tau, sym.canonical_add(*(_proximal_part(b) for b in bases)))
 
 
 def _new_sum(function: sp.Expr, limits: tuple[sp.Tuple, ...]) -> sp.Sum:

@@ -48,7 +48,9 @@ class KeywordPrinter(StrPrinter):
     printmethod = "_keywordstr"  # not Indexed._sympystr, which would bypass the keyword names
 
     def _idx(self, ix: sp.Expr) -> str:
-        return _INDEX_NAMES.get(ix, str(ix))
+        if ix in _INDEX_NAMES:
+            return _INDEX_NAMES[ix]
+        return ix.name if isinstance(ix, sp.Idx) else str(ix)
 
     def _print_Idx(self, expr: sp.Idx) -> str:  # noqa: N802 - sympy's printer protocol
         return self._idx(expr)
@@ -199,6 +201,13 @@ def _has_own_variable(expr: sp.Expr) -> bool:
     return _HAS_OWN[expr]
 
 
+def _update_line(name: str, expr: sp.Expr) -> str:
+    """The receiver's price update ν_ji := [...]⁺, written from node i's side (link (j, self))."""
+    if expr not in _TEXTS:
+        _TEXTS[expr] = to_text(rename(expr, {sym.i: sym.j, sym.k: sym.i}))
+    return f"  {'MSG.lambda' if name == 'sinr' else 'MSG.mu'}[j,self] := {_TEXTS[expr]}"
+
+
 def _constraint_line(fam: ConstraintFamily, expr: sp.Expr) -> str:
     rel = "==" if fam.equality else ">="
     return f"  {fam.name}: {_text(expr)} {rel} 0"
@@ -244,11 +253,10 @@ def program_body(dec: Decomposition, shape: RoleShape | None, bases: tuple[str, 
         if _has_own_variable(expr) or (fam.name == "rate_min" and "r" in keep) or (
                 fam.name == "rate_max" and "r" in keep):
             if fam.indices == (sym.s,):
-                expr = expr.xreplace({sym.s: sym.q})
+                expr = rename(expr, {sym.s: sym.q})
             lines.append(_constraint_line(fam, expr))
-    updates = tuple(f"  {'MSG.lambda' if name == 'sinr' else 'MSG.mu'}[j,self] := "
-                    f"{_text(rename(expr, {sym.i: sym.j, sym.k: sym.i}))}"
-                    for name, expr in dec.price_updates.items() if shape is None or shape.receives_links)
+    updates = tuple(_update_line(name, expr) for name, expr in dec.price_updates.items()
+                    if shape is None or shape.receives_links)
     objective = _sum_text(pieces)
     text = " ".join((objective, *updates, *lines))
     used = {tok.split("[")[0] for tok in re.split(r"[\s()*+/-]+", text) if tok.startswith("MSG.")}
