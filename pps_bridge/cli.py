@@ -91,6 +91,10 @@ def node_parser() -> argparse.ArgumentParser:
     p.add_argument("--solution-timeout", type=float, default=5.0)
     p.add_argument("--land-after", type=float, default=10.0, help="seconds of failsafe hold before landing")
     p.add_argument("--fence-margin", type=float, default=0.5, help="geofence = scenario room shrunk by this (m)")
+    p.add_argument("--separation-filter", action=argparse.BooleanOptionalAction, default=True,
+                   help="on-board separation filter: the simulation's separation barrier on the commanded motion, "
+                        "with the neighbors' position beacons (on by default where the scenario has a min "
+                        "separation; off: position targets are only moved out of the neighbors' balls)")
     p.add_argument("--origin", type=float, nargs=3, default=(0.0, 0.0, 0.0), metavar=("X", "Y", "Z"),
                    help="the swarm's origin in the scenario frame (m)")
     p.add_argument("--home-offset", type=float, nargs=3, default=None, metavar=("DX", "DY", "DZ"),
@@ -130,7 +134,8 @@ def _run_node(args: argparse.Namespace) -> int:
         medium=args.medium, message_size=args.message_size,
         seed=args.seed, stream_hz=args.stream_hz, on_exit=args.on_exit, heartbeat_timeout_s=args.heartbeat_timeout,
         peer_timeout_s=args.peer_timeout, solution_timeout_s=args.solution_timeout, land_after_s=args.land_after,
-        fence_margin_m=args.fence_margin, origin_m=tuple(args.origin), time_scale=args.time_scale,
+        fence_margin_m=args.fence_margin, separation_filter=args.separation_filter,
+        origin_m=tuple(args.origin), time_scale=args.time_scale,
         home_offset_m=None if args.home_offset is None else tuple(args.home_offset))
     node, start_m = build_node(options)
     stop = _stop_on_signals()

@@ -19,8 +19,11 @@ from pps_bridge.node import DEFAULT_PEER_DEADLINE, PpsNode
 from pps_bridge.peer import PeerCodec, PeerEndpoint
 from pps_bridge.radio import SimulatedRadio
 from pps_bridge.register import RegisterPlane
-from pps_bridge.safety import SetpointGuard, Watchdog
+from pps_bridge.safety import SeparationFilter, SetpointGuard, Watchdog
 from pps_bridge.setup import configure_node, env_options
+
+START_TOLERANCE_M = 0.01  # the mission starts with the vehicle this close to its scenario start position
+START_SPEED_MPS = 0.02  # ... and this slow
 
 
 @dataclass
@@ -53,6 +56,9 @@ class NodeOptions:
     land_after_s: float = 10.0
     require_peers: bool = True
     fence_margin_m: float = 0.5
+    # the on-board separation filter (the simulation's barrier on the commanded motion, with the neighbors'
+    # beacons); on where the scenario has a min separation > 0
+    separation_filter: bool = True
     telemetry_hz: float = 50.0  # LOCAL_POSITION_NED rate asked of the autopilot (fresher positions)
     time_scale: float = 1.0  # vehicle seconds per wall second (the emulators' --speed; 1 on real drones)
     origin_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # the swarm's origin in the scenario frame
@@ -64,6 +70,8 @@ def build_node(o: NodeOptions) -> tuple[PpsNode, np.ndarray]:
     """The node and the scenario position it must fly to before the mission starts."""
     if not (isinstance(o.time_scale, (int, float)) and 0 < o.time_scale < float("inf")):
         raise bridge_error("time_scale", o.time_scale, "a finite number > 0 (vehicle seconds per wall second)")
+    if not isinstance(o.separation_filter, bool):
+        raise bridge_error("separation_filter", o.separation_filter, (True, False))
     spec, policy, scenario = configure_node(o.scenario, o.agent, o.controller, env_options(o.message_size),
                                             **o.policy_options)
     index = spec.index
@@ -96,9 +104,12 @@ def build_node(o: NodeOptions) -> tuple[PpsNode, np.ndarray]:
     radio = SimulatedRadio(index, o.medium, spec.p_min_dbm, spec.p_max_dbm)
     watchdog = Watchdog(o.heartbeat_timeout_s, o.peer_timeout_s, o.solution_timeout_s, o.land_after_s,
                         require_peers=o.require_peers and n > 1)
+    separation = None
+    if o.separation_filter and driver is not None and scenario.flight.min_separation_m > 0:
+        separation = SeparationFilter.for_scenario(scenario, index)
     node = PpsNode(DecisionPlane(policy, spec, register), register, radio, peers, driver,
                    fixed_position_m=start_m if driver is None else None, watchdog=watchdog, on_exit=o.on_exit,
-                   position_report_hz=o.telemetry_hz, peer_deadline=o.peer_deadline)
+                   position_report_hz=o.telemetry_hz, peer_deadline=o.peer_deadline, separation=separation)
     node.telemetry_hz = o.telemetry_hz
     node.time_scale = float(o.time_scale)
     return node, start_m
@@ -118,7 +129,12 @@ def fly_to_start(node: PpsNode, start_m: np.ndarray, stop: threading.Event | Non
     driver.takeoff(float(start_m[2]))
     driver.set_position_target(start_m)
     deadline = time.monotonic() + timeout_s
-    while (driver.telemetry is None or np.linalg.norm(driver.telemetry.position_m - start_m) > 0.1) \
-            and time.monotonic() < deadline and not (stop and stop.is_set()):
+
+    def settled() -> bool:  # at the start position and stopped: the simulation starts there, at rest
+        tel = driver.telemetry
+        return tel is not None and float(np.linalg.norm(tel.position_m - start_m)) <= START_TOLERANCE_M \
+            and float(np.linalg.norm(tel.velocity_mps)) <= START_SPEED_MPS
+
+    while not settled() and time.monotonic() < deadline and not (stop and stop.is_set()):
         time.sleep(0.02)
     return time.monotonic() - t0

@@ -34,13 +34,16 @@ from pps_bridge.observation import PeerInbox, build_observation
 from pps_bridge.peer import PeerEndpoint
 from pps_bridge.radio import RadioMeasurement, SimulatedRadio
 from pps_bridge.register import RegisterPlane
-from pps_bridge.safety import SAFE_HOLD, SAFE_LAND, SAFE_OK, Watchdog, keep_separation
+from pps_bridge.safety import SAFE_HOLD, SAFE_LAND, SAFE_OK, SeparationFilter, Watchdog, keep_separation
 from swarm_env.environment.actions import MOTION_HOVER, MOTION_POSITION, MOTION_VELOCITY
 
 ON_EXIT = ("land", "hold")
 MAX_EXTRAPOLATION_S = 0.1  # wall seconds a telemetry report is moved on by its velocity at most
 ROUND_LOG = 1000  # the last rounds' records kept in the status
 DEFAULT_PEER_DEADLINE = 0.25  # the decision waits at most this fraction of the control period for peer messages
+BEACON_HZ = 50.0  # position beacons to the neighbors near enough for the separation filter (wall Hz, at most)
+MAX_BEACON_EXTRAPOLATION_S = 0.25  # wall seconds a neighbor's beacon is moved on by its velocity at most
+ACTIVATION_MARGIN_M = 0.25  # the filter takes over within the barrier's reach + this (estimates are not exact)
 
 
 @dataclass
@@ -54,6 +57,9 @@ class NodeStats:
     late_messages: int = 0  # peer messages that arrived after the round they were meant for was decided
     deadline_misses: int = 0  # rounds decided at the deadline without every expected neighbor's message
     peer_wait_s: list[float] = field(default_factory=list)  # per round: measurement → decision wait
+    beacons_sent: int = 0
+    beacons_received: int = 0
+    separation_updates: int = 0  # filtered velocity setpoints sent (the barrier bound)
 
 
 class NetworkTransport:
@@ -84,7 +90,8 @@ class PpsNode:
     def __init__(self, decision: DecisionPlane, register: RegisterPlane, radio: SimulatedRadio,
                  peers: PeerEndpoint, driver: MavlinkMotionDriver | None, *, fixed_position_m: Any = None,
                  watchdog: Watchdog | None = None, on_exit: str = "land", position_report_hz: float = 20.0,
-                 peer_deadline: float = DEFAULT_PEER_DEADLINE, round_sampling: bool = True) -> None:
+                 peer_deadline: float = DEFAULT_PEER_DEADLINE, round_sampling: bool = True,
+                 separation: SeparationFilter | None = None) -> None:
         if on_exit not in ON_EXIT:
             raise bridge_error("on_exit", on_exit, ON_EXIT)
         if not (isinstance(peer_deadline, (int, float)) and 0.0 <= peer_deadline < 1.0):
@@ -118,6 +125,17 @@ class PpsNode:
         self.decided_period = -1
         self.sample_due_s = math.inf
         self.sample_period = -1
+        if separation is not None and not isinstance(separation, SeparationFilter):
+            raise bridge_error("separation", type(separation).__name__, "a SeparationFilter or None")
+        if separation is not None and separation.index != spec.index:
+            raise bridge_error("separation index", separation.index, f"this node's index {spec.index}")
+        self.separation = separation
+        # what the node knows of the others' motion: index -> (position, velocity, wall time it held)
+        self.neighbor_state: dict[int, tuple[np.ndarray, np.ndarray, float]] = {}
+        self.motion_goal: tuple[str, np.ndarray] | None = None  # ("position", target) or ("velocity", v)
+        self.separating = False  # the filter streams velocity setpoints now
+        self._last_beacon_s = -math.inf
+        self._last_separation_s = -math.inf
 
     # --- one period ---------------------------------------------------------------------------
     def wall_period_s(self) -> float:
@@ -168,6 +186,8 @@ class PpsNode:
         for table, values in (("LUT_L1", meas.physical), ("LUT_L3", meas.network), ("LUT_L4", meas.transport)):
             self.register[table].write_many({k: np.asarray(v) for k, v in values.items()}, "radio", stamp)
         self.inbox.deliver(meas.period, hears)
+        if self.separation is not None:
+            self._learn_from_measurement(meas.network, time.monotonic())
         self._heard_last = {int(j) for j in np.flatnonzero(self.inbox.sent_period == meas.period - 1)}
         self.period = self.decided_period = meas.period
         obs = build_observation(self.spec.observation_space, self.register, self.inbox, meas.period, self.spec.hold,
@@ -217,25 +237,142 @@ class PpsNode:
         net = obs["L3_network"]
         near = np.asarray(net["neighbor_position_m"], dtype=float)[np.asarray(net["neighbor_in_range"], dtype=bool)]
         sep = self.spec.flight.min_separation_m
+        # with the on-board separation filter the targets are the simulation's (it keeps no target rule:
+        # its barrier keeps the separation); without it targets are moved out of the neighbors' balls
+        keep = (lambda t: np.asarray(t, dtype=float)) if self.separation is not None else (
+            lambda t: keep_separation(t, near, sep))
         if self.spec.hold or mode == MOTION_HOVER:
             if self.hover_target_m is None:
                 self.hover_target_m = here
-            target = self.hover_target_m if self.spec.hold else keep_separation(self.hover_target_m, near, sep)
-            self.driver.set_position_target(target)
+            target = self.hover_target_m if self.spec.hold else keep(self.hover_target_m)
+            self._set_goal("position", target)
         elif mode == MOTION_POSITION:
             self.hover_target_m = None
-            self.driver.set_position_target(keep_separation(action["position_m"], near, sep))
+            self._set_goal("position", keep(action["position_m"]))
         elif mode == MOTION_VELOCITY:
             # "this velocity for one control period" (the environment's meaning): streamed until the
             # period is over, then the vehicle holds where it is, so a late or lost next decision never
             # lets it run on
             self.hover_target_m = None
-            self.driver.set_velocity_target(action["velocity_mps"])
+            self._set_goal("velocity", action["velocity_mps"])
             self.velocity_until_s = time.monotonic() + self.spec.control_period_s / self.time_scale
             return
         tel = self.driver.telemetry
         if tel is not None:
             self.stats.telemetry_age_at_setpoint_s.append(time.monotonic() - tel.received_s)
+
+    def _set_goal(self, kind: str, value: Any) -> None:
+        """The motion the node wants (the guard's position target or velocity): sent as such, or, while
+        the separation filter is active, as the filtered velocity command toward it."""
+        goal = (kind, np.array(value, dtype=float))
+        self.motion_goal = goal
+        if self.driver is None:
+            return
+        if self.separation_step(force=True):
+            return
+        if kind == "position":
+            self.driver.set_position_target(goal[1])
+        else:
+            self.driver.set_velocity_target(goal[1])
+
+    # --- the on-board separation filter ---------------------------------------------------------
+    def own_motion(self, now: float | None = None) -> tuple[np.ndarray, np.ndarray] | None:
+        """The vehicle's position and velocity now: its last telemetry moved on by its velocity."""
+        tel = None if self.driver is None else self.driver.telemetry
+        if tel is None:
+            return None
+        now = time.monotonic() if now is None else now
+        age_s = min(max(now - tel.received_s, 0.0), MAX_EXTRAPOLATION_S)
+        v = np.asarray(tel.velocity_mps, dtype=float)
+        return np.asarray(tel.position_m, dtype=float) + v * (age_s * self.time_scale), v
+
+    def neighbor_positions(self, now: float | None = None) -> dict[int, np.ndarray]:
+        """Every other node's position as this node knows it now: its latest beacon (moved on by the
+        beacon's velocity) or the position in the last radio measurement."""
+        now = time.monotonic() if now is None else now
+        out = {}
+        for j, (p, v, t) in self.neighbor_state.items():
+            age_s = min(max(now - t, 0.0), MAX_BEACON_EXTRAPOLATION_S)
+            out[j] = p + v * (age_s * self.time_scale)
+        return out
+
+    def _learn_from_measurement(self, network: dict[str, Any], now: float) -> None:
+        """Neighbor positions from the radio measurement (kept where a beacon is fresher)."""
+        ids = np.asarray(network["neighbor_id"], dtype=np.int64).ravel()
+        pos = np.asarray(network["neighbor_position_m"], dtype=float).reshape(-1, 3)
+        heard = np.asarray(network["neighbor_in_range"], dtype=bool).ravel()  # others' positions read zero
+        for j, p, ok in zip(ids, pos, heard, strict=True):
+            j = int(j)
+            if not ok or j == self.spec.index or not 0 <= j < self.spec.num_nodes or not np.isfinite(p).all():
+                continue
+            old = self.neighbor_state.get(j)
+            if old is None or now - old[2] > 2.0 / BEACON_HZ:
+                self.neighbor_state[j] = (p.copy(), np.zeros(3), now)
+
+    def beacon_range_m(self) -> float:
+        """Neighbors within this distance get beacons: the barrier's reach plus the most two vehicles
+        can close in one control period (their positions from the radio are a period old)."""
+        assert self.separation is not None
+        return (self.separation.reach_m + ACTIVATION_MARGIN_M
+                + 2.0 * self.spec.flight.max_speed_mps * self.spec.control_period_s)
+
+    def send_beacon(self, now: float | None = None) -> None:
+        """Position beacon (position, velocity now) to the neighbors near enough to need it."""
+        if self.separation is None or self.fixed or self.driver is None:
+            return
+        now = time.monotonic() if now is None else now
+        if now - self._last_beacon_s < 1.0 / BEACON_HZ:
+            return
+        own = self.own_motion(now)
+        if own is None:
+            return
+        p, v = own
+        reach = self.beacon_range_m()
+        to = [j for j, q in self.neighbor_positions(now).items() if float(np.linalg.norm(q - p)) < reach]
+        self._last_beacon_s = now
+        if to:
+            self.peers.send(self.decided_period, np.concatenate([p, v]).astype(np.float32), kind="beacon", to=to)
+            self.stats.beacons_sent += 1
+
+    def separation_step(self, force: bool = False, now: float | None = None) -> bool:
+        """While the barrier binds (a neighbor near enough that the simulation's filter changes the
+        command): stream the filtered velocity command toward the motion goal (True); else (back to)
+        the goal itself, flown by the autopilot's own position loop (False)."""
+        f = self.separation
+        if f is None or self.driver is None or self.spec.hold or self.motion_goal is None:
+            return False
+        if self.safety_state != SAFE_OK or self.period < 0:
+            return False
+        now = time.monotonic() if now is None else now
+        if not force and now - self._last_separation_s < 0.5 / BEACON_HZ:
+            return self.separating
+        self._last_separation_s = now
+        own = self.own_motion(now)
+        if own is None:
+            return False
+        p, _ = own
+        neighbors = self.neighbor_positions(now)
+        near = f.near(p, neighbors, ACTIVATION_MARGIN_M)
+        kind, value = self.motion_goal
+        safe = None
+        if near:
+            command = f.position_command(p, self.driver.guard.position(value)) if kind == "position" else \
+                self.driver.guard.velocity(value, p)
+            filtered = f.filter(p, command, {j: neighbors[j] for j in near})
+            if not np.allclose(filtered, command, rtol=0.0, atol=1e-6):
+                safe = filtered
+        if safe is None:
+            if self.separating and not force:  # the barrier let go: the goal itself again
+                if kind == "position":
+                    self.driver.set_position_target(value)
+                else:
+                    self.driver.set_velocity_target(value)
+            self.separating = False
+            return False
+        self.separating = True
+        self.stats.separation_updates += 1
+        self.driver.set_velocity_target(safe)
+        return True
 
     # --- safety ---------------------------------------------------------------------------------
     def check_safety(self) -> str:
@@ -286,22 +423,33 @@ class PpsNode:
         now = time.monotonic() if now is None else now
         if not self.round_sampling or now < self.sample_due_s:
             return
-        self.sample_due_s = math.inf
+        due, self.sample_due_s = self.sample_due_s, math.inf
+        if self.stats.rounds and self.stats.rounds[-1]["period"] == self.sample_period:
+            self.stats.rounds[-1]["sample_late_s"] = now - due
         l0 = self.register["LUT_L0"]
         p, v = l0.get("position_m", default=None), l0.get("velocity_mps", default=None)
         if p is None or v is None:
             return
         tel = None if self.driver is None else self.driver.telemetry
-        if tel is not None:  # the position at the sample instant: the last report moved on by its velocity
-            age_s = min(max(now - tel.received_s, 0.0), MAX_EXTRAPOLATION_S)
+        if tel is not None:
+            # the position at the sample instant, however late this loop got to it: the last report
+            # moved on (or back, if it came after the instant) by its velocity
+            dt_s = min(max(due - tel.received_s, -MAX_EXTRAPOLATION_S), MAX_EXTRAPOLATION_S)
             p = np.asarray(tel.position_m, dtype=float) + np.asarray(tel.velocity_mps, dtype=float) * (
-                age_s * self.time_scale)
+                dt_s * self.time_scale)
             v = np.asarray(tel.velocity_mps, dtype=float)
         l0.write_many({"round_position_m": p, "round_velocity_mps": v, "round_period": self.sample_period}, "round")
         self.radio.report_position(p, v, self.sample_period)
 
     def poll_peers(self) -> None:
         for m in self.peers.poll():
+            if m.kind == "beacon":
+                if m.values.shape == (6,):
+                    self.neighbor_state[m.sender] = (m.values[:3].astype(float), m.values[3:].astype(float),
+                                                     time.monotonic())
+                    self.stats.beacons_received += 1
+                self.last_peer_s = time.monotonic()
+                continue
             if m.period < self.decided_period:
                 self.stats.late_messages += 1  # missed its round: used in the next one (deliver keeps it)
             self.inbox.offer(m)
@@ -313,12 +461,16 @@ class PpsNode:
             return
         self.velocity_until_s = math.inf
         if self.safety_state == SAFE_OK:
-            self.driver.set_position_target(self.driver.telemetry.position_m)
+            self._set_goal("position", self.driver.guard.position(self.driver.telemetry.position_m))
 
     def poll_once(self, timeout_s: float = 0.01) -> None:
         self.end_velocity_period()
         self.sample_round()
         self.poll_peers()
+        if self.separation is not None:
+            self.send_beacon()
+            self.separation_step()
+            timeout_s = min(timeout_s, 0.5 / BEACON_HZ)
         self.report_position()
         if self._waiting is not None:  # a round waits for peer messages: poll briefly, keep the timers
             self._decide_if_ready()
@@ -371,6 +523,9 @@ class PpsNode:
             "inbox_out_of_range": self.inbox.out_of_range, "rounds": self.stats.rounds,
             "late_messages": self.stats.late_messages, "deadline_misses": self.stats.deadline_misses,
             "peer_wait_s": self.stats.peer_wait_s,
+            "separation": None if self.separation is None else {
+                "beacons_sent": self.stats.beacons_sent, "beacons_received": self.stats.beacons_received,
+                "updates": self.stats.separation_updates},
             "setpoints_sent": d.setpoints_sent if d else 0, "mavlink_received": d.messages_received if d else 0,
             "mavlink_bad_packets": d.link.bad_packets if d else 0, "final_mode": d.mode if d else "",
         }

@@ -6,6 +6,10 @@ sequence number, the sender's clock and the control period it belongs to::
     magic "SCPM" | version u8 | sender u16 | seq u64 | time_s f64 | period i32 | count u16
     | count × float32 payload | HMAC-SHA256 (32 bytes) over everything before it
 
+Magic "SCPB" marks a position beacon (payload: position and velocity, world frame; the on-board
+separation filter's input), sent often but only to the neighbors near enough to need it; it shares
+the sender's sequence numbers and every check.
+
 Receivers drop, count and never raise on: malformed packets (size, magic, version, count,
 non-finite payload), unknown senders (not in the swarm or ourselves), forged packets (bad HMAC),
 replays (a sequence number already seen or older than a 64-packet window) and stale packets (sender
@@ -30,6 +34,8 @@ import numpy as np
 from pps_bridge.errors import bridge_error
 
 MAGIC = b"SCPM"
+BEACON_MAGIC = b"SCPB"  # the same packet, a position beacon (the on-board separation filter's input)
+KINDS = {MAGIC: "message", BEACON_MAGIC: "beacon"}
 VERSION = 1
 _HEADER = struct.Struct("!4sBHQdiH")
 _MAC_BYTES = 32
@@ -47,6 +53,7 @@ class PeerMessage:
     period: int
     values: np.ndarray
     received_s: float
+    kind: str = "message"  # or "beacon": position (3) and velocity (3), world frame
 
 
 @dataclass
@@ -88,12 +95,15 @@ class PeerCodec:
         self._window: dict[int, int] = {}  # bit b set: highest - b was seen
         self.counters = PeerCounters()
 
-    def encode(self, period: int, values: np.ndarray) -> bytes:
+    def encode(self, period: int, values: np.ndarray, kind: str = "message") -> bytes:
+        magic = {v: k for k, v in KINDS.items()}.get(kind)
+        if magic is None:
+            raise bridge_error("peer packet kind", kind, tuple(KINDS.values()))
         payload = np.asarray(values, dtype=">f4").ravel()
         if payload.size > MAX_FLOATS or not np.isfinite(payload).all():
             raise bridge_error("message", f"{payload.size} floats", f"at most {MAX_FLOATS} finite floats")
         self._seq += 1
-        body = _HEADER.pack(MAGIC, VERSION, self.node_index, self._seq, self.clock(), int(period),
+        body = _HEADER.pack(magic, VERSION, self.node_index, self._seq, self.clock(), int(period),
                             payload.size) + payload.tobytes()
         return body + hmac.new(self._key, body, hashlib.sha256).digest()
 
@@ -105,7 +115,7 @@ class PeerCodec:
             return None
         body, mac = bytes(packet[:-_MAC_BYTES]), bytes(packet[-_MAC_BYTES:])
         magic, version, sender, seq, time_s, period, count = _HEADER.unpack_from(body)
-        if magic != MAGIC or version != VERSION or len(body) != _HEADER.size + 4 * count:
+        if magic not in KINDS or version != VERSION or len(body) != _HEADER.size + 4 * count:
             c.malformed += 1
             return None
         if sender >= self.num_nodes or sender == self.node_index:
@@ -126,7 +136,7 @@ class PeerCodec:
             c.replayed += 1
             return None
         c.accepted += 1
-        return PeerMessage(sender, seq, time_s, period, values, now)
+        return PeerMessage(sender, seq, time_s, period, values, now, KINDS[magic])
 
     def _accept_seq(self, sender: int, seq: int) -> bool:
         highest = self._highest.get(sender)
@@ -170,17 +180,20 @@ class PeerEndpoint:
             raise bridge_error("peer_addresses", f"{len(self.peer_addresses)} addresses",
                                f"{self.codec.num_nodes}, one per node")
         self._rng = np.random.default_rng(self.seed)
+        self._beacon_rng = np.random.default_rng([self.seed, 1])  # beacons never shift the messages' losses
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
         self.sock.bind(self.bind_address)
         self.sock.setblocking(False)
 
-    def send(self, period: int, values: np.ndarray) -> None:
-        packet = self.codec.encode(period, values)
+    def send(self, period: int, values: np.ndarray, kind: str = "message", to: Sequence[int] | None = None) -> None:
+        """Send to every peer (or only to the indices ``to``); ``kind`` "beacon" for position beacons."""
+        packet = self.codec.encode(period, values, kind)
+        rng = self._rng if kind == "message" else self._beacon_rng
         for j, address in enumerate(self.peer_addresses):
-            if j == self.codec.node_index:
+            if j == self.codec.node_index or (to is not None and j not in to):
                 continue
-            if self.loss_prob > 0.0 and self._rng.random() < self.loss_prob:
+            if self.loss_prob > 0.0 and rng.random() < self.loss_prob:
                 self.codec.counters.lost_injected += 1
                 continue
             try:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -114,3 +115,131 @@ def keep_separation(target_m: ArrayLike, neighbors_m: ArrayLike, min_separation_
         if not moved:
             break
     return t
+
+
+class SeparationFilter:
+    """The on-board separation filter: the simulation's barrier (`swarm_env.flight.safety.SafetyFilter`)
+    applied to this vehicle's commanded velocity, with the neighbors as this node knows them.
+
+    The simulation filters every free node's velocity command with barrier constraints against every
+    other node (`SafetyFilter.filter_velocity`): against a free neighbor each of the two takes half of
+    the pair barrier (``v_i · n >= -min(k gap / 2, sqrt(a_b gap))``, both brake alike), against an
+    obstacle (hold or ground node) the node takes all of it (``min(k gap, sqrt(2 a_b gap))``). A
+    node's filtered row depends only on its own command and on the positions, so each node computing
+    its own row with the neighbors' positions gets exactly its share of the swarm-wide result: the
+    pair's motion is the simulation's. Here the same function runs on a swarm of this node and the
+    neighbors it knows (their scenario roles say which are free), with the scenario's room, speed,
+    acceleration and separation; there is no second copy of the rule.
+
+    ``position_command`` is the simulation's position loop (`swarm_env.flight.guidance`, the gain and
+    braking curve of the kinematic backend): with the filter active the node streams velocity
+    setpoints (the filtered command) instead of the position target, as the backend does every
+    physics step.
+    """
+
+    def __init__(self, index: int, bounds_min_m: ArrayLike, bounds_max_m: ArrayLike, free: ArrayLike,
+                 max_speed_mps: float, max_accel_mps2: float, min_separation_m: float) -> None:
+        from swarm_env.flight.base import FlightConfig
+        from swarm_env.flight.guidance import BRAKING_FRACTION, DEFAULT_POSITION_GAIN_PER_S
+
+        flags = np.asarray(free)
+        if flags.ndim != 1 or flags.size == 0 or flags.dtype != bool:
+            raise bridge_error("separation free", flags.tolist(), "a 1-D array of bools, one per node of the swarm")
+        n = int(flags.size)
+        if not (isinstance(index, (int, np.integer)) and 0 <= index < n):
+            raise bridge_error("separation index", index, f"an integer in [0, {n - 1}]")
+        lo = np.asarray(bounds_min_m, dtype=float)
+        hi = np.asarray(bounds_max_m, dtype=float)
+        if lo.shape != (3,) or hi.shape != (3,) or not (np.isfinite(lo).all() and np.isfinite(hi).all()):
+            raise bridge_error("separation bounds", (lo.tolist(), hi.tolist()), "two finite 3-vectors (min, max), m")
+        if not (hi > lo).all():
+            raise bridge_error("separation bounds max", hi.tolist(), f"> min {lo.tolist()} on every axis")
+        for name, value in (("max_speed_mps", max_speed_mps), ("max_accel_mps2", max_accel_mps2)):
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise bridge_error(f"separation {name}", value, "a finite number > 0")
+        if not (isinstance(min_separation_m, (int, float)) and math.isfinite(min_separation_m)
+                and min_separation_m > 0):
+            raise bridge_error("separation min_separation_m", min_separation_m, "a finite number > 0 (m)")
+        self.index = int(index)
+        self.free = flags.copy()
+        self.max_speed_mps = float(max_speed_mps)
+        self.gain_per_s = DEFAULT_POSITION_GAIN_PER_S
+        self.braking_accel_mps2 = BRAKING_FRACTION * float(max_accel_mps2)
+        self._config_args = dict(bounds_min_m=lo, bounds_max_m=hi, max_speed_mps=float(max_speed_mps),
+                                 max_accel_mps2=float(max_accel_mps2), min_separation_m=float(min_separation_m))
+        self._config_type = FlightConfig
+        self._filters: dict[tuple[int, ...], Any] = {}
+        # beyond this distance from every neighbor no constraint can bind (the simulation's own reach)
+        self.reach_m = float(self._filter_for((self.index,))._pair_reach_m)
+
+    @classmethod
+    def for_scenario(cls, scenario: Any, index: int) -> SeparationFilter:
+        """The filter of node ``index`` of a `swarm_env` scenario (its room, flight limits and roles)."""
+        fl = scenario.flight
+        free = np.array([nd.movable for nd in scenario.nodes], dtype=bool)
+        return cls(index, scenario.bounds.min_m, scenario.bounds.max_m, free, fl.max_speed_mps,
+                   fl.max_accel_mps2, fl.min_separation_m)
+
+    def _filter_for(self, members: tuple[int, ...]) -> Any:
+        filt = self._filters.get(members)
+        if filt is None:
+            from swarm_env.flight.safety import SafetyFilter
+
+            idx = list(members)
+            free = self.free[idx]
+            config = self._config_type(hold=~free, static=np.zeros(len(idx), dtype=bool), **self._config_args)
+            filt = self._filters[members] = SafetyFilter(config)
+        return filt
+
+    def position_command(self, position_m: ArrayLike, target_m: ArrayLike) -> np.ndarray:
+        """The simulation's position-loop velocity command toward ``target_m`` (m/s, world frame)."""
+        from swarm_env.flight.guidance import position_to_velocity
+
+        p = _vector3("separation position_m", position_m)
+        t = _vector3("separation target_m", target_m)
+        return position_to_velocity((t - p)[None, :], self.gain_per_s, self.max_speed_mps,
+                                    self.braking_accel_mps2)[0]
+
+    def near(self, position_m: ArrayLike, neighbors_m: dict[int, ArrayLike], extra_m: float = 0.0) -> list[int]:
+        """The neighbors (index order) closer than the barrier's reach (+ ``extra_m``)."""
+        p = _vector3("separation position_m", position_m)
+        out = []
+        for j in sorted(neighbors_m):
+            if not (isinstance(j, (int, np.integer)) and 0 <= j < self.free.size) or j == self.index:
+                raise bridge_error("separation neighbor index", j,
+                                   f"an integer in [0, {self.free.size - 1}] other than {self.index}")
+            q = _vector3(f"separation neighbor {j} position_m", neighbors_m[j])
+            if float(np.linalg.norm(q - p)) < self.reach_m + extra_m:
+                out.append(int(j))
+        return out
+
+    def filter(self, position_m: ArrayLike, command_mps: ArrayLike, neighbors_m: dict[int, ArrayLike]) -> np.ndarray:
+        """This node's velocity command made safe against ``neighbors_m`` ({index: position}, world
+        frame): the row the simulation's swarm-wide filter gives this node for the same positions."""
+        p = _vector3("separation position_m", position_m)
+        v = _vector3("separation command_mps", command_mps)
+        speed = float(np.linalg.norm(v))
+        if speed > self.max_speed_mps:  # the simulation's commands are within the speed limit already
+            v = v * (self.max_speed_mps / speed)
+        near = self.near(p, neighbors_m)
+        members = tuple(sorted([self.index, *near]))
+        positions = np.array([p if j == self.index else _vector3("", neighbors_m[j]) for j in members])
+        velocities = np.zeros_like(positions)
+        own = members.index(self.index)
+        velocities[own] = v
+        filt = self._filter_for(members)
+        if not self.free[self.index]:
+            return v  # hold and ground nodes are obstacles: never altered
+        filt.reset()  # the neighbors' positions are estimates that jump: no pair list carried over
+        filt.filter_velocity(positions, velocities)
+        return velocities[own].copy()
+
+
+def _vector3(name: str, value: ArrayLike) -> np.ndarray:
+    try:
+        v = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise bridge_error(name, value, "3 finite numbers") from None
+    if v.shape != (3,) or not np.isfinite(v).all():
+        raise bridge_error(name, v.tolist() if v.ndim else value, "3 finite numbers")
+    return v
