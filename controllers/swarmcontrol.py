@@ -152,6 +152,8 @@ class SwarmControlPolicy:
         options = dict(self.solver_options)
         if directive.objective == "max_log_rate":
             options = {**BACKLOG_PRICE_OPTIONS, **options}
+        if options.get("prices") == "model":  # the env stamps no prices into packets: path prices travel
+            options.setdefault("dynamics", "relaxed")  # hop by hop, where the relaxed dynamics are stable
         solver = node.solver(**options)
         lo = float(directive.constraint("p_min_dbm", self.agent, spec.p_min_dbm))
         hi = float(directive.constraint("p_max_dbm", self.agent, spec.p_max_dbm))

@@ -26,6 +26,7 @@ from scipy.sparse.csgraph import shortest_path
 from decomposition.directive import Directive
 from decomposition.state import RANGE_SNR_DB, NetworkState
 from decomposition.symbols import SYMBOLS
+from swarm_env.network import trace_path
 from swarm_env.radio.range import in_radio_range
 from swarm_env.scenario import Scenario
 from swarm_env.units import dbm_to_w
@@ -73,6 +74,13 @@ class IndexSets:
         e_tx, e_rx = np.nonzero(reach)
         is_relay = np.array([rl == "relay" for rl in roles])
         carrier = is_relay[None, :] | (np.arange(n)[None, :] == src[:, None])  # (S, N)
+        # any drone forwards what the network's routes give it: a node on a session's current route
+        # (e.g. another session's source in a generated swarm) carries that session too
+        for sess in range(len(src)):
+            path = trace_path(state.next_hop[sess], int(src[sess]), int(dst[sess])) \
+                if state.session_active[sess] else None
+            if path is not None:
+                carrier[sess, list(path[:-1])] = True
         carrier &= np.arange(n)[None, :] != dst[:, None]
         closer = (hops[:, e_rx] == hops[:, e_tx] - 1) & carrier[:, e_tx] & np.isfinite(hops[:, e_tx])
         # a next hop carries the session on (a relay) or is its destination; never its own source

@@ -14,6 +14,7 @@ time of every iteration.
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from collections.abc import Sequence
@@ -24,7 +25,7 @@ import numpy as np
 from decomposition.directive import Directive
 from decomposition.roles import NodeRole
 from decomposition.solvers import make_node_solver
-from decomposition.solvers.base import InLink, NodeInputs, NodeSolution, NodeSolver, OutLink
+from decomposition.solvers.base import InLink, MessageLayout, NodeInputs, NodeSolution, NodeSolver, OutLink
 from decomposition.state import LinkSet, NetworkState
 from swarm_env.messages import MessageChannel
 from swarm_env.network import trace_path
@@ -103,9 +104,41 @@ class Measurements:
                    tuple(paths))
 
 
+def ack_feedback(measured: Measurements, links: LinkSet, layout: MessageLayout,
+                 last_messages: np.ndarray | None) -> dict[int, tuple[float, int]]:
+    """session -> (Σ λ_l over its path, hops): what its ACKs carry back to the source.
+
+    Every receiver stamps the price it computed for the in-link a packet arrived on (the λ_l of its last
+    broadcast) into the packet; the destination echoes the sum, so the source learns its path price
+    within one period (REM/ECN-style in-band marking, MATH.md §4 "from ACK piggyback") instead of one
+    hop per iteration through the control messages. Sessions with a link whose receiver has not yet
+    published a price get none.
+    """
+    if last_messages is None:
+        return {}
+    index = {(int(a), int(b)): k for k, (a, b) in enumerate(zip(links.tx, links.rx, strict=True))}
+    out = {}
+    for s, path in enumerate(measured.paths):
+        if path is None or len(path) < 2:
+            continue
+        total = 0.0
+        for a, b in itertools.pairwise(path):
+            if (a, b) not in index:
+                break
+            slots = layout.slots(last_messages[b])
+            hit = np.flatnonzero(slots[:, 0] == a)
+            if hit.size == 0:
+                break
+            total += float(slots[hit[0], 2])
+        else:
+            out[s] = (total, len(path) - 1)
+    return out
+
+
 def build_inputs(index: int, state: NetworkState, links: LinkSet, scenario: Scenario, power_w: np.ndarray,
                  rates_bps: np.ndarray, p_limits_w: tuple[np.ndarray, np.ndarray], hears: np.ndarray,
-                 inbox: dict[int, np.ndarray], step: int, measured: Measurements | None = None) -> NodeInputs:
+                 inbox: dict[int, np.ndarray], step: int, measured: Measurements | None = None,
+                 ack: dict[int, tuple[float, int]] | None = None) -> NodeInputs:
     """Node ``index``'s measurements of the true network, plus its inbox (see the module docstring)."""
     m = Measurements.take(state, links, scenario, power_w, rates_bps) if measured is None else measured
     src, dst = scenario.session_endpoints()
@@ -133,6 +166,8 @@ def build_inputs(index: int, state: NetworkState, links: LinkSet, scenario: Scen
         destination_of=tuple(int(s) for s in np.flatnonzero(dst == index) if state.session_active[s]),
         max_speed_mps=float(scenario.flight.max_speed_mps), period_s=float(scenario.control_period_s),
         inbox=inbox,
+        ack_path_price={s: q for s, (q, _) in (ack or {}).items() if src[s] == index},
+        ack_hops={s: h for s, (_, h) in (ack or {}).items() if src[s] == index},
     )
 
 
@@ -192,18 +227,22 @@ def run_distributed(directive: Directive, scenario: Scenario, state: NetworkStat
     rec: dict[str, list] = {k: [] for k in ("p", "r", "obj", "dobj", "viol", "t", "ts", "nh", "pos")}
     failures: list[tuple[int, int, str]] = []
     inbox = channel.inbox()
+    last_messages = None
     for it in range(iterations):
         t0 = time.perf_counter()
         inputs = []
         measured = Measurements.take(state, links, scenario, power, rates)
+        ack = ack_feedback(measured, links, programs[0].layout, last_messages)
         for i in range(n):
             got = {int(j): inbox.values[i, j].astype(float) for j in np.flatnonzero(inbox.valid[i])}
-            inputs.append(build_inputs(i, state, links, scenario, power, rates, p_limits, hears, got, it, measured))
+            inputs.append(build_inputs(i, state, links, scenario, power, rates, p_limits, hears, got, it, measured,
+                                       ack))
         t1 = time.perf_counter()
         results: list[tuple[NodeSolution, np.ndarray]] = [prog.step(inp) for prog, inp in zip(programs, inputs,
                                                                                                 strict=True)]
         solve_time = time.perf_counter() - t1
         messages = np.stack([msg for _, msg in results])
+        last_messages = messages
         new_power = power.copy()
         new_hop = state.next_hop.copy()
         new_pos = state.positions_m.copy()

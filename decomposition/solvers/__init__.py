@@ -68,5 +68,6 @@ def make_node_solver(program_or_directive: Any, role: NodeRole, scenario: Scenar
         return LogRateSolver(
             layout, scenario.channel, optimizes_power=role.optimizes_power and directive.optimizes("physical"),
             rate_sessions=tuple(role.optimizes_rate) if directive.optimizes("transport") else (),
-            rate_limits_bps=limits, utility="log" if directive.objective == "max_log_rate" else "linear", **options)
+            rate_limits_bps=limits, utility="log" if directive.objective == "max_log_rate" else "linear",
+            **{"session_min_rates_bps": tuple(s.min_rate_bps for s in scenario.sessions), **options})
     raise ValueError(f"no node solver for objective {directive.objective!r}")

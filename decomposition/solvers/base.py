@@ -158,6 +158,11 @@ class NodeInputs:
     # bits and the rate it sent on in the last period. Only the backlog-price programs read them.
     queue_bits: Mapping[int, float] = field(default_factory=dict)
     forwarded_bps: Mapping[int, float] = field(default_factory=dict)
+    # LUT_L4 transport feedback of the sessions it sources: the path price its ACKs carry back (the sum of
+    # the link prices the receivers stamped into the data packets one period ago, as REM/ECN marks) and
+    # the path's hop count. Empty where the data plane does not stamp prices (then path_price messages).
+    ack_path_price: Mapping[int, float] = field(default_factory=dict)
+    ack_hops: Mapping[int, int] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)

@@ -2,6 +2,15 @@
 
 Every node runs the same program; which parts are active follows from its role and its links.
 
+Two dynamics. ``dynamics="scale"`` (the default with model prices and log utility, what the
+harness and the benchmark run): the SCALE-tracking primal-dual of `decomposition.solvers.scale_dynamics`
+— prices on the SCALE surrogate around a slowly moving per-link anchor, the price ceiling 1/r_min,
+a normalised, extrapolated gradient step on the log-power, hop-damped source rates, and the path
+price from the ACK feedback when the data plane stamps prices (``NodeInputs.ack_path_price``). It
+reaches 1 % of the centralized optimum on 100- and 1 000-node swarms where the relaxed dynamics
+diverge. ``dynamics="relaxed"`` (backlog prices, and the env's model-price programs, whose path prices
+travel hop by hop): the updates below, as measured in the controller comparisons.
+
 Receiver part (per incoming link l, with c_l from the measured SINR by ``shannon_capacity_bps``):
 
 * congestion price, multiplicative (scale-free) form: λ_l ← λ_l·exp(a·clip(load_l/c_l − 1, −1, 1)),
@@ -76,6 +85,7 @@ import math
 
 import numpy as np
 
+from decomposition.solvers import scale_dynamics as sd
 from decomposition.solvers.base import (
     NO_PRICE,
     SLOT_WIDTH,
@@ -92,6 +102,7 @@ from swarm_env.radio.sinr import channel_leakage_matrix
 LAMBDA_FLOOR = 1e-15  # 1/(bit/s): far below any price that matters (1/R_b ≈ 4e-6)
 LAMBDA_CEIL = 1e6  # keeps m_l = ψ_l/I_l within float32 when a link's capacity collapses
 PRICE_MODES = ("model", "backlog")
+DYNAMICS = ("scale", "relaxed")
 DEFAULT_SNR_FLOOR_DB = 13.0  # 1 % PER of 1024-byte GMSK packets (11.7 dB) plus a margin
 SERVICE_FLOOR_BPS = 1e3  # f_0: the service rate a backlog is divided by on a link that sent nothing
 
@@ -107,8 +118,33 @@ class LogRateSolver(GuardedSolver):
                  hop_hint: int = 3, weights: dict[int, float] | None = None,
                  rate_smoothing: float = 1.0, rate_gain: float = 0.1, price_floor: float = 1e-3,
                  prices: str = "model", backlog_target_bits: float = 2 * 8192.0, rate_growth: float = 1.25,
-                 snr_floor_db: float | None = None, collision_prices: bool = True) -> None:
+                 snr_floor_db: float | None = None, collision_prices: bool = True, dynamics: str | None = None,
+                 anchor_smoothing: float = sd.ANCHOR_SMOOTHING, power_gain: float = sd.POWER_GAIN,
+                 rate_hops_gain: float = sd.RATE_HOPS_GAIN, price_ceiling: float = sd.PRICE_CEILING,
+                 extrapolation: float = sd.EXTRAPOLATION,
+                 session_min_rates_bps: tuple[float, ...] | None = None) -> None:
         super().__init__(layout)
+        if dynamics is None:
+            dynamics = "scale" if prices == "model" and utility == "log" else "relaxed"
+        if dynamics not in DYNAMICS:
+            raise ValueError(f"dynamics: got {dynamics!r}; allowed: {', '.join(DYNAMICS)}")
+        if dynamics == "scale" and (prices != "model" or utility != "log"):
+            raise ValueError(f"dynamics: 'scale' needs prices 'model' and utility 'log'; got prices {prices!r}, "
+                             f"utility {utility!r}")
+        for name, value in (("anchor_smoothing", anchor_smoothing), ("power_gain", power_gain),
+                            ("rate_hops_gain", rate_hops_gain), ("price_ceiling", price_ceiling)):
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
+                raise ValueError(f"{name}: got {value!r}; allowed: a finite number > 0")
+        self.dynamics = dynamics
+        self.anchor_smoothing = float(anchor_smoothing)
+        self.power_gain = float(power_gain)
+        self.rate_hops_gain = float(rate_hops_gain)
+        self.price_ceiling = float(price_ceiling)
+        self.extrapolation = float(extrapolation)
+        self.session_min_rates = None if session_min_rates_bps is None else tuple(float(r) for r in
+                                                                                  session_min_rates_bps)
+        self.log_anchor: dict[int, float] = {}  # incoming link (by transmitter) -> ln z0_l (scale dynamics)
+        self.previous_terms: tuple[float, float] | None = None  # (A, B) of the last power step (scale dynamics)
         self.params = channel
         self.gap = fit_gap(channel).gap_linear
         self.zeta = channel_leakage_matrix(channel.num_channels, channel.adjacent_channel_leakage)
@@ -158,11 +194,17 @@ class LogRateSolver(GuardedSolver):
             if self.prices == "backlog":
                 lam = self._backlog_price_of(inputs, link.tx, link.sessions)
                 tolerated, weight = self._collision_terms(inputs, link, lam)
+            elif self.dynamics == "scale":
+                lam, slope = self._scale_price(link)
+                tolerated, weight = 0.0, 0.0
             else:
                 lam = self._model_price(link)
                 tolerated, weight = 0.0, 0.0
             self.lam[link.tx] = lam
-            psi = lam * link.sinr * float(capacity_sinr_derivative(link.sinr, self.gap, self.params))
+            if self.dynamics == "scale":
+                psi = lam * slope
+            else:
+                psi = lam * link.sinr * float(capacity_sinr_derivative(link.sinr, self.gap, self.params))
             slots[k] = (link.tx, link.channel, lam, psi, psi / link.interference_w, tolerated, weight)
         return slots
 
@@ -176,6 +218,28 @@ class LogRateSolver(GuardedSolver):
             lam *= math.exp(self.price_gain * min(max(link.load_bps / cap - 1.0, -1.0), 1.0))
         floor = self.price_floor / (self.hop_hint * cap) if self.utility == "log" else self.price_floor
         return min(max(lam, floor, LAMBDA_FLOOR), LAMBDA_CEIL)
+
+    def _scale_price(self, link) -> tuple[float, float]:
+        """(λ_l, ∂ĉ_l/∂ln SINR) on the SCALE surrogate around the link's slowly moving anchor
+        (`scale_dynamics`); the price ceiling is 1/r_min of the link's sessions."""
+        log_z = math.log(max(link.sinr, sd.TINY) / self.gap)
+        log_z0 = self.log_anchor.get(link.tx)
+        log_z0 = log_z if log_z0 is None else float(sd.anchor_update(log_z0, log_z, self.anchor_smoothing))
+        self.log_anchor[link.tx] = log_z0
+        alpha, beta = sd.scale_weights(log_z0)
+        width, rb = self.params.capacity_bandwidth_hz, self.params.raw_bit_rate_bps
+        cap = float(sd.surrogate_capacity(log_z, alpha, beta, width, rb))
+        lam = self.lam.get(link.tx)
+        if lam is None:
+            lam = 1.0 / (self.hop_hint * cap)
+        else:
+            lam = float(sd.price_update(lam, link.load_bps, cap, self.price_gain, 0.0, math.inf))
+        floors = [self.session_min_rates[s] for s in link.sessions if self.session_min_rates is not None
+                  and 0 <= s < len(self.session_min_rates) and self.session_min_rates[s] > 0.0]
+        ceiling = self.price_ceiling / min(floors) if floors else LAMBDA_CEIL
+        floor = self.price_floor / (self.hop_hint * cap)
+        lam = min(max(lam, floor, LAMBDA_FLOOR), ceiling, LAMBDA_CEIL)
+        return lam, float(sd.surrogate_slope(alpha, cap, width, rb))
 
     def _collision_terms(self, inputs: NodeInputs, link, lam: float) -> tuple[float, float]:
         """(T_l, w_l) of an in-link: the interference one concurrent sender may add before its packets
@@ -230,11 +294,8 @@ class LogRateSolver(GuardedSolver):
         return dict.fromkeys(sessions, lam)
 
     # -- transmitter -----------------------------------------------------------------------------
-    def _power(self, inputs: NodeInputs) -> float:
-        """Relaxed best response in y = ln p (module docstring); the current power when idle."""
-        p = inputs.tx_power_w
-        if not (self.optimizes_power and inputs.out_links):
-            return p
+    def _power_terms(self, inputs: NodeInputs) -> tuple[float, float]:
+        """(A, B): Σ ψ of the own links as their receivers sent them, Σ m·ζ·G over the other links heard."""
         own_psi = 0.0
         price = 0.0
         receivers = {link.rx for link in inputs.out_links}
@@ -250,6 +311,16 @@ class LogRateSolver(GuardedSolver):
                         own_psi += psi
                 else:
                     price += m * self.zeta[inputs.channel, int(ch)] * gain
+        return float(own_psi), float(price)
+
+    def _power(self, inputs: NodeInputs) -> float:
+        """Power update of the configured dynamics (module docstring); the current power when idle."""
+        p = inputs.tx_power_w
+        if not (self.optimizes_power and inputs.out_links):
+            return p
+        own_psi, price = self._power_terms(inputs)
+        if self.dynamics == "scale":
+            return self._scale_power(inputs, own_psi, price)
         lo, hi = math.log(inputs.p_min_w), math.log(inputs.p_max_w)
         y = math.log(p)
         if own_psi <= 0.0 and price <= 0.0:
@@ -271,6 +342,17 @@ class LogRateSolver(GuardedSolver):
         self.direction = direction
         step = float(np.clip(self.gamma * (target - y), -self.max_log_step, self.max_log_step))
         return math.exp(float(np.clip(y + step, lo, hi)))
+
+    def _scale_power(self, inputs: NodeInputs, own_psi: float, price: float) -> float:
+        """Normalised gradient step on the surrogate Lagrangian with the delayed terms extrapolated."""
+        previous = self.previous_terms
+        self.previous_terms = (own_psi, price)
+        if previous is not None:
+            own_psi = float(sd.extrapolate(own_psi, previous[0], self.extrapolation))
+            price = float(sd.extrapolate(price, previous[1], self.extrapolation))
+        y = float(sd.power_step(math.log(inputs.tx_power_w), own_psi, price, self.power_gain,
+                                math.log(inputs.p_min_w), math.log(inputs.p_max_w)))
+        return math.exp(y)
 
     # -- path prices and sources -----------------------------------------------------------------
     def _path_prices(self, inputs: NodeInputs, own: dict[int, float]) -> np.ndarray:
@@ -304,7 +386,16 @@ class LogRateSolver(GuardedSolver):
             lo, hi = self.rate_limits[s]
             current = inputs.source_rate_bps.get(s, lo)
             q = path_price[s]
+            hops = self.hop_hint
+            if self.dynamics == "scale" and s in inputs.ack_path_price:  # the data plane's in-band sum
+                q, hops = float(inputs.ack_path_price[s]), int(inputs.ack_hops.get(s, self.hop_hint))
             if q < 0.0 or (q == 0.0 and self.prices != "backlog"):  # no price yet: keep the rate
+                rates[s] = current
+                continue
+            if self.dynamics == "scale":
+                damping = sd.hop_damping(hops, self.rate_hops_gain)
+                rates[s] = float(sd.rate_update(current, q, self.weights[s], lo, hi, damping))
+                continue
                 rates[s] = current
                 continue
             if self.prices == "backlog":
