@@ -23,6 +23,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from decomposition.broadcasts import Broadcasts
 from decomposition.directive import Directive
 from decomposition.roles import NodeRole
 from decomposition.runtime import DistributedTrace, _power_limits_w, evaluate, message_neighbors
@@ -50,37 +51,24 @@ def _check(directive: Directive, options: dict) -> dict:
 
 
 class _Air:
-    """The newest float32 broadcast of every sender at every receiver, as `MessageChannel` delivers it.
+    """The per-link fields the rate programs read (λ, ψ, m of each in-link slot) of every broadcast,
+    delivered by `Broadcasts` exactly as `run_distributed` delivers whole messages."""
 
-    Only the per-link fields the rate programs read are kept (λ, ψ, m of each in-link slot), one row
-    per iteration they were sent in; ``seen[k, i]`` is the iteration of the newest message of sender
-    i that receiver k holds (−1: none).
-    """
-
-    def __init__(self, n: int, num_links: int, iterations: int, hears: np.ndarray, loss: float,
-                 rng: np.random.Generator) -> None:
-        self.hears = hears.copy()
-        np.fill_diagonal(self.hears, False)
-        self.loss, self.rng = loss, rng
-        self.seen = np.full((n, n), -1, dtype=np.int64)
-        self.psi = np.zeros((iterations, num_links))
-        self.m = np.zeros((iterations, num_links))
+    def __init__(self, n: int, hears: np.ndarray, loss: float, rng: np.random.Generator) -> None:
+        self.hears = hears
+        self.broadcasts = Broadcasts(n, loss, rng)
 
     def send(self, step: int, psi: np.ndarray, m: np.ndarray) -> None:
-        delivered = self.hears.copy()
-        if self.loss > 0.0:  # the same draw, in the same order, as MessageChannel.send
-            delivered &= self.rng.random(delivered.shape) >= self.loss
-        senders, receivers = np.nonzero(delivered)
-        self.seen[receivers, senders] = step
-        self.psi[step] = psi.astype(np.float32)
-        self.m[step] = m.astype(np.float32)
+        self.broadcasts.send(step, (psi.astype(np.float32), m.astype(np.float32)), self.hears)
 
-    def read(self, field: np.ndarray, reader: np.ndarray, sender: np.ndarray, link: np.ndarray) -> np.ndarray:
-        """The value of ``link``'s slot in ``sender``'s newest message at ``reader`` (0 where none)."""
-        step = self.seen[reader, sender]
+    def read(self, field: int, reader: np.ndarray, sender: np.ndarray, link: np.ndarray) -> np.ndarray:
+        """Field ``field`` (0: ψ, 1: m) of ``link``'s slot in ``sender``'s newest message at ``reader``
+        (0 where it holds none)."""
+        step = self.broadcasts.newest[reader, sender]
         out = np.zeros(len(link))
-        ok = step >= 0
-        out[ok] = field[step[ok], link[ok]]
+        for s in np.unique(step[step >= 0]):
+            pick = step == s
+            out[pick] = self.broadcasts.payloads[int(s)][field][link[pick]]
         return out
 
 
@@ -109,7 +97,7 @@ def run_batch(directive: Directive, scenario: Scenario, state: NetworkState, rol
         np.array(initial_rates_bps, dtype=float)
     rates = np.clip(rates, r_lo, r_hi)
     hears = message_neighbors(state, p_hi)  # [sender, receiver]
-    air = _Air(n, links.num_links, iterations, hears, message_loss, np.random.default_rng(seed))
+    air = _Air(n, hears, message_loss, np.random.default_rng(seed))
 
     # who runs what: the same switches make_node_solver derives from the roles
     powered = np.zeros(n, dtype=bool)
@@ -173,8 +161,8 @@ def run_batch(directive: Directive, scenario: Scenario, state: NetworkState, rol
                                            sd.hop_damping(hops[ok], opt["rate_hops_gain"]))
         # transmitters: A (own ψ) and B (Σ m·ζ·G) from the newest messages they hold, then the step
         new_power = power.copy()
-        psi_heard = air.read(air.psi, reader, links.rx[link], link)
-        m_heard = air.read(air.m, reader, links.rx[link], link)
+        psi_heard = air.read(0, reader, links.rx[link], link)
+        m_heard = air.read(1, reader, links.rx[link], link)
         own = np.bincount(reader[own_pair], weights=psi_heard[own_pair], minlength=n)
         price = np.bincount(reader[~own_pair], weights=(m_heard * weight)[~own_pair], minlength=n)
         a_used, b_used = own, price

@@ -5,11 +5,11 @@ each node's :class:`~decomposition.solvers.base.NodeInputs` from the true :class
 node's radio would measure it (its incoming links' SINR, gain, interference and traffic, the
 feedback of its outgoing links, the total power on each sub-channel at its antenna, its gains to
 the neighbors it hears), hands it the newest messages of its neighbors, applies the decisions
-(power, source rates, next hops, motion setpoints) and moves the broadcasts through a
-:class:`swarm_env.messages.MessageChannel` (delay 1 step, seeded loss, only between neighbors in
-range). It records what an evaluator needs: powers, rates, the objective on the exact capacity
-model (``shannon_capacity_bps`` with the fitted gap), the largest constraint violation and the wall
-time of every iteration.
+(power, source rates, next hops, motion setpoints) and moves the broadcasts through
+:class:`~decomposition.broadcasts.Broadcasts` (`swarm_env.messages.MessageChannel`'s delivery: delay
+1 step, seeded loss, only between neighbors in range). It records what an evaluator needs: powers,
+rates, the objective on the exact capacity model (``shannon_capacity_bps`` with the fitted gap), the
+largest constraint violation and the wall time of every iteration.
 """
 
 from __future__ import annotations
@@ -22,12 +22,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from decomposition.broadcasts import Broadcasts
 from decomposition.directive import Directive
 from decomposition.roles import NodeRole
 from decomposition.solvers import make_node_solver
 from decomposition.solvers.base import InLink, MessageLayout, NodeInputs, NodeSolution, NodeSolver, OutLink
 from decomposition.state import LinkSet, NetworkState
-from swarm_env.messages import MessageChannel
 from swarm_env.network import trace_path
 from swarm_env.radio.capacity import fit_gap, shannon_capacity_bps
 from swarm_env.radio.range import in_radio_range
@@ -213,9 +213,7 @@ def run_distributed(directive: Directive, scenario: Scenario, state: NetworkStat
     p_limits = _power_limits_w(directive, scenario)
     programs = list(solvers) if solvers is not None else [
         make_node_solver(directive, role, scenario, **options) for role in roles]
-    size = programs[0].layout.size
-    channel = MessageChannel(n, size, loss_prob=message_loss, delay_steps=1)
-    channel.reset(np.random.default_rng(seed))
+    air = Broadcasts(n, message_loss, np.random.default_rng(seed))
     power = np.array(p_limits[1] if initial_power_w is None else initial_power_w, dtype=float)
     rates = np.full(num_s, scenario.network.initial_rate_bps) if initial_rates_bps is None else \
         np.array(initial_rates_bps, dtype=float)
@@ -226,7 +224,6 @@ def run_distributed(directive: Directive, scenario: Scenario, state: NetworkStat
     hears = message_neighbors(state, p_limits[1])
     rec: dict[str, list] = {k: [] for k in ("p", "r", "obj", "dobj", "viol", "t", "ts", "nh", "pos")}
     failures: list[tuple[int, int, str]] = []
-    inbox = channel.inbox()
     last_messages = None
     for it in range(iterations):
         t0 = time.perf_counter()
@@ -234,7 +231,7 @@ def run_distributed(directive: Directive, scenario: Scenario, state: NetworkStat
         measured = Measurements.take(state, links, scenario, power, rates)
         ack = ack_feedback(measured, links, programs[0].layout, last_messages)
         for i in range(n):
-            got = {int(j): inbox.values[i, j].astype(float) for j in np.flatnonzero(inbox.valid[i])}
+            got = {int(j): air.payloads[int(air.newest[i, j])][j].astype(float) for j in air.senders_heard_by(i)}
             inputs.append(build_inputs(i, state, links, scenario, power, rates, p_limits, hears, got, it, measured,
                                        ack))
         t1 = time.perf_counter()
@@ -268,8 +265,7 @@ def run_distributed(directive: Directive, scenario: Scenario, state: NetworkStat
             else:
                 state = NetworkState(state.positions_m, state.gain, state.noise_w, new_hop, state.session_active)
             links = LinkSet.from_state(state, scenario)
-        channel.send(messages, hears)
-        inbox = channel.advance()
+        air.send(it, messages.astype(np.float32), hears)
         obj, dobj, viol = evaluate(directive, scenario, links, power, rates)
         rec["p"].append(power.copy())
         rec["r"].append(rates.copy())
