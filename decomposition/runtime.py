@@ -84,6 +84,7 @@ class Measurements:
     received_w: np.ndarray  # (N, K) N + Σ_{j transmitting} ζ(c_j, c)·G[j, k]·p_j
     link_sessions: tuple[tuple[int, ...], ...]
     paths: tuple[tuple[int, ...] | None, ...]  # per session: the current path (None if inactive/broken)
+    endpoints: tuple[np.ndarray, np.ndarray]  # (sources, destinations) of the sessions
 
     @classmethod
     def take(cls, state: NetworkState, links: LinkSet, scenario: Scenario, power_w: np.ndarray,
@@ -101,7 +102,7 @@ class Measurements:
             paths.append(None if path is None else tuple(path))
         return cls(links.sinr(power_w), links.noise_w + links.cross_gain @ power_w, links.routing @ rates_bps,
                    received, tuple(tuple(int(s) for s in np.flatnonzero(row)) for row in links.routing),
-                   tuple(paths))
+                   tuple(paths), (src, dst))
 
 
 def ack_feedback(measured: Measurements, links: LinkSet, layout: MessageLayout,
@@ -141,7 +142,7 @@ def build_inputs(index: int, state: NetworkState, links: LinkSet, scenario: Scen
                  ack: dict[int, tuple[float, int]] | None = None) -> NodeInputs:
     """Node ``index``'s measurements of the true network, plus its inbox (see the module docstring)."""
     m = Measurements.take(state, links, scenario, power_w, rates_bps) if measured is None else measured
-    src, dst = scenario.session_endpoints()
+    src, dst = m.endpoints
     in_links = tuple(
         InLink(int(links.tx[k]), int(links.channel[links.tx[k]]), float(links.direct_gain[k]), float(m.sinr[k]),
                float(m.interference_w[k]), float(m.load_bps[k]), m.link_sessions[k])

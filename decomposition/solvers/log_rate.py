@@ -303,14 +303,15 @@ class LogRateSolver(GuardedSolver):
             gain = inputs.neighbor_gain.get(sender)
             if gain is None:
                 continue
-            for tx, ch, _lam, psi, m, *_ in self.layout.slots(msg):
-                if tx < 0:
-                    continue
-                if int(tx) == inputs.index:
-                    if sender in receivers:
-                        own_psi += psi
-                else:
-                    price += m * self.zeta[inputs.channel, int(ch)] * gain
+            slots = self.layout.slots(msg)
+            used = slots[:, 0] >= 0
+            mine = used & (np.rint(slots[:, 0]) == inputs.index)
+            if sender in receivers:
+                own_psi += float(np.sum(slots[mine, 3]))
+            others = used & ~mine
+            if others.any():
+                leak = self.zeta[inputs.channel, np.rint(slots[others, 1]).astype(int)]
+                price += float(np.sum(slots[others, 4] * leak)) * gain
         return float(own_psi), float(price)
 
     def _power(self, inputs: NodeInputs) -> float:
@@ -370,10 +371,9 @@ class LogRateSolver(GuardedSolver):
                 if downstream >= 0.0 and s in own:
                     out[s] = own[s] + collisions + downstream
                 continue
-            lam = None
-            for tx, _ch, lam_l, *_ in self.layout.slots(msg):
-                if int(tx) == inputs.index:
-                    lam = float(lam_l)
+            slots = self.layout.slots(msg)
+            mine = np.flatnonzero(np.rint(slots[:, 0]) == inputs.index)
+            lam = float(slots[mine[-1], 2]) if mine.size else None
             if lam is None or downstream < 0.0:
                 continue
             out[s] = lam + downstream
