@@ -95,6 +95,9 @@ def node_parser() -> argparse.ArgumentParser:
                    help="on-board separation filter: the simulation's separation barrier on the commanded motion, "
                         "with the neighbors' position beacons (on by default where the scenario has a min "
                         "separation; off: position targets are only moved out of the neighbors' balls)")
+    p.add_argument("--latency-compensation", action=argparse.BooleanOptionalAction, default=True,
+                   help="move each position target to make up for the decision's latency, so that the period's "
+                        "flight ends where the simulation's would (the simulation's flight model, one vehicle)")
     p.add_argument("--origin", type=float, nargs=3, default=(0.0, 0.0, 0.0), metavar=("X", "Y", "Z"),
                    help="the swarm's origin in the scenario frame (m)")
     p.add_argument("--home-offset", type=float, nargs=3, default=None, metavar=("DX", "DY", "DZ"),
@@ -135,6 +138,7 @@ def _run_node(args: argparse.Namespace) -> int:
         seed=args.seed, stream_hz=args.stream_hz, on_exit=args.on_exit, heartbeat_timeout_s=args.heartbeat_timeout,
         peer_timeout_s=args.peer_timeout, solution_timeout_s=args.solution_timeout, land_after_s=args.land_after,
         fence_margin_m=args.fence_margin, separation_filter=args.separation_filter,
+        latency_compensation=args.latency_compensation,
         origin_m=tuple(args.origin), time_scale=args.time_scale,
         home_offset_m=None if args.home_offset is None else tuple(args.home_offset))
     node, start_m = build_node(options)

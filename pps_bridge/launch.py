@@ -19,7 +19,7 @@ from pps_bridge.node import DEFAULT_PEER_DEADLINE, PpsNode
 from pps_bridge.peer import PeerCodec, PeerEndpoint
 from pps_bridge.radio import SimulatedRadio
 from pps_bridge.register import RegisterPlane
-from pps_bridge.safety import SeparationFilter, SetpointGuard, Watchdog
+from pps_bridge.safety import LatencyCompensation, SeparationFilter, SetpointGuard, Watchdog
 from pps_bridge.setup import configure_node, env_options
 
 START_TOLERANCE_M = 0.01  # the mission starts with the vehicle this close to its scenario start position
@@ -59,6 +59,9 @@ class NodeOptions:
     # the on-board separation filter (the simulation's barrier on the commanded motion, with the neighbors'
     # beacons); on where the scenario has a min separation > 0
     separation_filter: bool = True
+    # targets moved to make up for the decision's latency, so a period's flight ends where the
+    # simulation's does (`LatencyCompensation`)
+    latency_compensation: bool = True
     telemetry_hz: float = 50.0  # LOCAL_POSITION_NED rate asked of the autopilot (fresher positions)
     time_scale: float = 1.0  # vehicle seconds per wall second (the emulators' --speed; 1 on real drones)
     origin_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # the swarm's origin in the scenario frame
@@ -72,6 +75,8 @@ def build_node(o: NodeOptions) -> tuple[PpsNode, np.ndarray]:
         raise bridge_error("time_scale", o.time_scale, "a finite number > 0 (vehicle seconds per wall second)")
     if not isinstance(o.separation_filter, bool):
         raise bridge_error("separation_filter", o.separation_filter, (True, False))
+    if not isinstance(o.latency_compensation, bool):
+        raise bridge_error("latency_compensation", o.latency_compensation, (True, False))
     spec, policy, scenario = configure_node(o.scenario, o.agent, o.controller, env_options(o.message_size),
                                             **o.policy_options)
     index = spec.index
@@ -107,9 +112,17 @@ def build_node(o: NodeOptions) -> tuple[PpsNode, np.ndarray]:
     separation = None
     if o.separation_filter and driver is not None and scenario.flight.min_separation_m > 0:
         separation = SeparationFilter.for_scenario(scenario, index)
+    compensation = None
+    if o.latency_compensation and driver is not None:
+        from swarm_env.environment.config import DEFAULT_PHYSICS_HZ
+
+        fl = scenario.flight
+        compensation = LatencyCompensation(fl.max_speed_mps, fl.max_accel_mps2, spec.control_period_s,
+                                           DEFAULT_PHYSICS_HZ[env_options()["physics"]])
     node = PpsNode(DecisionPlane(policy, spec, register), register, radio, peers, driver,
                    fixed_position_m=start_m if driver is None else None, watchdog=watchdog, on_exit=o.on_exit,
-                   position_report_hz=o.telemetry_hz, peer_deadline=o.peer_deadline, separation=separation)
+                   position_report_hz=o.telemetry_hz, peer_deadline=o.peer_deadline, separation=separation,
+                   compensation=compensation)
     node.telemetry_hz = o.telemetry_hz
     node.time_scale = float(o.time_scale)
     return node, start_m

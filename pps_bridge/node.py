@@ -34,7 +34,15 @@ from pps_bridge.observation import PeerInbox, build_observation
 from pps_bridge.peer import PeerEndpoint
 from pps_bridge.radio import RadioMeasurement, SimulatedRadio
 from pps_bridge.register import RegisterPlane
-from pps_bridge.safety import SAFE_HOLD, SAFE_LAND, SAFE_OK, SeparationFilter, Watchdog, keep_separation
+from pps_bridge.safety import (
+    SAFE_HOLD,
+    SAFE_LAND,
+    SAFE_OK,
+    LatencyCompensation,
+    SeparationFilter,
+    Watchdog,
+    keep_separation,
+)
 from swarm_env.environment.actions import MOTION_HOVER, MOTION_POSITION, MOTION_VELOCITY
 
 ON_EXIT = ("land", "hold")
@@ -91,7 +99,8 @@ class PpsNode:
                  peers: PeerEndpoint, driver: MavlinkMotionDriver | None, *, fixed_position_m: Any = None,
                  watchdog: Watchdog | None = None, on_exit: str = "land", position_report_hz: float = 20.0,
                  peer_deadline: float = DEFAULT_PEER_DEADLINE, round_sampling: bool = True,
-                 separation: SeparationFilter | None = None) -> None:
+                 separation: SeparationFilter | None = None,
+                 compensation: LatencyCompensation | None = None) -> None:
         if on_exit not in ON_EXIT:
             raise bridge_error("on_exit", on_exit, ON_EXIT)
         if not (isinstance(peer_deadline, (int, float)) and 0.0 <= peer_deadline < 1.0):
@@ -130,6 +139,9 @@ class PpsNode:
         if separation is not None and separation.index != spec.index:
             raise bridge_error("separation index", separation.index, f"this node's index {spec.index}")
         self.separation = separation
+        if compensation is not None and not isinstance(compensation, LatencyCompensation):
+            raise bridge_error("compensation", type(compensation).__name__, "a LatencyCompensation or None")
+        self.compensation = compensation
         # what the node knows of the others' motion: index -> (position, velocity, wall time it held)
         self.neighbor_state: dict[int, tuple[np.ndarray, np.ndarray, float]] = {}
         self.motion_goal: tuple[str, np.ndarray] | None = None  # ("position", target) or ("velocity", v)
@@ -244,11 +256,11 @@ class PpsNode:
         if self.spec.hold or mode == MOTION_HOVER:
             if self.hover_target_m is None:
                 self.hover_target_m = here
-            target = self.hover_target_m if self.spec.hold else keep(self.hover_target_m)
+            target = self.hover_target_m if self.spec.hold else self._compensate(keep(self.hover_target_m), obs)
             self._set_goal("position", target)
         elif mode == MOTION_POSITION:
             self.hover_target_m = None
-            self._set_goal("position", keep(action["position_m"]))
+            self._set_goal("position", self._compensate(keep(action["position_m"]), obs))
         elif mode == MOTION_VELOCITY:
             # "this velocity for one control period" (the environment's meaning): streamed until the
             # period is over, then the vehicle holds where it is, so a late or lost next decision never
@@ -260,6 +272,33 @@ class PpsNode:
         tel = self.driver.telemetry
         if tel is not None:
             self.stats.telemetry_age_at_setpoint_s.append(time.monotonic() - tel.received_s)
+
+    def _compensate(self, target: np.ndarray, obs: dict[str, Any]) -> np.ndarray:
+        """The target moved to make up for the decision's latency (`LatencyCompensation`), where the
+        decision observed the round's sample and the separation barrier does not bind now (the
+        prediction knows no neighbor); else the target itself."""
+        c = self.compensation
+        if c is None or self.driver is None or self.register["LUT_L0"].get("round_period", default=None) \
+                != self.period - 1:
+            return target
+        now_motion = self.own_motion()
+        if now_motion is None:
+            return target
+        goal = self.driver.guard.position(target)
+        if self.separation is not None:  # the prediction knows no neighbor: not while the barrier binds
+            near = self.separation.near(now_motion[0], self.neighbor_positions(), ACTIVATION_MARGIN_M)
+            if near:
+                current = self.neighbor_positions()
+                command = self.separation.position_command(now_motion[0], goal)
+                if not np.allclose(self.separation.filter(now_motion[0], command, {j: current[j] for j in near}),
+                                   command, rtol=0.0, atol=1e-6):
+                    return target
+        l0 = obs["L0_motion"]
+        out = c.target(np.asarray(l0["position_m"], dtype=float), np.asarray(l0["velocity_mps"], dtype=float),
+                       now_motion[0], now_motion[1], goal)
+        if self.stats.rounds and self.stats.rounds[-1]["period"] == self.period:
+            self.stats.rounds[-1]["compensated_target_m"] = out.tolist()
+        return out
 
     def _set_goal(self, kind: str, value: Any) -> None:
         """The motion the node wants (the guard's position target or velocity): sent as such, or, while

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from pps_bridge.errors import bridge_error
+from pps_bridge.errors import BridgeError, bridge_error
 
 SAFE_OK, SAFE_HOLD, SAFE_LAND = "ok", "hold", "land"
 
@@ -243,3 +243,81 @@ def _vector3(name: str, value: ArrayLike) -> np.ndarray:
     if v.shape != (3,) or not np.isfinite(v).all():
         raise bridge_error(name, v.tolist() if v.ndim else value, "3 finite numbers")
     return v
+
+
+class LatencyCompensation:
+    """Make a late decision land where the simulation's would.
+
+    In the simulation a decision takes no time: the period's flight toward the new target starts at the
+    round's sample (position ``p_s``, velocity ``v_s``). On the bridge the vehicle keeps flying its old
+    target while the medium closes the period and the policy decides (0.2–0.4 s of flight at
+    ``--speed 4``), and is at ``p_a`` (velocity ``v_a``) when the new target arrives. The node predicts
+    both flights with the simulation's own flight model (`swarm_env`'s kinematic backend, one vehicle,
+    at the environment's physics rate): where the simulation's vehicle ends one control period after
+    the sample, and where this one ends one period after the decision, and moves the target by the
+    difference (fixed-point rounds) so that the vehicle ends the period where the simulation's
+    does. A vehicle at rest on its old target has nothing to make up (``p_a = p_s``): the target is
+    unchanged. The separation barrier is not in the prediction (the filter still acts in flight).
+    """
+
+    def __init__(self, max_speed_mps: float, max_accel_mps2: float, period_s: float, physics_hz: float = 20.0,
+                 rounds: int = 8) -> None:
+        for name, value in (("max_speed_mps", max_speed_mps), ("max_accel_mps2", max_accel_mps2),
+                            ("period_s", period_s), ("physics_hz", physics_hz)):
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise bridge_error(f"latency compensation {name}", value, "a finite number > 0")
+        if not (isinstance(rounds, int) and rounds >= 1):
+            raise bridge_error("latency compensation rounds", rounds, "an integer >= 1")
+        from swarm_env.flight import make_flight_backend
+        from swarm_env.flight.base import FlightConfig
+
+        self.period_s = float(period_s)
+        self.rounds = rounds
+        self._backend = make_flight_backend("kinematic", FlightConfig(
+            bounds_min_m=np.full(3, -1e6), bounds_max_m=np.full(3, 1e6), hold=np.array([False]),
+            static=np.array([False]), max_speed_mps=float(max_speed_mps), max_accel_mps2=float(max_accel_mps2),
+            min_separation_m=0.0, physics_hz=float(physics_hz)))
+        if not hasattr(self._backend, "_velocities"):  # pragma: no cover - the backend's state layout changed
+            raise BridgeError("latency compensation: swarm_env's kinematic backend keeps no _velocities state")
+
+    def predict(self, position_m: ArrayLike, velocity_mps: ArrayLike, target_m: ArrayLike) -> np.ndarray:
+        """Where the simulation's vehicle is one period after starting at (position, velocity) toward
+        the position target."""
+        from swarm_env.flight import FlightSetpoints
+        from swarm_env.flight.base import MODE_POSITION
+
+        p = _vector3("latency compensation position_m", position_m)
+        v = _vector3("latency compensation velocity_mps", velocity_mps)
+        t = _vector3("latency compensation target_m", target_m)
+        b = self._backend
+        b.reset(p[None, :], np.random.default_rng(0))
+        b._velocities[:] = v  # the flight continues at the velocity it has (reset starts at rest)
+        b.apply(FlightSetpoints(mode=np.array([MODE_POSITION]), value=t[None, :]))
+        return b.advance(self.period_s).positions_m[0].copy()
+
+    def target(self, sample_position_m: ArrayLike, sample_velocity_mps: ArrayLike, position_m: ArrayLike,
+               velocity_mps: ArrayLike, target_m: ArrayLike) -> np.ndarray:
+        """The target that takes the vehicle, now at (position, velocity), where the simulation's
+        vehicle, at (sample position, sample velocity) when the decision was made, goes toward ``target_m``."""
+        t = _vector3("latency compensation target_m", target_m)
+        p_s = _vector3("latency compensation sample_position_m", sample_position_m)
+        v_s = _vector3("latency compensation sample_velocity_mps", sample_velocity_mps)
+        p_a = _vector3("latency compensation position_m", position_m)
+        v_a = _vector3("latency compensation velocity_mps", velocity_mps)
+        if np.allclose(p_a, p_s, rtol=0.0, atol=1e-6) and np.allclose(v_a, v_s, rtol=0.0, atol=1e-6):
+            return t  # nothing happened while the decision was made
+        want = self.predict(p_s, v_s, t)
+        # fixed point of T -> T + (want - predict(T)), from the simulation's end point (a target far
+        # beyond it saturates the speed, where moving the target changes nothing)
+        out, best = want.copy(), t
+        best_miss = float(np.linalg.norm(want - self.predict(p_a, v_a, t)))
+        for _ in range(self.rounds):
+            miss = want - self.predict(p_a, v_a, out)
+            size = float(np.linalg.norm(miss))
+            if size >= best_miss - 1e-4:
+                break  # no better: the simulation's end point is out of this vehicle's reach (its accel limit)
+            best, best_miss = out, size
+            if best_miss < 1e-4:
+                break
+            out = out + miss
+        return best

@@ -199,3 +199,58 @@ def test_node_streams_the_filtered_command_only_while_the_barrier_binds():
     finally:
         node.driver = None
         node.close()
+
+
+def _one_vehicle(position, hz=50.0):
+    backend = make_flight_backend("kinematic", FlightConfig(
+        bounds_min_m=LO, bounds_max_m=HI, hold=np.array([False]), static=np.array([False]), physics_hz=hz,
+        max_speed_mps=1.0, max_accel_mps2=2.0, min_separation_m=0.0))
+    backend.reset(np.asarray(position, dtype=float)[None, :], np.random.default_rng(0))
+    return backend
+
+
+def _fly(backend, target, seconds):
+    backend.apply(FlightSetpoints(mode=np.array([MODE_POSITION]), value=np.asarray(target, dtype=float)[None, :]))
+    return backend.advance(seconds)
+
+
+def test_latency_compensation_ends_the_period_where_the_simulation_does():
+    from pps_bridge.safety import LatencyCompensation
+
+    comp = LatencyCompensation(1.0, 2.0, 1.0, 20.0)
+    # at rest on the old target when the decision comes: nothing to make up
+    here = np.array([5.0, 5.0, 3.0])
+    np.testing.assert_allclose(comp.target(here, np.zeros(3), here, np.zeros(3), [5.8, 5.2, 3.0]), [5.8, 5.2, 3.0])
+    # flying toward a far old target: the sample at (p_s, v_s), the decision 0.3 s of flight later
+    for new_target, reachable in (([9.0, 5.0, 3.0], True), ([5.0, 6.0, 3.0], False), ([6.9, 4.6, 3.0], True)):
+        vehicle = _one_vehicle(here)
+        sample = _fly(vehicle, [9.0, 5.0, 3.0], 1.0)  # the old period: moving at 1 m/s along x
+        p_s, v_s = sample.positions_m[0].copy(), sample.velocities_mps[0].copy()
+        sim = _one_vehicle(here)  # the simulation's vehicle, the same old period, then the new target at once
+        _fly(sim, [9.0, 5.0, 3.0], 1.0)
+        want = _fly(sim, new_target, 1.0).positions_m[0]
+        late = _fly(vehicle, [9.0, 5.0, 3.0], 0.3)  # the decision's latency: still the old target
+        moved = comp.target(p_s, v_s, late.positions_m[0], late.velocities_mps[0], new_target)
+        plain = _one_vehicle(late.positions_m[0])
+        plain._velocities[:] = late.velocities_mps[0]
+        uncompensated = _fly(plain, new_target, 1.0).positions_m[0]
+        got = _fly(vehicle, moved, 1.0).positions_m[0]
+        if reachable:
+            assert np.linalg.norm(got - want) < 0.02 < np.linalg.norm(uncompensated - want)
+        else:  # turning back at 1 m/s: the accel limit keeps the simulation's end point out of reach
+            assert np.linalg.norm(got - want) <= np.linalg.norm(uncompensated - want) + 1e-9
+    with pytest.raises(BridgeError, match=r"^latency compensation period_s: got"):
+        LatencyCompensation(1.0, 2.0, 0.0)
+    with pytest.raises(BridgeError, match=r"^latency compensation target_m: got"):
+        comp.target(here, np.zeros(3), here, np.zeros(3), [1.0, 2.0])
+
+
+def test_filter_and_compensation_flags():
+    from pps_bridge.cli import node_parser
+
+    on = node_parser().parse_args(["--agent", "R2"])
+    assert on.separation_filter is True and on.latency_compensation is True
+    off = node_parser().parse_args(["--agent", "R2", "--no-separation-filter", "--no-latency-compensation"])
+    assert off.separation_filter is False and off.latency_compensation is False
+    with pytest.raises(BridgeError, match=r"^latency_compensation: got"):
+        build_node(NodeOptions(connection="none", swarm_key=secrets.token_bytes(32), latency_compensation=1))
