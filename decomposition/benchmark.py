@@ -32,7 +32,7 @@ import multiprocessing as mp
 import sys
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from unittest import mock
 
 import numpy as np
@@ -60,9 +60,20 @@ BUDGET_MARGIN = 0.9  # of the time left, for the distributed run (its length is 
 PROBE_ITERATIONS = 3
 
 
+SWARM_MIN_RATE_BPS = 10.0  # generated swarms: a floor that keeps Σ log r finite, not a QoS constraint
+
+
 def scenario_for(n: int) -> Scenario:
-    """s3 for 8 nodes (the paper's office scenario), the generated grid swarm otherwise."""
-    return scenarios.get("s3") if n == 8 else scenarios.swarm(n)
+    """s3 for 8 nodes (the paper's office scenario), the generated grid swarm otherwise.
+
+    The swarm's sessions get a 10 bit/s rate floor instead of the generator's 1 kbit/s: at 1 000 nodes
+    up to 38 sessions share a link and 1 kbit/s each is not feasible (the floors would be the binding
+    constraint, not the optimization); at 100 nodes no optimal rate is near either floor.
+    """
+    if n == 8:
+        return scenarios.get("s3")
+    swarm = scenarios.swarm(n)
+    return replace(swarm, sessions=tuple(replace(s, min_rate_bps=SWARM_MIN_RATE_BPS) for s in swarm.sessions))
 
 
 class TimedSolver:
