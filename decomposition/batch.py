@@ -26,7 +26,7 @@ import numpy as np
 from decomposition.broadcasts import Broadcasts
 from decomposition.directive import Directive
 from decomposition.roles import NodeRole
-from decomposition.runtime import DistributedTrace, _power_limits_w, evaluate, message_neighbors
+from decomposition.runtime import DistributedTrace, evaluate, message_neighbors, power_limits_w
 from decomposition.solvers import scale_dynamics as sd
 from decomposition.solvers.log_rate import LAMBDA_CEIL, LAMBDA_FLOOR
 from decomposition.state import LinkSet, NetworkState
@@ -87,7 +87,7 @@ def run_batch(directive: Directive, scenario: Scenario, state: NetworkState, rol
     gap = fit_gap(ch).gap_linear
     width, rb = ch.capacity_bandwidth_hz, ch.raw_bit_rate_bps
     zeta = channel_leakage_matrix(ch.num_channels, ch.adjacent_channel_leakage)
-    p_lo, p_hi = _power_limits_w(directive, scenario)
+    p_lo, p_hi = power_limits_w(directive, scenario)
     routing = links.routing
     num_s, num_l = routing.shape[1], links.num_links
     r_lo = np.array([s.min_rate_bps for s in scenario.sessions], dtype=float)

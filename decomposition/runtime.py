@@ -61,7 +61,7 @@ class DistributedTrace:
         return len(self.objective)
 
 
-def _power_limits_w(directive: Directive, scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
+def power_limits_w(directive: Directive, scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
     lo_dbm, hi_dbm = scenario.power_limits_dbm()
     ids = scenario.node_ids
     lo = np.array([directive.constraint("p_min_dbm", nid, lo_dbm[i]) for i, nid in enumerate(ids)], dtype=float)
@@ -211,7 +211,7 @@ def run_distributed(directive: Directive, scenario: Scenario, state: NetworkStat
         raise ValueError(f"need one role per node ({n}); got {len(roles)}")
     src, _ = scenario.session_endpoints()
     num_s = len(src)
-    p_limits = _power_limits_w(directive, scenario)
+    p_limits = power_limits_w(directive, scenario)
     programs = list(solvers) if solvers is not None else [
         make_node_solver(directive, role, scenario, **options) for role in roles]
     air = Broadcasts(n, message_loss, np.random.default_rng(seed))

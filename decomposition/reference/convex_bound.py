@@ -102,7 +102,7 @@ class _Model:
 
     def lagrangian_grad(self, v, weights):
         """∇_v Σ_k w_k·g_k(v) for weights w ≥ 0 (3L,)."""
-        x, u, y = self.split(v)
+        _, u, y = self.split(v)
         _, (ex, load, sp_u, interf) = self.constraints(v)
         w1, w2, w3 = weights[:self.n_l], weights[self.n_l:2 * self.n_l], weights[2 * self.n_l:]
         gx = ex * (self.routing.T @ ((w1 + w2) / load))
@@ -152,7 +152,8 @@ def bracket_log_rate(links: LinkSet, scenario: Scenario, p_lo_w: np.ndarray, p_h
     best_power = np.zeros(links.cross_gain.shape[1])
     bounds = list(zip(model.lo, model.hi, strict=True))
     done = 0
-    for done in range(1, rounds + 1):
+    while done < rounds:
+        done += 1
         def al(v, mu=mu, rho=rho):
             g, _ = model.constraints(v)
             mult = np.maximum(0.0, mu + rho * g)

@@ -11,25 +11,28 @@ def test_benchmark_prints_the_tables_on_the_smallest_case(capsys):
     lines = text.splitlines()
     timing = next(i for i, line in enumerate(lines) if "ready cold" in line)
     for column in ("nodes", "links", "sess", "ready warm", "paper", "target", "met c/w", "node solve med",
-                   "iteration med", "node solves/it", "iters"):
+                   "iteration med", "node solves/it", "batch it med", "iters"):
         assert column in lines[timing]
     row = lines[timing + 2].split()
     assert row[:4] == ["s3", "8", "5", "2"] and row[-1] == "20"
     assert "< 3 s" in lines[timing + 2] and "< 0.1 s" in lines[timing + 2]
     gap = next(i for i, line in enumerate(lines) if "U delivered" in line)
-    for column in ("iters", "U nominal", "violation", "U* (ref)", "δ", "goal", "met"):
+    for column in ("iters", "U nominal", "violation", "U_ub", "δ (upper)", "δ (lower)", "goal", "met"):
         assert column in lines[gap]
     rows = lines[gap + 2: gap + 4]
     assert [r.split()[:2] for r in rows] == [["s3", "5"], ["s3", "20"]]
-    assert all(" %" in r and "n/a" not in r for r in rows)  # a measured gap
-    assert any(line.startswith("first iteration with δ ≤ 1 %: s3 ") for line in lines)
-    assert any(line.strip().startswith("s3: U* = ") for line in lines)
+    assert all("≤ " in r and "≥ " in r and "n/a" not in r for r in rows)  # a measured, bracketed gap
+    assert any(line.startswith("δ (upper) stays <= 1 % from iteration: s3 ") for line in lines)
+    # the certified bracket brackets the SCALE/SLSQP value of s3 (19.18444, test_decomposition_solvers_log_rate)
+    ref = next(line for line in lines if line.strip().startswith("s3: U_lb = "))
+    lower, upper = float(ref.split()[3]), float(ref.split()[9])
+    assert lower <= 19.18445 + 1e-4 and upper >= 19.18444 - 1e-4 and upper - lower < 1e-3
 
 
 def test_a_budget_too_small_for_the_checkpoints_prints_na(monkeypatch):
     monkeypatch.setattr(benchmark, "BUDGET_MARGIN", 1e-9)  # no iteration fits after the probe
     text = benchmark.main(["--sizes", "8", "--iterations", "5", "--max-seconds", "60"])
-    assert "n/a (budget)" in text and "distributed run cut by the budget" in text
+    assert "n/a (budget)" in text and "batch run cut by the budget" in text
 
 
 def test_a_run_cut_by_the_budget_reports_its_last_iteration():
