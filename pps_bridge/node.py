@@ -10,8 +10,11 @@ Per control period (the radio medium's measurement for period k opens it):
    guard), tx power to the radio, next hops and source rates to the network/transport layer, the
    message to the peers.
 
-Safety: position targets keep the scenario's separation from the neighbors the node hears
-(`keep_separation`), then the driver's guard applies the geofence and speed limit; a `Watchdog`
+Safety: the on-board separation filter (`SeparationFilter`, the simulation's barrier with the
+neighbors' position beacons) streams the filtered velocity while the barrier binds (without it,
+position targets keep the scenario's separation from the neighbors the node hears,
+`keep_separation`); `LatencyCompensation` moves position targets to make up for the decision's
+latency; then the driver's guard applies the geofence and speed limit; a `Watchdog`
 turns a lost vehicle heartbeat, lost peers or a stale solution into hold (the autopilot's hold
 mode) and, after ``land_after_s``, a landing. On exit the node lands or
 hands control back to the autopilot's hold mode (``on_exit``).

@@ -66,21 +66,30 @@ def test_best_response_swarm_matches_pure_simulation():
 
 
 SC_END_OPEN = (
-    "issue 7 open: with synchronous rounds the bridge follows the simulation period by period "
-    "(within 0.4 kbit/s) to period 17 (23 in most runs), but from period 13 the simulation's flight "
-    "backend slows R2 and R3 by its swarm-wide separation barrier, which the emulated autopilots (one "
-    "vehicle each) lack; positions differ by 0.2-0.4 m and SwarmControl's routes differ from period 24. "
-    "End figure measured -1.7, -24.8, -3.1, -11.3, -11.2, -9.2 % (seed 0), -18.5 % (seed 1)")
+    "issue 7 open: with synchronous rounds, the on-board separation filter (the simulation's barrier) "
+    "and latency compensation the bridge follows the simulation period by period (within 0.6 kbit/s) "
+    "through period 23 in every run, but the relays' positions drift 0.1-0.35 m from period 12 on (the "
+    "decision's latency: 0.2-0.4 s of flight at speed 4 on the old target, where the simulation decides "
+    "in no time) and SwarmControl's routes differ from period 24. End figure measured -11.9, -11.8, "
+    "-24.8 % (seed 0), -24.8 % (seed 1)")
 
 
 @pytest.mark.slow
 def test_swarmcontrol_swarm_matches_pure_simulation():
-    """SwarmControl on the bridge: every round decided with its round's peer messages and the first 12
-    periods equal to the simulation's (asserted); the end figure within 10 % is still open (xfail)."""
+    """SwarmControl on the bridge: every round decided with its round's peer messages, the on-board
+    separation filter engaged (position beacons, filtered setpoints) and the first 12 periods equal
+    to the simulation's (asserted; measured: through period 23); the end figure within 10 % is still
+    open (xfail)."""
     result, bridge, b, s = _fly_and_compare("swarmcontrol", 30)
     _check_flight(result)
     for status in result["nodes"].values():  # synchronous rounds: every decision had its round's messages
         assert status["deadline_misses"] == 0 and status["late_messages"] == 0
+    sc = swarm_env.scenarios.get("s5")
+    separation = [result["nodes"][k]["separation"] for k in sorted(result["nodes"], key=int)]
+    for i, nd in enumerate(sc.nodes):  # every relay heard its neighbors' beacons; the barrier bound somewhere
+        if nd.movable:
+            assert separation[i]["beacons_received"] > 0
+    assert sum(sep["updates"] for sep in separation if sep) > 0
     # before the vehicles come within the separation barrier the runs match period by period
     np.testing.assert_allclose(bridge[:12], pure_simulation("s5", "swarmcontrol", 0, 12), rtol=0.02)
     if abs(b - s) > 0.10 * s:
