@@ -26,7 +26,13 @@ import numpy as np
 from decomposition.broadcasts import Broadcasts
 from decomposition.directive import Directive
 from decomposition.roles import NodeRole
-from decomposition.runtime import DistributedTrace, evaluate, message_neighbors, power_limits_w
+from decomposition.runtime import (
+    MESSAGE_RANGE_SNR_DB,
+    DistributedTrace,
+    evaluate,
+    message_neighbors,
+    power_limits_w,
+)
 from decomposition.solvers import scale_dynamics as sd
 from decomposition.solvers.log_rate import LAMBDA_CEIL, LAMBDA_FLOOR
 from decomposition.state import LinkSet, NetworkState
@@ -74,7 +80,8 @@ class _Air:
 
 def run_batch(directive: Directive, scenario: Scenario, state: NetworkState, roles: Sequence[NodeRole], *,
               iterations: int, message_loss: float = 0.0, seed: int = 0, initial_power_w: np.ndarray | None = None,
-              initial_rates_bps: np.ndarray | None = None, **options: float) -> DistributedTrace:
+              initial_rates_bps: np.ndarray | None = None, control_range_db: float = MESSAGE_RANGE_SNR_DB,
+              **options: float) -> DistributedTrace:
     """``iterations`` synchronous iterations of every node's rate program, vectorized (module docstring)."""
     opt = _check(directive, options)
     n = scenario.num_nodes
@@ -96,7 +103,7 @@ def run_batch(directive: Directive, scenario: Scenario, state: NetworkState, rol
     rates = np.full(num_s, scenario.network.initial_rate_bps) if initial_rates_bps is None else \
         np.array(initial_rates_bps, dtype=float)
     rates = np.clip(rates, r_lo, r_hi)
-    hears = message_neighbors(state, p_hi)  # [sender, receiver]
+    hears = message_neighbors(state, p_hi, control_range_db)  # [sender, receiver]
     air = _Air(n, hears, message_loss, np.random.default_rng(seed))
 
     # who runs what: the same switches make_node_solver derives from the roles

@@ -61,6 +61,10 @@ GAP_GOAL_ITERATIONS = {8: 100, 100: 500, 1000: 2000}  # ... within this many ite
 REFERENCE_SHARE = 0.6  # of --max-seconds
 BUDGET_MARGIN = 0.9  # of the time left, for the batch run (its length is estimated from a probe)
 PROBE_ITERATIONS = 3
+# the control channel's sensitivity: broadcasts heard down to this SNR at full power (a spread-spectrum
+# control channel; at the harness default of 0 dB the 1000-node swarm stalls at δ ≈ 12.5 %, because a
+# transmitter cannot price the interference it causes at receivers it does not hear, MATH.md §6)
+CONTROL_RANGE_DB = -10.0
 
 
 SWARM_MIN_RATE_BPS = 10.0  # generated swarms: a floor that keeps Σ log r finite, not a QoS constraint
@@ -195,17 +199,18 @@ def ready_times(scenario: Scenario, state: NetworkState) -> tuple[float, float]:
 
 
 def per_node_probe(scenario: Scenario, state: NetworkState, roles: Sequence[NodeRole], seed: int,
-                   sink: list[float]) -> DistributedTrace:
+                   sink: list[float], control_range_db: float = CONTROL_RANGE_DB) -> DistributedTrace:
     """``PROBE_ITERATIONS`` of the per-node harness with every node's step timed into ``sink``."""
     with tqdm(total=PROBE_ITERATIONS, unit="it", desc=f"per-node {scenario.name}", leave=False,
               file=sys.stderr) as bar:
         solvers = [TimedSolver(make_node_solver(DIRECTIVE, role, scenario), sink,
                                (lambda: bar.update(1)) if i == 0 else None) for i, role in enumerate(roles)]
         return run_distributed(DIRECTIVE, scenario, state, roles, iterations=PROBE_ITERATIONS, seed=seed,
-                               solvers=solvers)
+                               solvers=solvers, control_range_db=control_range_db)
 
 
-def bench_size(n: int, checkpoints: Sequence[int], seed: int, max_seconds: float) -> SizeResult:
+def bench_size(n: int, checkpoints: Sequence[int], seed: int, max_seconds: float,
+               control_range_db: float = CONTROL_RANGE_DB) -> SizeResult:
     """All figures for one size within ``max_seconds`` of wall time."""
     t_start = time.perf_counter()
     scenario = scenario_for(n)
@@ -218,10 +223,11 @@ def bench_size(n: int, checkpoints: Sequence[int], seed: int, max_seconds: float
     result = SizeResult(scenario.name, scenario.num_nodes, links.num_links, int(state.session_active.sum()),
                         cold, warm, ref)
     sink: list[float] = []
-    probe = per_node_probe(scenario, state, roles, seed, sink)
+    probe = per_node_probe(scenario, state, roles, seed, sink, control_range_db)
     result.node_solve_s, result.per_node_iteration_s = sink, float(np.median(probe.iteration_time_s))
     want = max(checkpoints)
-    quick = run_batch(DIRECTIVE, scenario, state, roles, iterations=PROBE_ITERATIONS, seed=seed)
+    quick = run_batch(DIRECTIVE, scenario, state, roles, iterations=PROBE_ITERATIONS, seed=seed,
+                      control_range_db=control_range_db)
     per_iteration = float(np.median(quick.iteration_time_s))
     left = max_seconds - (time.perf_counter() - t_start)
     fits = int(BUDGET_MARGIN * left / per_iteration) if per_iteration > 0 else want
@@ -232,7 +238,8 @@ def bench_size(n: int, checkpoints: Sequence[int], seed: int, max_seconds: float
     if run < 1:
         return result
     with tqdm(total=1, desc=f"batch {scenario.name} ({run} it)", leave=False, file=sys.stderr) as bar:
-        result.trace = run_batch(DIRECTIVE, scenario, state, roles, iterations=run, seed=seed)
+        result.trace = run_batch(DIRECTIVE, scenario, state, roles, iterations=run, seed=seed,
+                                 control_range_db=control_range_db)
         bar.update(1)
     result.iterations_run = run
     return result
@@ -255,10 +262,11 @@ def stays_within_goal(result: SizeResult) -> str:
     return str(int(bad[-1]) + 2)
 
 
-def report(results: Sequence[SizeResult], checkpoints: Sequence[int], seed: int) -> str:
+def report(results: Sequence[SizeResult], checkpoints: Sequence[int], seed: int,
+           control_range_db: float = CONTROL_RANGE_DB) -> str:
     """The benchmark's tables as text."""
     lines = [f"Directive: {DIRECTIVE.objective}, layers {'+'.join(DIRECTIVE.layers)} (fixed positions, "
-             f"min-hop routes), seed {seed}", "",
+             f"min-hop routes), seed {seed}, control broadcasts heard down to {control_range_db:g} dB SNR", "",
              "(1) directive -> all node programs ready   (2) per-node sub-problem solve   "
              "(3) one distributed iteration, all nodes: per-node harness (sequential) / batch engine"]
     head = (f"{'scenario':>10} {'nodes':>6} {'links':>6} {'sess':>5} | {'ready cold':>10} {'ready warm':>10} "
@@ -335,14 +343,18 @@ def main(argv: Sequence[str] | None = None) -> str:
     parser.add_argument("--iterations", type=int, nargs="+", default=[100, 500, 2000])
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--max-seconds", type=float, default=3600.0, help="wall-time budget per size")
+    parser.add_argument("--control-range-db", type=float, default=CONTROL_RANGE_DB,
+                        help="SNR at full power down to which a neighbor hears a control broadcast")
     args = parser.parse_args(argv)
     checkpoints = sorted(set(args.iterations))
     if checkpoints[0] < 1 or not math.isfinite(args.max_seconds) or args.max_seconds <= 0:
         parser.error("iterations must be >= 1 and --max-seconds a positive number")
+    if not math.isfinite(args.control_range_db):
+        parser.error("--control-range-db must be a finite number of dB")
     results = []
     for n in tqdm(args.sizes, desc="sizes", unit="size", file=sys.stderr):
-        results.append(bench_size(n, checkpoints, args.seed, args.max_seconds))
-    text = report(results, checkpoints, args.seed)
+        results.append(bench_size(n, checkpoints, args.seed, args.max_seconds, args.control_range_db))
+    text = report(results, checkpoints, args.seed, args.control_range_db)
     print(text)
     return text
 

@@ -35,7 +35,8 @@ from swarm_env.radio.sinr import channel_leakage_matrix
 from swarm_env.scenario import Scenario
 from swarm_env.units import dbm_to_w
 
-# control messages reach a neighbor whose SNR at full power is at least this (a robust control channel)
+# control messages reach a neighbor whose SNR at full power is at least this (a robust control channel);
+# harnesses take ``control_range_db`` to model a more sensitive one (e.g. spread-spectrum control at -10 dB)
 MESSAGE_RANGE_SNR_DB = 0.0
 
 
@@ -196,13 +197,16 @@ def evaluate(directive: Directive, scenario: Scenario, links: LinkSet, power_w: 
 def run_distributed(directive: Directive, scenario: Scenario, state: NetworkState, roles: Sequence[NodeRole], *,
                     iterations: int, message_loss: float = 0.0, seed: int = 0,
                     solvers: Sequence[NodeSolver] | None = None, initial_power_w: np.ndarray | None = None,
-                    initial_rates_bps: np.ndarray | None = None, **options) -> DistributedTrace:
+                    initial_rates_bps: np.ndarray | None = None, control_range_db: float = MESSAGE_RANGE_SNR_DB,
+                    **options) -> DistributedTrace:
     """Run ``iterations`` synchronous control iterations of the node programs of ``roles``.
 
     ``roles[i]`` is node i's role (index order of the scenario). ``solvers`` overrides the programs
     (default: ``make_node_solver(directive, role, scenario, **options)`` per node). Powers start at
     ``initial_power_w`` (default p_max), source rates at ``initial_rates_bps`` (default the
-    network's initial rate). Motion setpoints are applied as the new positions (gains are
+    network's initial rate). ``control_range_db``: the SNR at full power down to which a neighbor
+    hears a control broadcast (a transmitter prices only the interference it causes at receivers
+    it hears). Motion setpoints are applied as the new positions (gains are
     recomputed with the scenario's radio model and the same shadowing ``seed``); next-hop decisions
     replace the node's column of the routing table.
     """
@@ -222,7 +226,7 @@ def run_distributed(directive: Directive, scenario: Scenario, state: NetworkStat
     rate_hi = np.array([s.max_rate_bps for s in scenario.sessions])
     rates = np.clip(rates, rate_lo, rate_hi)
     links = LinkSet.from_state(state, scenario)
-    hears = message_neighbors(state, p_limits[1])
+    hears = message_neighbors(state, p_limits[1], control_range_db)
     rec: dict[str, list] = {k: [] for k in ("p", "r", "obj", "dobj", "viol", "t", "ts", "nh", "pos")}
     failures: list[tuple[int, int, str]] = []
     last_messages = None
@@ -262,7 +266,7 @@ def run_distributed(directive: Directive, scenario: Scenario, state: NetworkStat
                 fresh = NetworkState.from_scenario(scenario, seed=seed, positions_m=new_pos, next_hop=new_hop)
                 state = NetworkState(fresh.positions_m, fresh.gain, fresh.noise_w, fresh.next_hop,
                                      state.session_active)
-                hears = message_neighbors(state, p_limits[1])
+                hears = message_neighbors(state, p_limits[1], control_range_db)
             else:
                 state = NetworkState(state.positions_m, state.gain, state.noise_w, new_hop, state.session_active)
             links = LinkSet.from_state(state, scenario)

@@ -21,12 +21,16 @@ def _setup(scenario):
     return state, [programs[nid].role for nid in scenario.node_ids]
 
 
-@pytest.mark.parametrize(("name", "iterations", "loss"), [("s3", 60, 0.0), ("s3", 60, 0.2), ("swarm32", 30, 0.3)])
-def test_batch_equals_the_per_node_programs(name, iterations, loss):
+@pytest.mark.parametrize(("name", "iterations", "loss", "control_db"),
+                         [("s3", 60, 0.0, 0.0), ("s3", 60, 0.2, 0.0), ("swarm32", 30, 0.3, 0.0),
+                          ("swarm32", 30, 0.0, -10.0)])
+def test_batch_equals_the_per_node_programs(name, iterations, loss, control_db):
     scenario = scenarios.get("s3") if name == "s3" else scenarios.swarm(32)
     state, roles = _setup(scenario)
-    per_node = run_distributed(DIRECTIVE, scenario, state, roles, iterations=iterations, message_loss=loss, seed=3)
-    batch = run_batch(DIRECTIVE, scenario, state, roles, iterations=iterations, message_loss=loss, seed=3)
+    per_node = run_distributed(DIRECTIVE, scenario, state, roles, iterations=iterations, message_loss=loss, seed=3,
+                               control_range_db=control_db)
+    batch = run_batch(DIRECTIVE, scenario, state, roles, iterations=iterations, message_loss=loss, seed=3,
+                      control_range_db=control_db)
     # same powers and rates at every iteration (float summation order is the only difference)
     np.testing.assert_allclose(batch.power_w, per_node.power_w, rtol=1e-9)
     np.testing.assert_allclose(batch.rates_bps, per_node.rates_bps, rtol=1e-9)
