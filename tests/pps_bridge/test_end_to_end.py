@@ -68,10 +68,12 @@ def test_best_response_swarm_matches_pure_simulation():
 SC_END_OPEN = (
     "issue 7 open: with synchronous rounds, the on-board separation filter (the simulation's barrier) "
     "and latency compensation the bridge follows the simulation period by period (within 0.6 kbit/s) "
-    "through period 23 in every run, but the relays' positions drift 0.1-0.35 m from period 12 on (the "
-    "decision's latency: 0.2-0.4 s of flight at speed 4 on the old target, where the simulation decides "
-    "in no time) and SwarmControl's routes differ from period 24. End figure measured -11.9, -11.8, "
-    "-24.8 % (seed 0), -24.8 % (seed 1)")
+    "through period 23 in every run, but the relays' positions drift 0.1-0.35 m from period 12 on and "
+    "SwarmControl's routes differ from period 24. End figure measured -11.9, -11.8, -24.8 % (seed 0, "
+    "speed 4), -24.8 % (seed 0, speed 1: not the decision latency), -24.8 % (seed 1). SwarmControl's end "
+    "state on s5 is itself that sensitive: the pure simulation with the free relays' start moved by "
+    "2 cm (sigma) ends at 102.5-127.3 kbit/s after 30 periods (8 draws: 109.2 x4, 124.1, 127.3, 102.5) "
+    "and 81.7-119.3 after 60, against 123.9 unperturbed")
 
 
 @pytest.mark.slow
