@@ -42,7 +42,8 @@ from swarm_env.scenario import Scenario
 
 OPTIONS = {"price_gain": sd.PRICE_GAIN, "anchor_smoothing": sd.ANCHOR_SMOOTHING, "power_gain": sd.POWER_GAIN,
            "rate_hops_gain": sd.RATE_HOPS_GAIN, "price_ceiling": sd.PRICE_CEILING,
-           "extrapolation": sd.EXTRAPOLATION, "price_floor": 1e-3, "hop_hint": 3}
+           "extrapolation": sd.EXTRAPOLATION, "price_catch_up": sd.PRICE_CATCH_UP, "price_floor": 1e-3,
+           "hop_hint": 3}
 LAYERS = ("physical", "transport")
 
 
@@ -153,7 +154,8 @@ def run_batch(directive: Directive, scenario: Scenario, state: NetworkState, rol
                                                                              opt["anchor_smoothing"]))
         alpha, beta = sd.scale_weights(log_anchor)
         cap = sd.surrogate_capacity(log_z, alpha, beta, width, rb)
-        stepped = sd.price_update(np.nan_to_num(lam, nan=1.0), load, cap, opt["price_gain"], 0.0, math.inf)
+        stepped = sd.price_update(np.nan_to_num(lam, nan=1.0), load, cap, opt["price_gain"], 0.0, math.inf,
+                                  opt["price_catch_up"] / (opt["hop_hint"] * cap))
         lam = np.where(np.isnan(lam), 1.0 / (opt["hop_hint"] * cap), stepped)
         lam = np.minimum(np.minimum(np.maximum(np.maximum(lam, opt["price_floor"] / (opt["hop_hint"] * cap)),
                                                LAMBDA_FLOOR), ceiling), LAMBDA_CEIL)

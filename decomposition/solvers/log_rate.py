@@ -121,7 +121,7 @@ class LogRateSolver(GuardedSolver):
                  snr_floor_db: float | None = None, collision_prices: bool = True, dynamics: str | None = None,
                  anchor_smoothing: float = sd.ANCHOR_SMOOTHING, power_gain: float = sd.POWER_GAIN,
                  rate_hops_gain: float = sd.RATE_HOPS_GAIN, price_ceiling: float = sd.PRICE_CEILING,
-                 extrapolation: float = sd.EXTRAPOLATION,
+                 extrapolation: float = sd.EXTRAPOLATION, price_catch_up: float = sd.PRICE_CATCH_UP,
                  session_min_rates_bps: tuple[float, ...] | None = None) -> None:
         super().__init__(layout)
         if dynamics is None:
@@ -141,6 +141,9 @@ class LogRateSolver(GuardedSolver):
         self.rate_hops_gain = float(rate_hops_gain)
         self.price_ceiling = float(price_ceiling)
         self.extrapolation = float(extrapolation)
+        if not (isinstance(price_catch_up, (int, float)) and math.isfinite(price_catch_up) and price_catch_up >= 0.0):
+            raise ValueError(f"price_catch_up: got {price_catch_up!r}; allowed: a finite number >= 0")
+        self.price_catch_up = float(price_catch_up)
         self.session_min_rates = None if session_min_rates_bps is None else tuple(float(r) for r in
                                                                                   session_min_rates_bps)
         self.log_anchor: dict[int, float] = {}  # incoming link (by transmitter) -> ln z0_l (scale dynamics)
@@ -233,7 +236,8 @@ class LogRateSolver(GuardedSolver):
         if lam is None:
             lam = 1.0 / (self.hop_hint * cap)
         else:
-            lam = float(sd.price_update(lam, link.load_bps, cap, self.price_gain, 0.0, math.inf))
+            lam = float(sd.price_update(lam, link.load_bps, cap, self.price_gain, 0.0, math.inf,
+                                        self.price_catch_up / (self.hop_hint * cap)))
         floors = [self.session_min_rates[s] for s in link.sessions if self.session_min_rates is not None
                   and 0 <= s < len(self.session_min_rates) and self.session_min_rates[s] > 0.0]
         ceiling = self.price_ceiling / min(floors) if floors else LAMBDA_CEIL

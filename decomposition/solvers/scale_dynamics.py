@@ -11,7 +11,8 @@ arrays (all links or nodes at once), so `LogRateSolver` and `decomposition.batch
 
 * anchor:      ln z0 ← ln z0 + ε·(ln z − ln z0)
 * surrogate:   ĉ = clip((W/ln 2)·(α·ln z + β), 1 bit/s, R_b),  α = z0/(1 + z0), β = ln(1 + z0) − α·ln z0
-* price:       λ ← clip(λ·exp(a·clip(load/ĉ − 1, −1, 1)), floor, ceiling); the ceiling 1/r_min is the
+* price:       λ ← clip(λ·exp(a·d) + a·d⁺·κ/(H·ĉ), floor, ceiling), d = clip(load/ĉ − 1, −1, 1)
+               (the additive part lets a floored price catch up); the ceiling 1/r_min is the
                price at which every session on the link already sits at its rate floor, so a link that
                cannot carry r_min (transiently, at the start) stops winding its price up (anti-windup)
 * ψ = λ·(W/ln 2)·α (∂ĉ/∂y_tx weighted by the price; 0 where ĉ is capped), m = ψ/I
@@ -40,6 +41,7 @@ ANCHOR_SMOOTHING = 0.05  # ε
 POWER_GAIN = 0.15  # η (nepers of power per iteration at most)
 RATE_HOPS_GAIN = 3.0  # b
 PRICE_CEILING = 1.0  # × 1/r_min
+PRICE_CATCH_UP = 0.03  # κ: additive step of an overloaded link, × 1/(H·ĉ) per unit overload
 EXTRAPOLATION = 1.0  # exponent of the one-step extrapolation of the delayed power terms
 
 
@@ -66,10 +68,15 @@ def surrogate_slope(alpha, capacity, bandwidth_hz: float, raw_bit_rate_bps: floa
     return np.where(capacity < raw_bit_rate_bps, bandwidth_hz / LN2 * alpha, 0.0)
 
 
-def price_update(lam, load, capacity, gain: float, floor, ceiling):
-    """Scale-free congestion price step, clipped to [floor, ceiling]."""
+def price_update(lam, load, capacity, gain: float, floor, ceiling, scale=0.0):
+    """Scale-free congestion price step, clipped to [floor, ceiling]; an overloaded link also adds
+    gain·overload·``scale`` (``scale`` = κ/(H·ĉ), κ times the price of a sole bottleneck), so a price
+    that sat at its floor while the link had slack catches up in ~1/(κ·gain·overload) steps instead of
+    ln(1/floor)/(gain·overload) (on the toy a link turned bottleneck late: 1.9 % overload, ~900 steps).
+    κ = 1 diverges on the 100-node swarm (its paths have 12–17 hops, not H = 3), κ = 0.1 oscillates."""
     step = np.clip(np.asarray(load) / np.asarray(capacity) - 1.0, -1.0, 1.0)
-    return np.minimum(np.maximum(lam * np.exp(gain * step), floor), ceiling)
+    grown = lam * np.exp(gain * step) + gain * np.maximum(step, 0.0) * scale
+    return np.minimum(np.maximum(grown, floor), ceiling)
 
 
 def hop_damping(hops, gain: float):
