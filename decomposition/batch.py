@@ -121,9 +121,10 @@ def run_batch(directive: Directive, scenario: Scenario, state: NetworkState, rol
     hops = routing.sum(axis=0)
     sourced &= active_s
     # receivers keep at most S in-link slots, in link order (as build_inputs lists them)
-    slot_rank = np.zeros(num_l, dtype=int)
-    for k in range(num_l):
-        slot_rank[k] = int(np.sum(links.rx[:k] == links.rx[k]))
+    order = np.argsort(links.rx, kind="stable")
+    first = np.searchsorted(links.rx[order], links.rx[order])  # where each receiver's run starts
+    slot_rank = np.empty(num_l, dtype=int)
+    slot_rank[order] = np.arange(num_l) - first
     in_slot = slot_rank < num_s
     floors = np.where(routing > 0, r_lo[None, :], np.inf).min(axis=1)
     ceiling = np.where(np.isfinite(floors) & (floors > 0), opt["price_ceiling"] / np.where(floors > 0, floors, 1.0),
@@ -136,8 +137,7 @@ def run_batch(directive: Directive, scenario: Scenario, state: NetworkState, rol
     own_pair = links.tx[link] == reader
     weight = state.gain[links.rx[link], reader] * zeta[links.channel[reader], links.channel[links.tx[link]]]
 
-    lam = np.full(num_l, np.nan)
-    log_anchor = np.full(num_l, np.nan)
+    lam = log_anchor = np.zeros(num_l)
     lam_sent: np.ndarray | None = None
     previous: tuple[np.ndarray, np.ndarray] | None = None
     log_lo, log_hi = np.log(p_lo), np.log(p_hi)
@@ -150,15 +150,14 @@ def run_batch(directive: Directive, scenario: Scenario, state: NetworkState, rol
         load = routing @ rates
         # receivers: anchor, surrogate capacity, price, ψ and m of every in-link
         log_z = np.log(np.maximum(sinr, sd.TINY) / gap)
-        log_anchor = np.where(np.isnan(log_anchor), log_z, sd.anchor_update(log_anchor, log_z,
-                                                                             opt["anchor_smoothing"]))
+        # the links are fixed, so every receiver first sees its in-links at iteration 0
+        log_anchor = log_z if it == 0 else sd.anchor_update(log_anchor, log_z, opt["anchor_smoothing"])
         alpha, beta = sd.scale_weights(log_anchor)
         cap = sd.surrogate_capacity(log_z, alpha, beta, width, rb)
-        stepped = sd.price_update(np.nan_to_num(lam, nan=1.0), load, cap, opt["price_gain"], 0.0, math.inf,
-                                  opt["price_catch_up"] / (opt["hop_hint"] * cap))
-        lam = np.where(np.isnan(lam), 1.0 / (opt["hop_hint"] * cap), stepped)
-        lam = np.minimum(np.minimum(np.maximum(np.maximum(lam, opt["price_floor"] / (opt["hop_hint"] * cap)),
-                                               LAMBDA_FLOOR), ceiling), LAMBDA_CEIL)
+        natural = 1.0 / (opt["hop_hint"] * cap)  # the price of a sole bottleneck on an H-hop path
+        lam = natural if it == 0 else sd.price_update(lam, load, cap, opt["price_gain"], 0.0, math.inf,
+                                                      opt["price_catch_up"] * natural)
+        lam = np.minimum(np.maximum(lam, np.maximum(opt["price_floor"] * natural, LAMBDA_FLOOR)), ceiling)
         psi = lam * sd.surrogate_slope(alpha, cap, width, rb)
         m = psi / interference
         # sources: rate step from the ACK path price of the last iteration's stamps
@@ -178,8 +177,7 @@ def run_batch(directive: Directive, scenario: Scenario, state: NetworkState, rol
         if previous is not None:
             a_used = sd.extrapolate(own, previous[0], opt["extrapolation"])
             b_used = sd.extrapolate(price, previous[1], opt["extrapolation"])
-        previous = (np.where(powered, own, previous[0] if previous else 0.0),
-                    np.where(powered, price, previous[1] if previous else 0.0))
+        previous = (own, price)  # only the powered nodes' entries are ever used
         stepped_y = sd.power_step(np.log(power), a_used, b_used, opt["power_gain"], log_lo, log_hi)
         new_power[powered] = np.exp(stepped_y[powered])
         bad = ~np.isfinite(new_power)

@@ -33,8 +33,9 @@ class Broadcasts:
         senders, receivers = np.nonzero(delivered)
         self.newest[receivers, senders] = step
         self.payloads[step] = payload
-        live = set(np.unique(self.newest[self.newest >= 0]).tolist())
-        for old in [s for s in self.payloads if s not in live]:  # nobody holds these any more
+        held = self.newest[self.newest >= 0]
+        oldest = int(held.min()) if held.size else step
+        for old in [s for s in self.payloads if s < oldest]:  # nobody holds these any more
             del self.payloads[old]
 
     def senders_heard_by(self, receiver: int) -> np.ndarray:

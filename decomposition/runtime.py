@@ -106,7 +106,7 @@ class Measurements:
                    tuple(paths), (src, dst))
 
 
-def ack_feedback(measured: Measurements, links: LinkSet, layout: MessageLayout,
+def ack_feedback(measured: Measurements, layout: MessageLayout,
                  last_messages: np.ndarray | None) -> dict[int, tuple[float, int]]:
     """session -> (Σ λ_l over its path, hops): what its ACKs carry back to the source.
 
@@ -118,15 +118,12 @@ def ack_feedback(measured: Measurements, links: LinkSet, layout: MessageLayout,
     """
     if last_messages is None:
         return {}
-    index = {(int(a), int(b)): k for k, (a, b) in enumerate(zip(links.tx, links.rx, strict=True))}
     out = {}
     for s, path in enumerate(measured.paths):
         if path is None or len(path) < 2:
             continue
         total = 0.0
         for a, b in itertools.pairwise(path):
-            if (a, b) not in index:
-                break
             slots = layout.slots(last_messages[b])
             hit = np.flatnonzero(slots[:, 0] == a)
             if hit.size == 0:
@@ -234,7 +231,7 @@ def run_distributed(directive: Directive, scenario: Scenario, state: NetworkStat
         t0 = time.perf_counter()
         inputs = []
         measured = Measurements.take(state, links, scenario, power, rates)
-        ack = ack_feedback(measured, links, programs[0].layout, last_messages)
+        ack = ack_feedback(measured, programs[0].layout, last_messages)
         for i in range(n):
             got = {int(j): air.payloads[int(air.newest[i, j])][j].astype(float) for j in air.senders_heard_by(i)}
             inputs.append(build_inputs(i, state, links, scenario, power, rates, p_limits, hears, got, it, measured,

@@ -100,10 +100,10 @@ class _Model:
         g3 = u - self.norm.log_g - self.sel @ y + np.log(interf)
         return np.concatenate([g1, g2, g3]), (ex, load, sp_u, interf)
 
-    def lagrangian_grad(self, v, weights):
-        """∇_v Σ_k w_k·g_k(v) for weights w ≥ 0 (3L,)."""
+    def lagrangian_grad(self, v, weights, pieces):
+        """∇_v Σ_k w_k·g_k(v) for weights w ≥ 0 (3L,); ``pieces``: what `constraints(v)` returned with g."""
         _, u, y = self.split(v)
-        _, (ex, load, sp_u, interf) = self.constraints(v)
+        ex, load, sp_u, interf = pieces
         w1, w2, w3 = weights[:self.n_l], weights[self.n_l:2 * self.n_l], weights[2 * self.n_l:]
         gx = ex * (self.routing.T @ ((w1 + w2) / load))
         gu = -w1 * _sigmoid(u) / sp_u + w3
@@ -116,9 +116,9 @@ def _dual_bound(model: _Model, mu: np.ndarray, start: np.ndarray) -> float:
     """max_box Σx − μ·g, bounded above through concavity (module docstring)."""
 
     def neg(v):
-        g, _ = model.constraints(v)
+        g, pieces = model.constraints(v)
         value = float(np.sum(model.split(v)[0]) - mu @ g)
-        grad = -model.lagrangian_grad(v, mu)
+        grad = -model.lagrangian_grad(v, mu, pieces)
         grad[:model.n_s] += 1.0
         return -value, -grad
 
@@ -155,10 +155,10 @@ def bracket_log_rate(links: LinkSet, scenario: Scenario, p_lo_w: np.ndarray, p_h
     while done < rounds:
         done += 1
         def al(v, mu=mu, rho=rho):
-            g, _ = model.constraints(v)
+            g, pieces = model.constraints(v)
             mult = np.maximum(0.0, mu + rho * g)
             f = -float(np.sum(model.split(v)[0])) + float(mult @ mult - mu @ mu) / (2.0 * rho)
-            grad = model.lagrangian_grad(v, mult)
+            grad = model.lagrangian_grad(v, mult, pieces)
             grad[:model.n_s] -= 1.0
             return f, grad
 
