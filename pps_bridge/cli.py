@@ -105,6 +105,8 @@ def node_parser() -> argparse.ArgumentParser:
                         "default: below its start position, (x, y, 0) - origin")
     p.add_argument("--time-scale", type=float, default=1.0,
                    help="vehicle seconds per wall second: the emulators' --speed (1 on real drones)")
+    p.add_argument("--lockstep", action="store_true",
+                   help="fly each period step by step against a lockstep emulator (swarmcontrol-emulate --lockstep)")
     p.add_argument("--max-wall-s", type=float, default=3600.0)
     p.add_argument("--status-file", help="write the node's counters here (JSON) at exit")
     return p
@@ -139,7 +141,7 @@ def _run_node(args: argparse.Namespace) -> int:
         peer_timeout_s=args.peer_timeout, solution_timeout_s=args.solution_timeout, land_after_s=args.land_after,
         fence_margin_m=args.fence_margin, separation_filter=args.separation_filter,
         latency_compensation=args.latency_compensation,
-        origin_m=tuple(args.origin), time_scale=args.time_scale,
+        origin_m=tuple(args.origin), time_scale=args.time_scale, lockstep=args.lockstep,
         home_offset_m=None if args.home_offset is None else tuple(args.home_offset))
     node, start_m = build_node(options)
     stop = _stop_on_signals()
@@ -170,6 +172,10 @@ def emulate_parser() -> argparse.ArgumentParser:
     p.add_argument("--host", default="127.0.0.1", help="where the vehicle sends its stream")
     p.add_argument("--speed", type=float, default=1.0, help="flight time runs this many times faster than wall time")
     p.add_argument("--duration", type=float, default=None, help="stop after this many wall seconds")
+    p.add_argument("--physics-hz", type=float, default=50.0,
+                   help="flight model step rate (the kinematic simulation's: 20)")
+    p.add_argument("--lockstep", action="store_true",
+                   help="the companion's step commands drive the vehicle clock (PX4 SITL lockstep, companion as clock)")
     p.add_argument("--mute-heartbeat-after", type=float, default=None,
                    help="fault injection: stop sending HEARTBEAT after this many seconds airborne")
     return p
@@ -186,7 +192,9 @@ def emulate_main(argv: list[str] | None = None) -> int:
             for i in range(args.index, args.index + args.count):
                 cmd = [sys.executable, "-m", "pps_bridge", "emulate", "--count", "1", "--index", str(i),
                        "--personality", personality_of(args.personality, i), "--base-port", str(args.base_port),
-                       "--host", args.host, "--speed", str(args.speed)]
+                       "--host", args.host, "--speed", str(args.speed), "--physics-hz", str(args.physics_hz)]
+                if args.lockstep:
+                    cmd.append("--lockstep")
                 if args.duration is not None:
                     cmd += ["--duration", str(args.duration)]
                 children.append(subprocess.Popen(cmd))
@@ -205,7 +213,12 @@ def emulate_main(argv: list[str] | None = None) -> int:
     personality = personality_of(args.personality, args.index)
     if personality not in PERSONALITIES:
         return 2
-    config = EmulatorConfig(index=args.index, personality=personality, speed=args.speed)
+    try:
+        config = EmulatorConfig(index=args.index, personality=personality, speed=args.speed,
+                                physics_hz=args.physics_hz, lockstep=args.lockstep)
+    except BridgeError as err:
+        print(f"swarmcontrol-emulate: {err}", file=sys.stderr)
+        return 2
     emulator = VehicleEmulator(config, target=(args.host, args.base_port + args.index))
     if args.mute_heartbeat_after is not None:
         _mute_heartbeat(emulator, args.mute_heartbeat_after)
@@ -245,9 +258,14 @@ def medium_main(argv: list[str] | None = None) -> int:
     p.add_argument("--results", default=None)
     p.add_argument("--message-size", type=int, default=64)
     p.add_argument("--join-timeout", type=float, default=180.0)
+    p.add_argument("--settings-timeout", type=float, default=5.0,
+                   help="wall seconds a period waits for the nodes' settings and samples")
+    p.add_argument("--no-pace", action="store_true",
+                   help="close a period as soon as every node reported (lockstep swarms), not after period/speed")
     args = p.parse_args(argv)
     medium = RadioMedium(MediumConfig(args.scenario, args.seed, args.periods, args.speed, ("127.0.0.1", args.port),
                                       join_timeout_s=args.join_timeout, results_path=args.results,
+                                      settings_timeout_s=args.settings_timeout, paced=not args.no_pace,
                                       env_options={"message_size": args.message_size}))
     try:
         medium.serve()

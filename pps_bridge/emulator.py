@@ -30,6 +30,16 @@ What it implements (and the rules the tests check):
 
 Flight time runs ``speed`` times faster than wall time (protocol timeouts and stream rates stay in
 wall time, like a real autopilot's), so a swarm demo can run faster than real time.
+
+Lockstep (``lockstep=True``, PX4 SITL's lockstep idea with the companion as the clock): the vehicle's
+clock and flight stop following wall time once its companion sends the first step command
+(COMMAND_LONG ``MAV_CMD_USER_1``, param1 = flight microseconds to fly, a whole number of physics
+steps; param2 = step sequence number, so a retried step is not flown twice). Each step flies the
+current setpoint for exactly that long, sends LOCAL_POSITION_NED stamped with the new vehicle clock,
+then the COMMAND_ACK with that clock (ms) in ``result_param2``; nothing moves between steps, and the
+protocol timeouts (offboard loss, guided velocity timeout) count vehicle time. param1 = -1, or no step
+for ``lockstep_release_s`` of wall time, hands the clock back to wall time (a lost companion never
+freezes a vehicle in the air). Without ``lockstep`` the command is UNSUPPORTED, as on a real autopilot.
 """
 
 from __future__ import annotations
@@ -43,6 +53,7 @@ from dataclasses import dataclass
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from pps_bridge.errors import bridge_error
 from pps_bridge.frames import enu_to_ned, ned_to_enu
 from pps_bridge.mavlink_link import MavlinkUdpLink, udpout
 from pps_bridge.modes import (
@@ -77,6 +88,8 @@ AUTO_DISARM_AFTER_LANDING_S = 2.0
 LANDING_SPEED_MPS = 0.7
 TAKEOFF_REACHED_M = 0.25  # a little wider than the driver's 0.2 m, so the autopilot is done first
 EARTH_RADIUS_M = 6_378_137.0
+LOCKSTEP_COMMAND = M.MAV_CMD_USER_1  # param1: flight microseconds to fly (-1: release), param2: sequence
+LOCKSTEP_RELEASE = -1.0
 IGNORE_POSITION = 0b111  # POSITION_TARGET_TYPEMASK X, Y, Z ignore bits
 IGNORE_VELOCITY = 0b111000
 
@@ -98,9 +111,18 @@ class EmulatorConfig:
     battery_autonomy_s: float = 1200.0
     rx_loss_prob: float = 0.0  # drop incoming packets at random (fault tests of the driver's retries)
     seed: int = 0
+    physics_hz: float = 50.0  # the flight model's step (the kinematic simulation's is 20 Hz)
+    lockstep: bool = False  # the companion's step commands drive the clock (see the module docstring)
+    lockstep_release_s: float = 3.0  # wall seconds without a step before the clock runs free again
 
     def __post_init__(self) -> None:
         check_personality(self.personality)
+        if not (isinstance(self.physics_hz, (int, float)) and math.isfinite(self.physics_hz) and self.physics_hz > 0):
+            raise bridge_error("physics_hz", self.physics_hz, "a finite number > 0 (Hz)")
+        if not isinstance(self.lockstep, bool):
+            raise bridge_error("lockstep", self.lockstep, (True, False))
+        if not (isinstance(self.lockstep_release_s, (int, float)) and self.lockstep_release_s > 0):
+            raise bridge_error("lockstep_release_s", self.lockstep_release_s, "a number > 0 (wall seconds)")
 
 
 class VehicleEmulator:
@@ -118,10 +140,16 @@ class VehicleEmulator:
         self.flight = make_flight_backend(physics, FlightConfig(
             bounds_min_m=np.array([-1000.0, -1000.0, -1.0]), bounds_max_m=np.array([1000.0, 1000.0, 500.0]),
             hold=np.array([False]), static=np.array([False]), max_speed_mps=c.max_speed_mps,
-            max_accel_mps2=c.max_accel_mps2, min_separation_m=0.0, physics_hz=50.0,
+            max_accel_mps2=c.max_accel_mps2, min_separation_m=0.0, physics_hz=float(c.physics_hz),
         ))
         self.rng = np.random.default_rng(c.seed)
         self.boot_wall_s = time.monotonic()
+        self._wall0_s = self.boot_wall_s  # stream and heartbeat schedules run on wall time, always
+        self.lockstep_engaged = False
+        self._lockstep_clock_s = 0.0
+        self._lockstep_seq = -1
+        self._last_step_wall_s = -math.inf
+        self.lockstep_steps = 0
         self.position_m = np.zeros(3)  # local ENU (x east, y north, z up) around home
         self.velocity_mps = np.zeros(3)
         self.flight_time_s = 0.0
@@ -153,6 +181,9 @@ class VehicleEmulator:
 
     # --- time and flight ------------------------------------------------------------------
     def now_s(self) -> float:
+        """The vehicle's clock: wall time since boot, or, in lockstep, the time the steps flew to."""
+        if self.lockstep_engaged:
+            return self._lockstep_clock_s
         return time.monotonic() - self.boot_wall_s
 
     def _grounded_backend(self, position: np.ndarray) -> None:
@@ -166,10 +197,13 @@ class VehicleEmulator:
             self.flight.apply(FlightSetpoints.positions(value[None, :]))
 
     def _fly(self, wall_dt_s: float) -> None:
+        self._fly_for(wall_dt_s * self.config.speed)
+
+    def _fly_for(self, dt: float) -> None:
+        """Fly ``dt`` seconds of flight time with the current target."""
         if self.landed:
             self.velocity_mps[:] = 0.0
             return
-        dt = wall_dt_s * self.config.speed
         self.flight_time_s += dt
         if self.landing:
             self.target = ("velocity", np.array([0.0, 0.0, -LANDING_SPEED_MPS]))
@@ -232,7 +266,10 @@ class VehicleEmulator:
                     continue
                 self.handle(msg)
             now = time.monotonic()
-            self._fly(now - last)
+            if self.lockstep_engaged and now - self._last_step_wall_s > self.config.lockstep_release_s:
+                self.release_lockstep()
+            if not self.lockstep_engaged:
+                self._fly(now - last)
             last = now
             self._mode_rules()
             self._send_due()
@@ -267,7 +304,7 @@ class VehicleEmulator:
                                                    self.base_mode(), self.custom_mode(), state, 3))
 
     def _send_due(self) -> None:
-        now = self.now_s()
+        now = time.monotonic() - self._wall0_s
         shown = (self.mode, self.armed)
         if now >= self._next_heartbeat or shown != self._shown:  # a mode change is announced at once
             self._shown = shown
@@ -340,11 +377,46 @@ class VehicleEmulator:
             self.position_m[0] / (EARTH_RADIUS_M * math.cos(math.radians(lat0))))
         return lat, lon
 
-    def ack(self, command: int, result: int, msg=None) -> None:
+    def ack(self, command: int, result: int, msg=None, result_param2: int = 0) -> None:
         self.commands_seen.append((command, result))
         ts = getattr(msg, "get_srcSystem", lambda: 0)()
         tc = getattr(msg, "get_srcComponent", lambda: 0)()
-        self.link.send(M.MAVLink_command_ack_message(command, result, 0, 0, ts, tc))
+        self.link.send(M.MAVLink_command_ack_message(command, result, 0, result_param2, ts, tc))
+
+    # --- lockstep -----------------------------------------------------------------------------
+    def release_lockstep(self) -> None:
+        """The clock runs on wall time again, continuing from the vehicle time reached."""
+        if self.lockstep_engaged:
+            self.boot_wall_s = time.monotonic() - self._lockstep_clock_s
+            self.lockstep_engaged = False
+
+    def lockstep_step(self, step_us: float, seq: float) -> tuple[int, int]:
+        """One step command (see the module docstring); returns (MAV_RESULT, vehicle clock in ms)."""
+        if not self.config.lockstep:
+            return M.MAV_RESULT_UNSUPPORTED, 0
+        if not (math.isfinite(step_us) and math.isfinite(seq)):
+            return M.MAV_RESULT_DENIED, 0
+        self._last_step_wall_s = time.monotonic()
+        if step_us == LOCKSTEP_RELEASE:
+            self.release_lockstep()
+            return M.MAV_RESULT_ACCEPTED, self.time_boot_ms()
+        exact = step_us * 1e-6 * self.config.physics_hz
+        steps = round(exact)
+        if step_us < 0 or abs(exact - steps) > 1e-6:
+            return M.MAV_RESULT_DENIED, 0  # not a whole number of this vehicle's physics steps
+        if not self.lockstep_engaged:
+            self._lockstep_clock_s = self.now_s()
+            self.lockstep_engaged = True
+        if int(seq) > self._lockstep_seq:  # a retry of a step already flown is only answered
+            self._lockstep_seq = int(seq)
+            if steps:
+                dt = steps / self.config.physics_hz
+                self._lockstep_clock_s += dt
+                self._fly_for(dt)
+                self.lockstep_steps += steps
+            self._mode_rules()
+        self.send_message(M.MAVLINK_MSG_ID_LOCAL_POSITION_NED)
+        return M.MAV_RESULT_ACCEPTED, self.time_boot_ms()
 
     # --- incoming ---------------------------------------------------------------------------
     def handle(self, msg) -> None:
@@ -511,6 +583,10 @@ class VehicleEmulator:
         elif command == M.MAV_CMD_REQUEST_MESSAGE:
             self.ack(command, M.MAV_RESULT_ACCEPTED if self._can_send(int(p[0])) else M.MAV_RESULT_DENIED, msg)
             self.send_message(int(p[0]))
+            return
+        elif command == LOCKSTEP_COMMAND and self.config.lockstep:
+            result, clock_ms = self.lockstep_step(p[0], p[1])
+            self.ack(command, result, msg, clock_ms)
             return
         elif command == M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
             self.ack(command, M.MAV_RESULT_ACCEPTED, msg)

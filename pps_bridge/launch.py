@@ -24,6 +24,8 @@ from pps_bridge.setup import configure_node, env_options
 
 START_TOLERANCE_M = 0.01  # the mission starts with the vehicle this close to its scenario start position
 START_SPEED_MPS = 0.02  # ... and this slow
+LOCKSTEP_START_TOLERANCE_M = 1e-4  # in lockstep the bridge flies the simulation's own trajectory: start closer
+LOCKSTEP_START_SPEED_MPS = 1e-3
 
 
 @dataclass
@@ -64,6 +66,9 @@ class NodeOptions:
     latency_compensation: bool = True
     telemetry_hz: float = 50.0  # LOCAL_POSITION_NED rate asked of the autopilot (fresher positions)
     time_scale: float = 1.0  # vehicle seconds per wall second (the emulators' --speed; 1 on real drones)
+    # fly each period step by step against lockstep emulators (``swarmcontrol-emulate --lockstep``):
+    # the simulation's trajectory, for comparisons (no latency compensation: there is no latency)
+    lockstep: bool = False
     origin_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # the swarm's origin in the scenario frame
     home_offset_m: tuple[float, float, float] | None = None  # home - origin; None: the start position's
     # ground point, (x, y, 0), where the emulated vehicles start
@@ -77,6 +82,8 @@ def build_node(o: NodeOptions) -> tuple[PpsNode, np.ndarray]:
         raise bridge_error("separation_filter", o.separation_filter, (True, False))
     if not isinstance(o.latency_compensation, bool):
         raise bridge_error("latency_compensation", o.latency_compensation, (True, False))
+    if not isinstance(o.lockstep, bool):
+        raise bridge_error("lockstep", o.lockstep, (True, False))
     spec, policy, scenario = configure_node(o.scenario, o.agent, o.controller, env_options(o.message_size),
                                             **o.policy_options)
     index = spec.index
@@ -113,7 +120,7 @@ def build_node(o: NodeOptions) -> tuple[PpsNode, np.ndarray]:
     if o.separation_filter and driver is not None and scenario.flight.min_separation_m > 0:
         separation = SeparationFilter.for_scenario(scenario, index)
     compensation = None
-    if o.latency_compensation and driver is not None:
+    if o.latency_compensation and driver is not None and not o.lockstep:
         from swarm_env.environment.config import DEFAULT_PHYSICS_HZ
 
         fl = scenario.flight
@@ -122,15 +129,24 @@ def build_node(o: NodeOptions) -> tuple[PpsNode, np.ndarray]:
     node = PpsNode(DecisionPlane(policy, spec, register), register, radio, peers, driver,
                    fixed_position_m=start_m if driver is None else None, watchdog=watchdog, on_exit=o.on_exit,
                    position_report_hz=o.telemetry_hz, peer_deadline=o.peer_deadline, separation=separation,
-                   compensation=compensation)
+                   compensation=compensation, lockstep=o.lockstep, lockstep_physics_hz=physics_hz(o.message_size))
     node.telemetry_hz = o.telemetry_hz
     node.time_scale = float(o.time_scale)
     return node, start_m
 
 
+def physics_hz(message_size: int) -> float:
+    """The physics step rate of the simulation the nodes share (the lockstep step)."""
+    from swarm_env.environment.config import EnvConfig
+
+    return float(EnvConfig.from_options(**env_options(message_size)).resolved_physics_hz)
+
+
 def fly_to_start(node: PpsNode, start_m: np.ndarray, stop: threading.Event | None = None,
                  timeout_s: float = 30.0) -> float:
-    """Connect, take off and fly to the scenario's start position; returns the seconds it took."""
+    """Connect, take off and fly to the scenario's start position; returns the seconds it took.
+    In lockstep the vehicle then hands its clock to the node (a step of 0 s), so nothing moves
+    until the first period is flown."""
     t0 = time.monotonic()
     driver = node.driver
     if driver is None:
@@ -143,11 +159,17 @@ def fly_to_start(node: PpsNode, start_m: np.ndarray, stop: threading.Event | Non
     driver.set_position_target(start_m)
     deadline = time.monotonic() + timeout_s
 
+    lockstep = getattr(node, "lockstep", False)
+    tolerance_m = LOCKSTEP_START_TOLERANCE_M if lockstep else START_TOLERANCE_M
+    speed_mps = LOCKSTEP_START_SPEED_MPS if lockstep else START_SPEED_MPS
+
     def settled() -> bool:  # at the start position and stopped: the simulation starts there, at rest
         tel = driver.telemetry
-        return tel is not None and float(np.linalg.norm(tel.position_m - start_m)) <= START_TOLERANCE_M \
-            and float(np.linalg.norm(tel.velocity_mps)) <= START_SPEED_MPS
+        return tel is not None and float(np.linalg.norm(tel.position_m - start_m)) <= tolerance_m \
+            and float(np.linalg.norm(tel.velocity_mps)) <= speed_mps
 
     while not settled() and time.monotonic() < deadline and not (stop and stop.is_set()):
         time.sleep(0.02)
+    if lockstep:
+        driver.lockstep_step(0.0)
     return time.monotonic() - t0

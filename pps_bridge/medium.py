@@ -13,8 +13,8 @@ Pacing: period k closes when every node's settings for k have arrived and, from 
 settings say it samples rounds (``"samples": true``), its position at the end of period k (a
 ``pos`` report tagged with the period: the vehicle's position one control period of flight time
 after it applied its decision) — or after ``settings_timeout_s``: the missing nodes keep their
-last settings and positions — and at least ``control_period_s / speed`` of wall time has elapsed
-since it opened. The world steps at the sampled positions, so the measurements of period k + 1
+last settings and positions — and (``paced``) at least ``control_period_s / speed`` of wall time
+has elapsed since it opened. The world steps at the sampled positions, so the measurements of period k + 1
 are those of the positions each node itself observes at the end of period k. Untagged position
 reports (the stream before the mission) count only for nodes that do not sample rounds. The
 per-period network throughput is written atomically to ``results_path`` as JSON.
@@ -96,6 +96,7 @@ class MediumConfig:
     settings_timeout_s: float = 5.0
     results_path: str | None = None
     env_options: dict[str, Any] | None = None
+    paced: bool = True  # False: a period closes as soon as every node reported (lockstep swarms)
 
 
 class RadioMedium:
@@ -279,7 +280,7 @@ class RadioMedium:
             deadline = opened + c.settings_timeout_s
             while self.waiting() and time.monotonic() < deadline:
                 self._receive(0.01)
-            while time.monotonic() < opened + wall_period:
+            while c.paced and time.monotonic() < opened + wall_period:
                 self._receive(max(0.0, opened + wall_period - time.monotonic()))
             self._receive(0.0)
             self.step()

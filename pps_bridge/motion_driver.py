@@ -10,6 +10,10 @@ Every setpoint passes the `SetpointGuard` (geofence, speed limit) before it is s
 Commands (COMMAND_LONG) wait for their COMMAND_ACK and are re-sent with ``confirmation`` + 1 after
 ``ack_timeout_s``, up to ``retries`` times; a refusal raises `CommandRejectedError` with the result,
 no answer raises `CommandTimeoutError`. The autopilot's personality comes from its HEARTBEAT.
+
+``lockstep_step`` drives a lockstep vehicle's clock (our emulator's ``--lockstep``, see
+`pps_bridge.emulator`): the current setpoint, then the step command; it returns the telemetry stamped
+with the clock the step reached.
 """
 
 from __future__ import annotations
@@ -55,6 +59,7 @@ class VehicleTelemetry:
     position_m: np.ndarray
     velocity_mps: np.ndarray
     received_s: float
+    time_boot_ms: int = -1  # the vehicle's clock when it sent the report
 
 
 class MavlinkMotionDriver:
@@ -83,7 +88,8 @@ class MavlinkMotionDriver:
         self.on_telemetry: Callable[[VehicleTelemetry], None] | None = None
         self._setpoint: tuple[str, np.ndarray] | None = None
         self._streaming = False
-        self._acks: dict[int, int] = {}
+        self._acks: dict[int, tuple[int, int]] = {}  # command -> (result, result_param2)
+        self._lockstep_seq = 0
         self._cond = threading.Condition()
         self._running = False
         self._thread: threading.Thread | None = None
@@ -159,8 +165,11 @@ class MavlinkMotionDriver:
             vned = np.array([msg.vx, msg.vy, msg.vz], dtype=float)
             if not (np.isfinite(ned).all() and np.isfinite(vned).all()):
                 return
-            tel = VehicleTelemetry(self.frame.local_ned_to_world(ned), self.frame.velocity_ned_to_world(vned), now)
-            self.telemetry = tel
+            tel = VehicleTelemetry(self.frame.local_ned_to_world(ned), self.frame.velocity_ned_to_world(vned), now,
+                                   int(msg.time_boot_ms))
+            with self._cond:
+                self.telemetry = tel
+                self._cond.notify_all()
             l0.write_many({"position_m": tel.position_m, "velocity_mps": tel.velocity_mps}, self.writer, now)
             if self.on_telemetry is not None:
                 self.on_telemetry(tel)
@@ -176,12 +185,16 @@ class MavlinkMotionDriver:
             l0.write("landed_state", int(msg.landed_state), self.writer, now)
         elif kind == "COMMAND_ACK":
             with self._cond:
-                self._acks[msg.command] = msg.result
+                self._acks[msg.command] = (msg.result, int(getattr(msg, "result_param2", 0) or 0))
                 self._cond.notify_all()
 
     # --- commands ---------------------------------------------------------------------------
     def command(self, command: int, *params: float) -> int:
         """COMMAND_LONG with retries; returns MAV_RESULT_ACCEPTED or raises."""
+        return self.command_reply(command, *params)[0]
+
+    def command_reply(self, command: int, *params: float) -> tuple[int, int]:
+        """`command`, returning (MAV_RESULT_ACCEPTED, the ack's ``result_param2``)."""
         p = [float(x) for x in params] + [0.0] * (7 - len(params))
         target = self.target_system or 1
         for confirmation in range(self.retries + 1):
@@ -193,15 +206,48 @@ class MavlinkMotionDriver:
             with self._cond:
                 while command not in self._acks and time.monotonic() < deadline:
                     self._cond.wait(deadline - time.monotonic())
-                result = self._acks.pop(command, None)
-            if result is None:
+                reply = self._acks.pop(command, None)
+            if reply is None:
                 continue
+            result, param2 = reply
             if result == M.MAV_RESULT_IN_PROGRESS:
                 continue
             if result != M.MAV_RESULT_ACCEPTED:
                 raise CommandRejectedError(command, result)
-            return result
+            return result, param2
         raise CommandTimeoutError(f"command {command}: no COMMAND_ACK after {self.retries + 1} tries")
+
+    def lockstep_step(self, flight_s: float, timeout_s: float = 5.0) -> VehicleTelemetry:
+        """Fly a lockstep vehicle ``flight_s`` seconds (0: just take its clock) with the current setpoint;
+        returns its telemetry at the clock reached. A vehicle without lockstep refuses (UNSUPPORTED)."""
+        from pps_bridge.emulator import LOCKSTEP_COMMAND
+
+        if not (math.isfinite(flight_s) and flight_s >= 0):
+            raise bridge_error("lockstep flight_s", flight_s, "a finite number >= 0 (seconds)")
+        self._lockstep_seq = (self._lockstep_seq + 1) % (1 << 24)  # float32-exact in param2
+        self._send_setpoint()  # the step flies this setpoint, and the vehicle-time stream stays live
+        try:
+            _, clock_ms = self.command_reply(LOCKSTEP_COMMAND, round(flight_s * 1e6), self._lockstep_seq)
+        except CommandRejectedError as err:
+            if err.result == M.MAV_RESULT_UNSUPPORTED:
+                raise BridgeError("lockstep: the vehicle does not support lockstep steps (start our emulator "
+                                  "with --lockstep; real autopilots run on wall time)") from err
+            raise BridgeError(f"lockstep: the vehicle refused a {flight_s} s step ({RESULT_NAMES.get(err.result)}): "
+                              "not a whole number of its physics steps? (emulator --physics-hz)") from err
+        deadline = time.monotonic() + timeout_s
+        with self._cond:
+            while self.telemetry is None or self.telemetry.time_boot_ms < clock_ms:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise CommandTimeoutError(f"lockstep: no telemetry at the vehicle clock {clock_ms} ms")
+                self._cond.wait(left)
+            return self.telemetry
+
+    def lockstep_release(self) -> None:
+        """The vehicle's clock back to wall time (before landing at the end of a lockstep mission)."""
+        from pps_bridge.emulator import LOCKSTEP_COMMAND, LOCKSTEP_RELEASE
+
+        self.command(LOCKSTEP_COMMAND, LOCKSTEP_RELEASE, 0.0)
 
     def set_mode(self, name: str) -> None:
         self._need_personality()

@@ -18,10 +18,19 @@ latency; then the driver's guard applies the geofence and speed limit; a `Watchd
 turns a lost vehicle heartbeat, lost peers or a stale solution into hold (the autopilot's hold
 mode) and, after ``land_after_s``, a landing. On exit the node lands or
 hands control back to the autopilot's hold mode (``on_exit``).
+
+Lockstep (``lockstep=True``, against emulators started with ``--lockstep``): after each decision the
+node flies the period itself, one physics step of the simulation at a time (`MavlinkMotionDriver.
+lockstep_step`), and samples the vehicle exactly at the period's end; free nodes exchange a position
+beacon per step (tagged with the step) and filter their command with the neighbors' positions of
+that same step, as the simulation's barrier does every physics step. Each decision waits for every
+expected peer message (up to ``lockstep_wait_s``). The bridge then flies the simulation's trajectory
+(up to float32 telemetry), so a bridge run can be compared with the pure simulation period by period.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from dataclasses import dataclass, field
@@ -71,6 +80,8 @@ class NodeStats:
     beacons_sent: int = 0
     beacons_received: int = 0
     separation_updates: int = 0  # filtered velocity setpoints sent (the barrier bound)
+    lockstep_ticks: int = 0  # physics steps flown in lockstep
+    lockstep_beacon_misses: int = 0  # steps flown without a near neighbor's beacon of that step
 
 
 class NetworkTransport:
@@ -103,7 +114,8 @@ class PpsNode:
                  watchdog: Watchdog | None = None, on_exit: str = "land", position_report_hz: float = 20.0,
                  peer_deadline: float = DEFAULT_PEER_DEADLINE, round_sampling: bool = True,
                  separation: SeparationFilter | None = None,
-                 compensation: LatencyCompensation | None = None) -> None:
+                 compensation: LatencyCompensation | None = None, lockstep: bool = False,
+                 lockstep_physics_hz: float = 20.0, lockstep_wait_s: float = 10.0) -> None:
         if on_exit not in ON_EXIT:
             raise bridge_error("on_exit", on_exit, ON_EXIT)
         if not (isinstance(peer_deadline, (int, float)) and 0.0 <= peer_deadline < 1.0):
@@ -151,6 +163,21 @@ class PpsNode:
         self.separating = False  # the filter streams velocity setpoints now
         self._last_beacon_s = -math.inf
         self._last_separation_s = -math.inf
+        if not isinstance(lockstep, bool):
+            raise bridge_error("lockstep", lockstep, (True, False))
+        ticks = spec.control_period_s * lockstep_physics_hz if math.isfinite(lockstep_physics_hz) else 0.5
+        if lockstep and (lockstep_physics_hz <= 0 or abs(ticks - round(ticks)) > 1e-9 or round(ticks) < 1):
+            raise bridge_error("lockstep_physics_hz", lockstep_physics_hz,
+                               f"a rate with a whole number of steps in the {spec.control_period_s} s control period")
+        if lockstep and (compensation is not None or (driver is not None and separation is None
+                         and spec.flight.min_separation_m > 0 and not spec.hold)):
+            raise bridge_error("lockstep", lockstep, "True only with the separation filter and without latency "
+                               "compensation (the simulation's own flight, step by step)")
+        self.lockstep = lockstep
+        self.lockstep_physics_hz = float(lockstep_physics_hz)
+        self.lockstep_wait_s = float(lockstep_wait_s)
+        self._lockstep_flight_due = False
+        self.lockstep_beacons: dict[int, int] = {}  # neighbor -> the last step its beacon was tagged with
 
     # --- one period ---------------------------------------------------------------------------
     def wall_period_s(self) -> float:
@@ -165,7 +192,8 @@ class PpsNode:
         slots = np.asarray(meas.network["neighbor_id"], dtype=np.int64)
         in_range = np.asarray(meas.network["neighbor_in_range"], dtype=bool)
         hears = {int(j): bool(r) for j, r in zip(slots, in_range, strict=True)}
-        self._waiting = (meas, meas.received_s + self.peer_deadline * self.wall_period_s(), hears)
+        wait_s = self.lockstep_wait_s if self.lockstep else self.peer_deadline * self.wall_period_s()
+        self._waiting = (meas, meas.received_s + wait_s, hears)
         return self._decide_if_ready()
 
     def expected_peers(self, period: int, hears: dict[int, bool]) -> set[int]:
@@ -227,6 +255,9 @@ class PpsNode:
             self.stats.decision_failures += 1
         # the period's flight: one control period of vehicle time from now, then the end-of-period sample
         self.sample_due_s, self.sample_period = time.monotonic() + self.wall_period_s(), meas.period
+        if self.lockstep:  # flown step by step in `poll_once`, then sampled (a ground node samples now)
+            self._lockstep_flight_due = self.driver is not None
+            self.sample_due_s = math.inf if self.driver is not None else time.monotonic()
         return action
 
     def solution(self) -> dict[str, Any]:
@@ -270,7 +301,8 @@ class PpsNode:
             # lets it run on
             self.hover_target_m = None
             self._set_goal("velocity", action["velocity_mps"])
-            self.velocity_until_s = time.monotonic() + self.spec.control_period_s / self.time_scale
+            if not self.lockstep:  # (in lockstep the period's flight ends it)
+                self.velocity_until_s = time.monotonic() + self.spec.control_period_s / self.time_scale
             return
         tel = self.driver.telemetry
         if tel is not None:
@@ -310,7 +342,7 @@ class PpsNode:
         self.motion_goal = goal
         if self.driver is None:
             return
-        if self.separation_step(force=True):
+        if not self.lockstep and self.separation_step(force=True):
             return
         if kind == "position":
             self.driver.set_position_target(goal[1])
@@ -330,11 +362,11 @@ class PpsNode:
 
     def neighbor_positions(self, now: float | None = None) -> dict[int, np.ndarray]:
         """Every other node's position as this node knows it now: its latest beacon (moved on by the
-        beacon's velocity) or the position in the last radio measurement."""
+        beacon's velocity; as sent, in lockstep) or the position in the last radio measurement."""
         now = time.monotonic() if now is None else now
         out = {}
         for j, (p, v, t) in self.neighbor_state.items():
-            age_s = min(max(now - t, 0.0), MAX_BEACON_EXTRAPOLATION_S)
+            age_s = 0.0 if self.lockstep else min(max(now - t, 0.0), MAX_BEACON_EXTRAPOLATION_S)
             out[j] = p + v * (age_s * self.time_scale)
         return out
 
@@ -483,13 +515,15 @@ class PpsNode:
         l0.write_many({"round_position_m": p, "round_velocity_mps": v, "round_period": self.sample_period}, "round")
         self.radio.report_position(p, v, self.sample_period)
 
-    def poll_peers(self) -> None:
-        for m in self.peers.poll():
+    def poll_peers(self, timeout_s: float | None = None) -> None:
+        for m in (self.peers.poll() if timeout_s is None else self.peers.poll(timeout_s)):
             if m.kind == "beacon":
-                if m.values.shape == (6,):
-                    self.neighbor_state[m.sender] = (m.values[:3].astype(float), m.values[3:].astype(float),
+                if m.values.shape in ((6,), (7,)):  # (position, velocity[, lockstep step])
+                    self.neighbor_state[m.sender] = (m.values[:3].astype(float), m.values[3:6].astype(float),
                                                      time.monotonic())
                     self.stats.beacons_received += 1
+                    if m.values.shape == (7,):
+                        self.lockstep_beacons[m.sender] = int(m.values[6])
                 self.last_peer_s = time.monotonic()
                 continue
             if m.period < self.decided_period:
@@ -505,11 +539,78 @@ class PpsNode:
         if self.safety_state == SAFE_OK:
             self._set_goal("position", self.driver.guard.position(self.driver.telemetry.position_m))
 
+    # --- lockstep -------------------------------------------------------------------------------
+    def fly_lockstep_period(self) -> None:
+        """The decided period's flight, one physics step at a time, then the end-of-period sample."""
+        self._lockstep_flight_due = False
+        d = self.driver
+        assert d is not None
+        ticks = round(self.spec.control_period_s * self.lockstep_physics_hz)
+        tel = d.telemetry
+        try:
+            for s in range(ticks):
+                if tel is not None and self._filters_in_lockstep():
+                    self._lockstep_separation(self.decided_period * ticks + s, tel)
+                tel = d.lockstep_step(1.0 / self.lockstep_physics_hz)
+                self.stats.lockstep_ticks += 1
+        except BridgeError as err:  # the vehicle stopped answering: the watchdog decides what follows
+            self.stats.failsafe_events.append((time.monotonic(), "lockstep", str(err)))
+            tel = d.telemetry
+        if tel is None:
+            return
+        if self.motion_goal is not None and self.motion_goal[0] == "velocity" and self.safety_state == SAFE_OK:
+            self._set_goal("position", d.guard.position(tel.position_m))  # a velocity lasts one period
+        l0 = self.register["LUT_L0"]
+        p, v = np.asarray(tel.position_m, dtype=float), np.asarray(tel.velocity_mps, dtype=float)
+        l0.write_many({"round_position_m": p, "round_velocity_mps": v, "round_period": self.sample_period}, "round")
+        self.radio.report_position(p, v, self.sample_period)
+
+    def _filters_in_lockstep(self) -> bool:
+        return (self.separation is not None and not self.spec.hold and self.motion_goal is not None
+                and self.safety_state == SAFE_OK and self.period >= 0)
+
+    def _lockstep_separation(self, tick: int, tel: Any) -> None:
+        """Step ``tick``'s command: beacon out, the near free neighbors' beacons of this step in, the
+        barrier on the command (velocity setpoint while it binds, else the goal itself)."""
+        f, d = self.separation, self.driver
+        assert f is not None and d is not None and self.motion_goal is not None
+        p = np.asarray(tel.position_m, dtype=float)
+        known = self.neighbor_positions()
+        free = [j for j in known if f.free[j] and j != self.spec.index]
+        reach = self.beacon_range_m()
+        to = [j for j in free if float(np.linalg.norm(known[j] - p)) < reach]
+        if to:
+            payload = np.concatenate([p, tel.velocity_mps, [tick]]).astype(np.float32)
+            self.peers.send(self.decided_period, payload, kind="beacon", to=to)
+            self.stats.beacons_sent += 1
+        wait_for = {j for j in free if float(np.linalg.norm(known[j] - p)) < f.reach_m + ACTIVATION_MARGIN_M}
+        deadline = time.monotonic() + self.lockstep_wait_s
+        while any(self.lockstep_beacons.get(j, -1) < tick for j in wait_for):
+            if time.monotonic() > deadline:
+                self.stats.lockstep_beacon_misses += 1
+                break
+            self.poll_peers(timeout_s=0.002)
+        neighbors = self.neighbor_positions()
+        near = f.near(p, neighbors)
+        kind, value = self.motion_goal
+        command = f.position_command(p, d.guard.position(value)) if kind == "position" else d.guard.velocity(value, p)
+        filtered = f.filter(p, command, {j: neighbors[j] for j in near})
+        if np.allclose(filtered, command, rtol=0.0, atol=1e-9):
+            if self.separating:  # the barrier let go: the goal itself again
+                d.set_position_target(value) if kind == "position" else d.set_velocity_target(value)
+            self.separating = False
+            return
+        self.separating = True
+        self.stats.separation_updates += 1
+        d.set_velocity_target(filtered)
+
     def poll_once(self, timeout_s: float = 0.01) -> None:
+        if self._lockstep_flight_due:
+            self.fly_lockstep_period()
         self.end_velocity_period()
         self.sample_round()
         self.poll_peers()
-        if self.separation is not None:
+        if self.separation is not None and not self.lockstep:
             self.send_beacon()
             self.separation_step()
             timeout_s = min(timeout_s, 0.5 / BEACON_HZ)
@@ -534,6 +635,9 @@ class PpsNode:
     def shutdown(self) -> None:
         """Land (or hand back to the autopilot's hold mode) and close everything."""
         d = self.driver
+        if d is not None and self.lockstep:  # the vehicle's clock back to wall time, so it can land
+            with contextlib.suppress(BridgeError):
+                d.lockstep_release()
         if d is not None and d.personality is not None:
             want = LAND_MODE[d.personality] if self.on_exit == "land" else HOLD_MODE[d.personality]
             for _ in range(3):
@@ -568,6 +672,8 @@ class PpsNode:
             "separation": None if self.separation is None else {
                 "beacons_sent": self.stats.beacons_sent, "beacons_received": self.stats.beacons_received,
                 "updates": self.stats.separation_updates},
+            "lockstep": None if not self.lockstep else {
+                "ticks": self.stats.lockstep_ticks, "beacon_misses": self.stats.lockstep_beacon_misses},
             "setpoints_sent": d.setpoints_sent if d else 0, "mavlink_received": d.messages_received if d else 0,
             "mavlink_bad_packets": d.link.bad_packets if d else 0, "final_mode": d.mode if d else "",
         }

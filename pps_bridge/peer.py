@@ -6,9 +6,9 @@ sequence number, the sender's clock and the control period it belongs to::
     magic "SCPM" | version u8 | sender u16 | seq u64 | time_s f64 | period i32 | count u16
     | count × float32 payload | HMAC-SHA256 (32 bytes) over everything before it
 
-Magic "SCPB" marks a position beacon (payload: position and velocity, world frame; the on-board
-separation filter's input), sent often but only to the neighbors near enough to need it; it shares
-the sender's sequence numbers and every check.
+Magic "SCPB" marks a position beacon (payload: position and velocity, world frame, plus the physics
+step in lockstep runs; the on-board separation filter's input), sent often but only to the neighbors
+near enough to need it; it shares the sender's sequence numbers and every check.
 
 Receivers drop, count and never raise on: malformed packets (size, magic, version, count,
 non-finite payload), unknown senders (not in the swarm or ourselves), forged packets (bad HMAC),
@@ -21,8 +21,10 @@ sender becomes a discovered neighbor, with its address and the time it was last 
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import hmac
+import select
 import socket
 import struct
 import time
@@ -202,8 +204,12 @@ class PeerEndpoint:
             except OSError:
                 pass  # a peer that is not up yet: the same as a lost packet
 
-    def poll(self) -> list[PeerMessage]:
-        """Every valid message waiting on the socket (never raises on what peers send)."""
+    def poll(self, timeout_s: float = 0.0) -> list[PeerMessage]:
+        """Every valid message waiting on the socket (never raises on what peers send); waits up to
+        ``timeout_s`` for the first one when none is waiting."""
+        if timeout_s > 0:
+            with contextlib.suppress(OSError, ValueError):
+                select.select([self.sock], [], [], timeout_s)
         out = []
         while True:
             try:

@@ -64,10 +64,18 @@ class SwarmLaunch:
     extra_node_args: list[str] = field(default_factory=list)
     extra_emulator_args: dict[int, list[str]] = field(default_factory=dict)
     workdir: str | None = None
+    # lockstep: the emulators' clocks driven by their nodes, each period flown step by step (the
+    # simulation's trajectory); else real time, the emulated flight ``speed`` times faster than wall time
+    lockstep: bool = False
 
     def __post_init__(self) -> None:
         if self.personality not in PERSONALITY_MIXES:
             raise bridge_error("personality", self.personality, PERSONALITY_MIXES)
+        if not isinstance(self.lockstep, bool):
+            raise bridge_error("lockstep", self.lockstep, (True, False))
+
+
+LOCKSTEP_SETTINGS_TIMEOUT_S = 60.0  # a lockstep period waits this long (wall) for a slow node's sample
 
 
 def personality_of(mix: str, index: int) -> str:
@@ -83,9 +91,12 @@ def _python(*args: str) -> list[str]:
 def run_swarm(launch: SwarmLaunch, on_period: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
     """Run the mission; returns the medium's results plus every node's status."""
     import swarm_env
+    from pps_bridge.launch import physics_hz
 
     scenario = swarm_env.scenarios.get(launch.scenario)
     n = scenario.num_nodes
+    hz = physics_hz(launch.message_size)  # the vehicles fly the simulation's flight model
+    lock_medium = ["--no-pace", "--settings-timeout", str(LOCKSTEP_SETTINGS_TIMEOUT_S)] if launch.lockstep else []
     base = launch.base_port or free_base_port()
     medium_port = base + 200
     workdir = launch.workdir or tempfile.mkdtemp(prefix="pps-swarm-")
@@ -103,13 +114,14 @@ def run_swarm(launch: SwarmLaunch, on_period: Callable[[dict[str, Any]], None] |
         spawn("medium", _python("medium", "--scenario", launch.scenario, "--seed", str(launch.seed),
                                 "--periods", str(launch.periods), "--speed", str(launch.speed),
                                 "--port", str(medium_port), "--results", results,
-                                "--message-size", str(launch.message_size)))
+                                "--message-size", str(launch.message_size), *lock_medium))
         for i, node in enumerate(scenario.nodes):
             if node.static:
                 continue
             spawn(f"vehicle{i}", _python("emulate", "--index", str(i), "--count", "1",
                                          "--personality", personality_of(launch.personality, i),
                                          "--base-port", str(base), "--speed", str(launch.speed),
+                                         "--physics-hz", str(hz), *(["--lockstep"] if launch.lockstep else []),
                                          *launch.extra_emulator_args.get(i, [])))
         node_procs = []
         for i, node in enumerate(scenario.nodes):
@@ -122,6 +134,7 @@ def run_swarm(launch: SwarmLaunch, on_period: Callable[[dict[str, Any]], None] |
                                       "--message-size", str(launch.message_size), "--peer-loss", str(launch.peer_loss),
                                       "--status-file", os.path.join(workdir, f"node{i}.json"),
                                       "--time-scale", str(launch.speed), *opts,
+                                      *(["--lockstep"] if launch.lockstep else []),
                                       *launch.extra_node_args))
             node_procs.append(procs[-1])
         deadline = time.monotonic() + launch.timeout_s
@@ -178,14 +191,16 @@ def run_swarm_threads(launch: SwarmLaunch) -> dict[str, Any]:
 
     import swarm_env
     from pps_bridge.emulator import EmulatorConfig, EmulatorThread
-    from pps_bridge.launch import NodeOptions, build_node, fly_to_start
+    from pps_bridge.launch import NodeOptions, build_node, fly_to_start, physics_hz
     from pps_bridge.medium import MediumConfig, RadioMedium
 
     scenario = swarm_env.scenarios.get(launch.scenario)
     n = scenario.num_nodes
+    hz = physics_hz(launch.message_size)
     medium = RadioMedium(MediumConfig(launch.scenario, launch.seed, launch.periods, launch.speed,
                                       join_timeout_s=launch.timeout_s,
-                                      env_options={"message_size": launch.message_size}))
+                                      env_options={"message_size": launch.message_size}, paced=not launch.lockstep,
+                                      settings_timeout_s=LOCKSTEP_SETTINGS_TIMEOUT_S if launch.lockstep else 5.0))
     base = launch.base_port or free_base_port(span=n + 1)
     key = secrets.token_bytes(32)
     stop = threading.Event()
@@ -207,13 +222,14 @@ def run_swarm_threads(launch: SwarmLaunch) -> dict[str, Any]:
                                   policy_options=dict(launch.policy_options),
                                   connection="none" if nd.static else "udpin:127.0.0.1:0", swarm_key=key,
                                   peer_base_port=base, num_peers=n, peer_loss=launch.peer_loss,
-                                  medium=medium.address, message_size=launch.message_size, seed=launch.seed)
+                                  medium=medium.address, message_size=launch.message_size, seed=launch.seed,
+                                  lockstep=launch.lockstep)
             options.time_scale = launch.speed
             node, start_m = build_node(options)
             nodes.append(node)
             if node.driver is not None:
                 config = EmulatorConfig(index=i, personality=personality_of(launch.personality, i),
-                                        speed=launch.speed)
+                                        speed=launch.speed, physics_hz=hz, lockstep=launch.lockstep)
                 emulators.append(EmulatorThread(config, node.driver.link.local_address[1]).start())
             threads.append(threading.Thread(target=fly, args=(node, start_m), daemon=True))
         for t in threads:
