@@ -24,8 +24,8 @@ from pps_bridge.setup import configure_node, env_options
 
 START_TOLERANCE_M = 0.01  # the mission starts with the vehicle this close to its scenario start position
 START_SPEED_MPS = 0.02  # ... and this slow
-LOCKSTEP_START_TOLERANCE_M = 1e-4  # in lockstep the bridge flies the simulation's own trajectory: start closer
-LOCKSTEP_START_SPEED_MPS = 1e-3
+LOCKSTEP_START_TOLERANCE_M = 2e-6  # in lockstep the bridge flies the simulation's own trajectory: start there
+LOCKSTEP_START_SPEED_MPS = 1e-5
 
 
 @dataclass

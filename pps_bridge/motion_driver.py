@@ -87,6 +87,7 @@ class MavlinkMotionDriver:
         self.telemetry: VehicleTelemetry | None = None
         self.on_telemetry: Callable[[VehicleTelemetry], None] | None = None
         self._setpoint: tuple[str, np.ndarray] | None = None
+        self._setpoint_lock = threading.RLock()
         self._streaming = False
         self._acks: dict[int, tuple[int, int]] = {}  # command -> (result, result_param2)
         self._lockstep_seq = 0
@@ -310,18 +311,28 @@ class MavlinkMotionDriver:
         self.set_mode(LAND_MODE[self.personality])
 
     def set_position_target(self, position_world_m) -> None:
-        self._setpoint = ("position", self.guard.position(position_world_m))
-        self._send_setpoint()
+        setpoint = ("position", self.guard.position(position_world_m))
+        with self._setpoint_lock:
+            self._setpoint = setpoint
+            self._send_setpoint()
 
     def set_velocity_target(self, velocity_world_mps) -> None:
         pos = None if self.telemetry is None else self.telemetry.position_m
-        self._setpoint = ("velocity", self.guard.velocity(velocity_world_mps, pos))
-        self._send_setpoint()
+        setpoint = ("velocity", self.guard.velocity(velocity_world_mps, pos))
+        with self._setpoint_lock:
+            self._setpoint = setpoint
+            self._send_setpoint()
 
     def stop_streaming(self) -> None:
         self._streaming = False
 
     def _send_setpoint(self) -> None:
+        """Send the current setpoint. Under the setpoint lock (re-entrant): the stream thread can
+        never send an older setpoint after a newer one (the vehicle would fly the old one)."""
+        with self._setpoint_lock:
+            self._send_setpoint_locked()
+
+    def _send_setpoint_locked(self) -> None:
         sp = self._setpoint
         if sp is None:
             return

@@ -63,6 +63,7 @@ ROUND_LOG = 1000  # the last rounds' records kept in the status
 DEFAULT_PEER_DEADLINE = 0.25  # the decision waits at most this fraction of the control period for peer messages
 BEACON_HZ = 50.0  # position beacons to the neighbors near enough for the separation filter (wall Hz, at most)
 MAX_BEACON_EXTRAPOLATION_S = 0.25  # wall seconds a neighbor's beacon is moved on by its velocity at most
+LOCKSTEP_STEPS_KEPT = 8  # lockstep beacons kept per neighbor (a neighbor runs at most a step or two ahead)
 ACTIVATION_MARGIN_M = 0.25  # the filter takes over within the barrier's reach + this (estimates are not exact)
 
 
@@ -115,7 +116,7 @@ class PpsNode:
                  peer_deadline: float = DEFAULT_PEER_DEADLINE, round_sampling: bool = True,
                  separation: SeparationFilter | None = None,
                  compensation: LatencyCompensation | None = None, lockstep: bool = False,
-                 lockstep_physics_hz: float = 20.0, lockstep_wait_s: float = 10.0) -> None:
+                 lockstep_physics_hz: float = 20.0, lockstep_wait_s: float = 5.0) -> None:
         if on_exit not in ON_EXIT:
             raise bridge_error("on_exit", on_exit, ON_EXIT)
         if not (isinstance(peer_deadline, (int, float)) and 0.0 <= peer_deadline < 1.0):
@@ -177,7 +178,10 @@ class PpsNode:
         self.lockstep_physics_hz = float(lockstep_physics_hz)
         self.lockstep_wait_s = float(lockstep_wait_s)
         self._lockstep_flight_due = False
+        self._lockstep_gone = set()
         self.lockstep_beacons: dict[int, int] = {}  # neighbor -> the last step its beacon was tagged with
+        # neighbor -> {step: position}: a neighbor may already be a step ahead when its beacons are read
+        self.lockstep_positions: dict[int, dict[int, np.ndarray]] = {}
 
     # --- one period ---------------------------------------------------------------------------
     def wall_period_s(self) -> float:
@@ -523,7 +527,12 @@ class PpsNode:
                                                      time.monotonic())
                     self.stats.beacons_received += 1
                     if m.values.shape == (7,):
-                        self.lockstep_beacons[m.sender] = int(m.values[6])
+                        step = int(m.values[6])
+                        self.lockstep_beacons[m.sender] = max(step, self.lockstep_beacons.get(m.sender, -1))
+                        held = self.lockstep_positions.setdefault(m.sender, {})
+                        held[step] = m.values[:3].astype(float)
+                        for old in [k for k in held if k < step - LOCKSTEP_STEPS_KEPT]:
+                            del held[old]
                 self.last_peer_s = time.monotonic()
                 continue
             if m.period < self.decided_period:
@@ -547,6 +556,7 @@ class PpsNode:
         assert d is not None
         ticks = round(self.spec.control_period_s * self.lockstep_physics_hz)
         tel = d.telemetry
+        self._lockstep_gone: set[int] = set()  # neighbors given up on this period (a missed beacon)
         try:
             for s in range(ticks):
                 if tel is not None and self._filters_in_lockstep():
@@ -583,14 +593,20 @@ class PpsNode:
             payload = np.concatenate([p, tel.velocity_mps, [tick]]).astype(np.float32)
             self.peers.send(self.decided_period, payload, kind="beacon", to=to)
             self.stats.beacons_sent += 1
-        wait_for = {j for j in free if float(np.linalg.norm(known[j] - p)) < f.reach_m + ACTIVATION_MARGIN_M}
+        wait_for = {j for j in free if float(np.linalg.norm(known[j] - p)) < f.reach_m + ACTIVATION_MARGIN_M
+                    and j not in self._lockstep_gone}
         deadline = time.monotonic() + self.lockstep_wait_s
-        while any(self.lockstep_beacons.get(j, -1) < tick for j in wait_for):
-            if time.monotonic() > deadline:
-                self.stats.lockstep_beacon_misses += 1
+        while missing := {j for j in wait_for if self.lockstep_beacons.get(j, -1) < tick}:
+            if time.monotonic() > deadline:  # (a neighbor that stopped: the mission ended, or it failed)
+                self.stats.lockstep_beacon_misses += len(missing)
+                self._lockstep_gone |= missing
                 break
             self.poll_peers(timeout_s=0.002)
         neighbors = self.neighbor_positions()
+        for j, held in self.lockstep_positions.items():  # each neighbor where it was at this very step
+            at = max((k for k in held if k <= tick), default=None)
+            if at is not None and j in neighbors:
+                neighbors[j] = held[at]
         near = f.near(p, neighbors)
         kind, value = self.motion_goal
         command = f.position_command(p, d.guard.position(value)) if kind == "position" else d.guard.velocity(value, p)

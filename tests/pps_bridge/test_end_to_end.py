@@ -1,12 +1,20 @@
 """End to end: 8 emulated vehicles + 8 PPS nodes + the radio medium, separate processes on loopback.
 
 The process runs are slow (17 processes start on a 2-core machine: ≈ 45 CPU seconds of imports), so
-the default test flies the same parts as threads of one process (`run_swarm_threads`). Slow: best_response
-on s5 for 15 control periods, SwarmControl for 30 (its end figure is still open, see SC_END_OPEN),
-best_response for 30 with 30 % peer packet loss,
-an RL policy cloned from SwarmControl for 30.
-Each compares the network throughput the bridge ends at (mean of the last 5 periods) with the
-pure simulation of the same scenario, controller and seed (`controllers.run_episode` on the kinematic backend).
+the default tests fly the same parts as threads of one process (`run_swarm_threads`): best_response in
+real time, SwarmControl in lockstep. Slow: best_response on s5 for 15 control periods, SwarmControl for
+30 in lockstep and in real time, best_response for 30 with 30 % peer packet loss, an RL policy cloned
+from SwarmControl for 30. Each compares the network throughput the bridge ends at (mean of the last
+5 periods) with the pure simulation of the same scenario, controller and seed
+(`controllers.run_episode` on the kinematic backend).
+
+Lockstep (`SwarmLaunch.lockstep`): the emulators' clocks are driven by their nodes, each period is
+flown one physics step of the simulation at a time, with the on-board barrier fed by per-step beacons,
+so the bridge flies the simulation's trajectory (positions within 1e-4 m, throughput equal period by
+period). In real time SwarmControl's end state on s5 is not reproducible at the 10 % level: the pure
+simulation itself, with the free relays' start moved by 5 mm (sigma), leaves its trajectory at period
+25 in 2 of 6 draws and ends at 109.2 instead of 123.9 kbit/s; a real-time flight's timing moves the
+relays by centimetres (measured below).
 """
 
 from __future__ import annotations
@@ -24,9 +32,36 @@ def _fly_and_compare(controller: str, periods: int, runner=run_swarm, **launch):
     bridge = np.array([p["network_throughput_bps"] for p in result["periods"]])
     sim = pure_simulation("s5", controller, 0, periods)
     b, s = tail_mean(bridge), tail_mean(sim)
-    print(f"\n{controller} on s5, {periods} periods: bridge ends at {b / 1e3:.1f} kbit/s, "
+    mode = "lockstep" if launch.get("lockstep") else "real time"
+    print(f"\n{controller} on s5, {periods} periods ({mode}): bridge ends at {b / 1e3:.1f} kbit/s, "
           f"pure simulation at {s / 1e3:.1f} kbit/s ({100 * (b - s) / s:+.1f} %)")
     return result, bridge, b, s
+
+
+def _simulated_positions(controller: str, periods: int) -> np.ndarray:
+    import swarm_env as env_pkg
+    from controllers import make_policies, run_episode
+    from pps_bridge.setup import controller_options, env_options
+
+    env = env_pkg.parallel_env("s5", **env_options())
+    try:
+        policies = make_policies(controller, env, **controller_options(controller, env.scenario))
+        trace = run_episode(env, policies, seed=0, max_steps=periods)
+        return np.array([snap.positions_m for snap in trace.snapshots])
+    finally:
+        env.close()
+
+
+def _check_lockstep(result, bridge, controller: str, periods: int) -> None:
+    """The simulation's trajectory: every period's throughput and positions, every step flown."""
+    np.testing.assert_allclose(bridge, pure_simulation("s5", controller, 0, periods), rtol=1e-3)
+    flown = np.array([p["positions_m"] for p in result["periods"]])
+    err = float(np.abs(flown - _simulated_positions(controller, periods)).max())
+    print(f"largest position difference from the simulation over {periods} periods: {err * 1e3:.4f} mm")
+    assert err < 1e-4  # float32 telemetry and beacons (measured: < 0.01 mm)
+    for status in result["nodes"].values():
+        assert status["lockstep"]["beacon_misses"] == 0
+        assert status["deadline_misses"] == 0 and status["late_messages"] == 0
 
 
 def _check_flight(result):
@@ -65,24 +100,33 @@ def test_best_response_swarm_matches_pure_simulation():
         assert status["failsafe_events"] == []
 
 
-SC_END_OPEN = (
-    "issue 7 open: with synchronous rounds, the on-board separation filter (the simulation's barrier) "
-    "and latency compensation the bridge follows the simulation period by period (within 0.6 kbit/s) "
-    "through period 23 in every run, but the relays' positions drift 0.1-0.35 m from period 12 on and "
-    "SwarmControl's routes differ from period 24. End figure measured -11.9, -11.8, -24.8 % (seed 0, "
-    "speed 4), -24.8 % (seed 0, speed 1: not the decision latency), -24.8 % (seed 1). SwarmControl's end "
-    "state on s5 is itself that sensitive: the pure simulation with the free relays' start moved by "
-    "2 cm (sigma) ends at 102.5-127.3 kbit/s after 30 periods (8 draws: 109.2 x4, 124.1, 127.3, 102.5) "
-    "and 81.7-119.3 after 60, against 123.9 unperturbed")
+def test_swarmcontrol_in_threads_in_lockstep_flies_the_simulation():
+    """The quick default version of the SwarmControl run: lockstep, the parts as threads."""
+    result, bridge, b, s = _fly_and_compare("swarmcontrol", 30, runner=run_swarm_threads, lockstep=True)
+    _check_flight(result)
+    _check_lockstep(result, bridge, "swarmcontrol", 30)
+    assert abs(b - s) <= 0.10 * s
 
 
 @pytest.mark.slow
-def test_swarmcontrol_swarm_matches_pure_simulation():
-    """SwarmControl on the bridge: every round decided with its round's peer messages, the on-board
-    separation filter engaged (position beacons, filtered setpoints) and the first 12 periods equal
-    to the simulation's (asserted; measured: through period 23); the end figure within 10 % is still
-    open (xfail)."""
-    result, bridge, b, s = _fly_and_compare("swarmcontrol", 30)
+def test_swarmcontrol_swarm_in_lockstep_matches_pure_simulation():
+    """SwarmControl, 17 processes, lockstep: the end figure within 10 % (measured: equal, +0.0 %),
+    every period's throughput within 0.1 % and the positions within 0.1 mm of the simulation's."""
+    result, bridge, b, s = _fly_and_compare("swarmcontrol", 30, lockstep=True)
+    _check_flight(result)
+    _check_lockstep(result, bridge, "swarmcontrol", 30)
+    separation = [result["nodes"][k]["separation"] for k in sorted(result["nodes"], key=int)]
+    assert sum(sep["updates"] for sep in separation if sep) > 0  # the barrier bound on some steps
+    assert abs(b - s) <= 0.10 * s
+
+
+@pytest.mark.slow
+def test_swarmcontrol_swarm_in_real_time_follows_the_simulation_until_the_barrier_binds():
+    """SwarmControl in real time (the emulated flight 4x wall time): every round decided with its
+    round's peer messages, the on-board separation filter engaged (position beacons, filtered
+    setpoints) and the first 12 periods equal to the simulation's. The end figure is printed, not
+    asserted (see the module docstring; measured -11.9 %: the 109.2 kbit/s end state)."""
+    result, bridge, _, _ = _fly_and_compare("swarmcontrol", 30)
     _check_flight(result)
     for status in result["nodes"].values():  # synchronous rounds: every decision had its round's messages
         assert status["deadline_misses"] == 0 and status["late_messages"] == 0
@@ -94,8 +138,6 @@ def test_swarmcontrol_swarm_matches_pure_simulation():
     assert sum(sep["updates"] for sep in separation if sep) > 0
     # before the vehicles come within the separation barrier the runs match period by period
     np.testing.assert_allclose(bridge[:12], pure_simulation("s5", "swarmcontrol", 0, 12), rtol=0.02)
-    if abs(b - s) > 0.10 * s:
-        pytest.xfail(SC_END_OPEN)
 
 
 @pytest.mark.slow
