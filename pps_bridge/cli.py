@@ -287,9 +287,11 @@ def demo_main(argv: list[str] | None = None) -> int:
     p.add_argument("--base-port", type=int, default=None, help="default: a free block")
     p.add_argument("--peer-loss", type=float, default=0.0)
     p.add_argument("--compare", action="store_true", help="also run the pure simulation and compare")
+    p.add_argument("--lockstep", action="store_true",
+                   help="vehicle clocks driven by the nodes, periods flown step by step (the simulation's flight)")
     args = p.parse_args(argv)
     launch = SwarmLaunch(args.scenario, args.controller, args.periods, args.seed, args.speed, args.personality,
-                         args.base_port, peer_loss=args.peer_loss)
+                         args.base_port, peer_loss=args.peer_loss, lockstep=args.lockstep)
 
     def show(rec: dict[str, Any]) -> None:
         print(f"period {rec['period'] + 1:4d}  t={rec['time_s']:6.1f} s  network throughput "

@@ -64,7 +64,7 @@ def _check_lockstep(result, bridge, controller: str, periods: int) -> None:
         assert status["deadline_misses"] == 0 and status["late_messages"] == 0
 
 
-def _check_flight(result):
+def _check_flight(result, relays_move: bool = True):
     sc = swarm_env.scenarios.get("s5")
     start = np.asarray(sc.initial_positions_m())
     first = np.array(result["periods"][0]["positions_m"])
@@ -73,7 +73,8 @@ def _check_flight(result):
     np.testing.assert_allclose(first[:, 2], start[:, 2], atol=0.3)
     free = [i for i, nd in enumerate(sc.nodes) if nd.movable]
     held = [i for i, nd in enumerate(sc.nodes) if not nd.movable]
-    assert max(np.linalg.norm(last[free] - start[free], axis=1)) > 0.5, "no free relay moved"
+    if relays_move:  # (JOTP controls transport and power only: its relays hold)
+        assert max(np.linalg.norm(last[free] - start[free], axis=1)) > 0.5, "no free relay moved"
     assert max(np.linalg.norm(last[held] - start[held], axis=1)) < 0.3, "a hold-mode node drifted"
     nodes = result["nodes"]
     assert len(nodes) == sc.num_nodes
@@ -109,14 +110,16 @@ def test_swarmcontrol_in_threads_in_lockstep_flies_the_simulation():
 
 
 @pytest.mark.slow
-def test_swarmcontrol_swarm_in_lockstep_matches_pure_simulation():
-    """SwarmControl, 17 processes, lockstep: the end figure within 10 % (measured: equal, +0.0 %),
-    every period's throughput within 0.1 % and the positions within 0.1 mm of the simulation's."""
-    result, bridge, b, s = _fly_and_compare("swarmcontrol", 30, lockstep=True)
-    _check_flight(result)
-    _check_lockstep(result, bridge, "swarmcontrol", 30)
-    separation = [result["nodes"][k]["separation"] for k in sorted(result["nodes"], key=int)]
-    assert sum(sep["updates"] for sep in separation if sep) > 0  # the barrier bound on some steps
+@pytest.mark.parametrize("controller", ["swarmcontrol", "best_response", "jotp"])
+def test_swarm_in_lockstep_matches_pure_simulation(controller):
+    """17 processes, lockstep: the end figure within 10 % (measured: equal for all three), every
+    period's throughput within 0.1 % and the positions within 0.1 mm of the simulation's."""
+    result, bridge, b, s = _fly_and_compare(controller, 30, lockstep=True)
+    _check_flight(result, relays_move=controller != "jotp")
+    _check_lockstep(result, bridge, controller, 30)
+    if controller == "swarmcontrol":
+        separation = [result["nodes"][k]["separation"] for k in sorted(result["nodes"], key=int)]
+        assert sum(sep["updates"] for sep in separation if sep) > 0  # the barrier bound on some steps
     assert abs(b - s) <= 0.10 * s
 
 
