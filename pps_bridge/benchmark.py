@@ -12,7 +12,11 @@ once, on top of the driver's own ``--stream-hz`` setpoint stream. Per drone it r
   computed from it is handed to the socket (median, 95th percentile, max);
 * setpoint rate: setpoints sent per second, and received per second as the vehicle counts them
   (its ``SIM_SP_COUNT`` parameter, read over MAVLink);
-* command round trip: COMMAND_LONG → COMMAND_ACK across the processes (median).
+* command round trip: COMMAND_LONG → COMMAND_ACK across the processes (median);
+* lockstep (then, ``--lockstep-steps``, all drones at once from their own threads): the round trip of
+  a lockstep step (setpoint, step command, telemetry at the new clock; median) and the steps each
+  drone flies per wall second — the vehicles run with ``--lockstep --physics-hz 20``, which changes
+  nothing until the first step.
 """
 
 from __future__ import annotations
@@ -75,7 +79,34 @@ def read_param(driver: MavlinkMotionDriver, name: str, timeout_s: float = 2.0) -
         driver.link.mav.callback = previous
 
 
-def run(drones: int, seconds: float, telemetry_hz: float, stream_hz: float) -> list[dict[str, float]]:
+def lockstep_rates(drivers: list[MavlinkMotionDriver], steps: int) -> list[tuple[float, float]]:
+    """(median step round trip in ms, steps per wall second) per drone, all drones stepping at once."""
+    out: list[tuple[float, float]] = [(float("nan"), float("nan"))] * len(drivers)
+
+    def fly(k: int, d: MavlinkMotionDriver) -> None:
+        d.lockstep_step(0.0)
+        times = []
+        t0 = time.monotonic()
+        for _ in range(steps):
+            t = time.monotonic()
+            d.lockstep_step(1.0 / LOCKSTEP_HZ)
+            times.append(time.monotonic() - t)
+        out[k] = (float(np.median(times) * 1e3), steps / (time.monotonic() - t0))
+        d.lockstep_release()
+
+    threads = [threading.Thread(target=fly, args=(k, d)) for k, d in enumerate(drivers)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    return out
+
+
+LOCKSTEP_HZ = 20.0
+
+
+def run(drones: int, seconds: float, telemetry_hz: float, stream_hz: float,
+        lockstep_steps: int = 200) -> list[dict[str, float]]:
     base = free_base_port(span=drones + 1)
     procs = []
     drivers: list[MavlinkMotionDriver] = []
@@ -83,7 +114,8 @@ def run(drones: int, seconds: float, telemetry_hz: float, stream_hz: float) -> l
         for i in range(drones):
             procs.append(subprocess.Popen(
                 [sys.executable, "-m", "pps_bridge", "emulate", "--index", str(i), "--personality",
-                 personality_of("mixed", i), "--base-port", str(base), "--speed", "1"],
+                 personality_of("mixed", i), "--base-port", str(base), "--speed", "1", "--lockstep",
+                 "--physics-hz", str(LOCKSTEP_HZ)],
                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
         guard = SetpointGuard(np.array([-50.0, -50.0, 0.0]), np.array([50.0, 50.0, 20.0]), 1.0)
         probes = []
@@ -116,14 +148,17 @@ def run(drones: int, seconds: float, telemetry_hz: float, stream_hz: float) -> l
             p.active = False
         wall = time.monotonic() - t0
         counts1 = [read_param(d, "SIM_SP_COUNT") for d in drivers]
+        sent1 = [d.setpoints_sent for d in drivers]
+        steps = lockstep_rates(drivers, lockstep_steps) if lockstep_steps > 0 else [(float("nan"),) * 2] * drones
         rows = []
         for k, (d, p) in enumerate(zip(drivers, probes, strict=True)):
             lat = np.array(p.latency_s) * 1e3
             received = (counts1[k] - counts0[k]) / wall if None not in (counts0[k], counts1[k]) else float("nan")
             rows.append({"drone": k, "personality": d.personality, "latency_p50_ms": float(np.median(lat)),
                          "latency_p95_ms": float(np.percentile(lat, 95)), "latency_max_ms": float(lat.max()),
-                         "sent_hz": (d.setpoints_sent - sent0[k]) / wall, "received_hz": received,
-                         "ack_rtt_ms": float(np.median(rtt[k]) * 1e3)})
+                         "sent_hz": (sent1[k] - sent0[k]) / wall, "received_hz": received,
+                         "ack_rtt_ms": float(np.median(rtt[k]) * 1e3), "lockstep_step_ms": steps[k][0],
+                         "lockstep_steps_hz": steps[k][1]})
         return rows
     finally:
         for d in drivers:
@@ -140,15 +175,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--telemetry-hz", type=float, default=50.0)
     ap.add_argument("--stream-hz", type=float, default=10.0)
+    ap.add_argument("--lockstep-steps", type=int, default=200, help="lockstep steps per drone (0: skip)")
     args = ap.parse_args(argv)
-    rows = run(args.drones, args.seconds, args.telemetry_hz, args.stream_hz)
+    rows = run(args.drones, args.seconds, args.telemetry_hz, args.stream_hz, args.lockstep_steps)
     print(f"{args.drones} drones, LOCAL_POSITION_NED at {args.telemetry_hz:g} Hz, stream {args.stream_hz:g} Hz, "
           f"{args.seconds:g} s")
-    print("drone  autopilot  latency p50 / p95 / max (ms)   setpoints sent / received (Hz)   ack RTT (ms)")
+    print("drone  autopilot  latency p50 / p95 / max (ms)   setpoints sent / received (Hz)   ack RTT (ms)"
+          "   lockstep step (ms)  steps/s")
     for r in rows:
         print(f"{r['drone']:5d}  {r['personality']:9s}  {r['latency_p50_ms']:6.3f} / {r['latency_p95_ms']:6.3f} / "
               f"{r['latency_max_ms']:7.2f}       {r['sent_hz']:7.1f} / {r['received_hz']:7.1f}"
-              f"               {r['ack_rtt_ms']:6.2f}")
+              f"               {r['ack_rtt_ms']:6.2f}         {r['lockstep_step_ms']:6.2f}        "
+              f"{r['lockstep_steps_hz']:6.1f}")
     return 0
 
 
