@@ -148,7 +148,11 @@ def _run_node(args: argparse.Namespace) -> int:
     t0 = time.monotonic()
     ready_s = None
     try:
-        ready_s = fly_to_start(node, start_m, stop)
+        try:
+            ready_s = fly_to_start(node, start_m, stop)
+        except BridgeError:  # e.g. --lockstep against an autopilot without it: land, then say why
+            node.shutdown()
+            raise
         while not stop.is_set() and not node.radio.ended and time.monotonic() - t0 < args.max_wall_s:
             node.poll_once()
         node.shutdown()

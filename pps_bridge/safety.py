@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from pps_bridge.errors import BridgeError, bridge_error
+from pps_bridge.errors import bridge_error
 
 SAFE_OK, SAFE_HOLD, SAFE_LAND = "ok", "hold", "land"
 
@@ -170,7 +170,7 @@ class SeparationFilter:
         self._config_type = FlightConfig
         self._filters: dict[tuple[int, ...], Any] = {}
         # beyond this distance from every neighbor no constraint can bind (the simulation's own reach)
-        self.reach_m = float(self._filter_for((self.index,))._pair_reach_m)
+        self.reach_m = float(self._filter_for((self.index,)).pair_reach_m)
 
     @classmethod
     def for_scenario(cls, scenario: Any, index: int) -> SeparationFilter:
@@ -277,8 +277,6 @@ class LatencyCompensation:
             bounds_min_m=np.full(3, -1e6), bounds_max_m=np.full(3, 1e6), hold=np.array([False]),
             static=np.array([False]), max_speed_mps=float(max_speed_mps), max_accel_mps2=float(max_accel_mps2),
             min_separation_m=0.0, physics_hz=float(physics_hz)))
-        if not hasattr(self._backend, "_velocities"):  # pragma: no cover - the backend's state layout changed
-            raise BridgeError("latency compensation: swarm_env's kinematic backend keeps no _velocities state")
 
     def predict(self, position_m: ArrayLike, velocity_mps: ArrayLike, target_m: ArrayLike) -> np.ndarray:
         """Where the simulation's vehicle is one period after starting at (position, velocity) toward
@@ -291,7 +289,7 @@ class LatencyCompensation:
         t = _vector3("latency compensation target_m", target_m)
         b = self._backend
         b.reset(p[None, :], np.random.default_rng(0))
-        b._velocities[:] = v  # the flight continues at the velocity it has (reset starts at rest)
+        b.set_velocities(v[None, :])  # the flight continues at the velocity it has (reset starts at rest)
         b.apply(FlightSetpoints(mode=np.array([MODE_POSITION]), value=t[None, :]))
         return b.advance(self.period_s).positions_m[0].copy()
 

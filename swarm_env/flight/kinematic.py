@@ -71,6 +71,14 @@ class KinematicBackend:
         self._ready = True
         return self.state()
 
+    def set_velocities(self, velocities_mps: np.ndarray) -> None:
+        """Continue from these velocities (``reset`` starts at rest): predictions of a flight in progress."""
+        self._require_reset()
+        v = np.asarray(velocities_mps, dtype=float)
+        if v.shape != self._velocities.shape or not np.isfinite(v).all():
+            raise ValueError(f"velocities_mps: got shape {v.shape}; allowed: {self._velocities.shape}, finite (m/s)")
+        self._velocities[:] = v
+
     def apply(self, setpoints: FlightSetpoints) -> None:
         self._require_reset()
         self.position_loop.set_targets(*pinned_targets(setpoints, self.safety, self.config, self._home))

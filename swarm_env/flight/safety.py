@@ -153,6 +153,11 @@ class SafetyFilter:
         return is_position, value
 
     # -- stage 2: every sub-step -----------------------------------------------------------------
+    @property
+    def pair_reach_m(self) -> float:
+        """Distance beyond which no pair constraint can bind (separation + the braking gap)."""
+        return self._pair_reach_m
+
     def reset(self) -> None:
         """Forget the pair list (positions jumped)."""
         self._ref_positions = None

@@ -147,3 +147,19 @@ def test_five_hundred_nodes_in_one_vectorized_step() -> None:
     assert (np.linalg.norm(state.velocities_mps, axis=1) <= 1.0 + 1e-12).all()
     moved = np.linalg.norm(state.positions_m - home, axis=1)
     assert (moved[cfg.hold] == 0).all() and (moved[~cfg.hold] > 0).all()
+
+
+def test_set_velocities_continues_a_flight_in_progress() -> None:
+    cfg = room(1, max_speed_mps=1.0, max_accel_mps2=2.0)
+    b = KinematicBackend(cfg)
+    b.reset(np.array([[0.0, 0.0, 2.0]]), RNG)
+    b.set_velocities(np.array([[1.0, 0.0, 0.0]]))
+    b.apply(FlightSetpoints.velocities(np.array([[1.0, 0.0, 0.0]])))
+    s = b.advance(1.0)  # already at the commanded speed: no acceleration phase, exactly 1 m
+    np.testing.assert_allclose(s.positions_m[0], [1.0, 0.0, 2.0], atol=1e-12)
+    b.set_velocities(np.array([[-1.0, 0.0, 0.0]]))  # reversing at 2 m/s²: 1 s to stop and come back
+    s = b.advance(1.0)
+    np.testing.assert_allclose(s.positions_m[0], [1.0, 0.0, 2.0], atol=1e-12)
+    np.testing.assert_allclose(s.velocities_mps[0], [1.0, 0.0, 0.0], atol=1e-12)
+    with pytest.raises(ValueError, match="velocities_mps"):
+        b.set_velocities(np.array([1.0, 0.0]))
