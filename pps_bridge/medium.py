@@ -16,8 +16,9 @@ after it applied its decision) — or after ``settings_timeout_s``: the missing 
 last settings and positions — and (``paced``) at least ``control_period_s / speed`` of wall time
 has elapsed since it opened. The world steps at the sampled positions, so the measurements of period k + 1
 are those of the positions each node itself observes at the end of period k. Untagged position
-reports (the stream before the mission) count only for nodes that do not sample rounds. The
-per-period network throughput is written atomically to ``results_path`` as JSON.
+reports (the stream before the mission) count only for nodes that do not sample rounds. After the
+last period no measurement goes out, only "end" (no node decides or flies a period that never
+closes). The per-period network throughput is written atomically to ``results_path`` as JSON.
 """
 
 from __future__ import annotations
@@ -230,8 +231,9 @@ class RadioMedium:
             "message": np.zeros(self.layout.message_size, dtype=np.float32),
         }
 
-    def step(self) -> dict[str, Any]:
-        """Close the current period with the settings received and the positions reported."""
+    def step(self, broadcast: bool = True) -> dict[str, Any]:
+        """Close the current period with the settings received and the positions reported, then
+        (``broadcast``) open the next one with its measurements."""
         actions = {}
         for i, agent in enumerate(self.agents):
             try:
@@ -257,7 +259,8 @@ class RadioMedium:
         }
         self.history.append(record)
         self.period += 1
-        self._broadcast()
+        if broadcast:
+            self._broadcast()
         return record
 
     def _closed_by(self, i: int) -> bool:
@@ -275,7 +278,7 @@ class RadioMedium:
         self.wait_for_nodes()
         self.start()
         wall_period = self.scenario.control_period_s / c.speed
-        for _ in range(c.periods):
+        for k in range(c.periods):
             opened = time.monotonic()
             deadline = opened + c.settings_timeout_s
             while self.waiting() and time.monotonic() < deadline:
@@ -283,7 +286,7 @@ class RadioMedium:
             while c.paced and time.monotonic() < opened + wall_period:
                 self._receive(max(0.0, opened + wall_period - time.monotonic()))
             self._receive(0.0)
-            self.step()
+            self.step(broadcast=k < c.periods - 1)  # after the last period no node decides again: the end
             if c.results_path:
                 self.save(c.results_path)
         for _ in range(3):
