@@ -37,9 +37,10 @@ clock and flight stop following wall time once its companion sends the first ste
 steps; param2 = step sequence number, so a retried step is not flown twice). Each step flies the
 current setpoint for exactly that long, sends LOCAL_POSITION_NED stamped with the new vehicle clock,
 then the COMMAND_ACK with that clock (ms) in ``result_param2``; nothing moves between steps, and the
-protocol timeouts (offboard loss, guided velocity timeout) count vehicle time. param1 = -1, or no step
-for ``lockstep_release_s`` of wall time, hands the clock back to wall time (a lost companion never
-freezes a vehicle in the air). Without ``lockstep`` the command is UNSUPPORTED, as on a real autopilot.
+protocol timeouts (offboard loss, guided velocity timeout) count vehicle time. param1 = -1, or nothing
+at all from the companion (its 1 Hz HEARTBEAT included) for ``lockstep_release_s`` of wall time, hands
+the clock back to wall time (a lost companion never freezes a vehicle in the air; a companion that
+only waits keeps it frozen). Without ``lockstep`` the command is UNSUPPORTED, as on a real autopilot.
 """
 
 from __future__ import annotations
@@ -113,7 +114,7 @@ class EmulatorConfig:
     seed: int = 0
     physics_hz: float = 50.0  # the flight model's step (the kinematic simulation's is 20 Hz)
     lockstep: bool = False  # the companion's step commands drive the clock (see the module docstring)
-    lockstep_release_s: float = 3.0  # wall seconds without a step before the clock runs free again
+    lockstep_release_s: float = 3.0  # wall seconds without any companion message before the clock runs free
 
     def __post_init__(self) -> None:
         check_personality(self.personality)
@@ -148,7 +149,8 @@ class VehicleEmulator:
         self.lockstep_engaged = False
         self._lockstep_clock_s = 0.0
         self._lockstep_seq = -1
-        self._last_step_wall_s = -math.inf
+        self._last_step_wall_s = -math.inf  # the last message from the companion in lockstep (wall)
+        self.lockstep_releases = 0
         self.lockstep_steps = 0
         self.position_m = np.zeros(3)  # local ENU (x east, y north, z up) around home
         self.velocity_mps = np.zeros(3)
@@ -264,6 +266,8 @@ class VehicleEmulator:
             for msg in self.link.recv(timeout_s=period):
                 if self.config.rx_loss_prob > 0 and self.rng.random() < self.config.rx_loss_prob:
                     continue
+                if self.lockstep_engaged and msg.get_srcComponent() != M.MAV_COMP_ID_AUTOPILOT1:
+                    self._last_step_wall_s = time.monotonic()  # the companion is alive
                 self.handle(msg)
             now = time.monotonic()
             if self.lockstep_engaged and now - self._last_step_wall_s > self.config.lockstep_release_s:
@@ -389,6 +393,8 @@ class VehicleEmulator:
         if self.lockstep_engaged:
             self.boot_wall_s = time.monotonic() - self._lockstep_clock_s
             self.lockstep_engaged = False
+            self._lockstep_seq = -1  # the next companion (or this one, re-engaging) starts afresh
+            self.lockstep_releases += 1
 
     def lockstep_step(self, step_us: float, seq: float) -> tuple[int, int]:
         """One step command (see the module docstring); returns (MAV_RESULT, vehicle clock in ms)."""
@@ -400,14 +406,13 @@ class VehicleEmulator:
         if step_us == LOCKSTEP_RELEASE:
             self.release_lockstep()
             return M.MAV_RESULT_ACCEPTED, self.time_boot_ms()
-        exact = step_us * 1e-6 * self.config.physics_hz
-        steps = round(exact)
-        if step_us < 0 or abs(exact - steps) > 1e-6:
-            return M.MAV_RESULT_DENIED, 0  # not a whole number of this vehicle's physics steps
+        steps = round(step_us * 1e-6 * self.config.physics_hz)
+        if step_us < 0 or abs(step_us - steps * 1e6 / self.config.physics_hz) > 0.5:
+            return M.MAV_RESULT_DENIED, 0  # not a whole number of this vehicle's physics steps (to 0.5 µs)
         if not self.lockstep_engaged:
             self._lockstep_clock_s = self.now_s()
             self.lockstep_engaged = True
-        if int(seq) > self._lockstep_seq:  # a retry of a step already flown is only answered
+        if int(seq) != self._lockstep_seq:  # a retry (the same sequence number) is only answered
             self._lockstep_seq = int(seq)
             if steps:
                 dt = steps / self.config.physics_hz
@@ -416,7 +421,7 @@ class VehicleEmulator:
                 self.lockstep_steps += steps
             self._mode_rules()
         self.send_message(M.MAVLINK_MSG_ID_LOCAL_POSITION_NED)
-        return M.MAV_RESULT_ACCEPTED, self.time_boot_ms()
+        return M.MAV_RESULT_ACCEPTED, self.time_boot_ms() & 0x7FFFFFFF  # result_param2 is an int32
 
     # --- incoming ---------------------------------------------------------------------------
     def handle(self, msg) -> None:

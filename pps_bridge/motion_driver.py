@@ -91,6 +91,8 @@ class MavlinkMotionDriver:
         self._streaming = False
         self._acks: dict[int, tuple[int, int]] = {}  # command -> (result, result_param2)
         self._lockstep_seq = 0
+        self._lockstep_clock_ms: int | None = None  # the vehicle clock the last step reached
+        self.lockstep_clock_jumps = 0  # steps whose clock moved by more than the step (the vehicle ran free)
         self._cond = threading.Condition()
         self._running = False
         self._thread: threading.Thread | None = None
@@ -194,8 +196,10 @@ class MavlinkMotionDriver:
         """COMMAND_LONG with retries; returns MAV_RESULT_ACCEPTED or raises."""
         return self.command_reply(command, *params)[0]
 
-    def command_reply(self, command: int, *params: float) -> tuple[int, int]:
-        """`command`, returning (MAV_RESULT_ACCEPTED, the ack's ``result_param2``)."""
+    def command_reply(self, command: int, *params: float,
+                      fresh: Callable[[int, int], bool] | None = None) -> tuple[int, int]:
+        """`command`, returning (MAV_RESULT_ACCEPTED, the ack's ``result_param2``). ``fresh(result,
+        param2)`` False marks an ack as a late answer to an earlier try or command: it is skipped."""
         p = [float(x) for x in params] + [0.0] * (7 - len(params))
         target = self.target_system or 1
         for confirmation in range(self.retries + 1):
@@ -204,10 +208,15 @@ class MavlinkMotionDriver:
             self.link.send(M.MAVLink_command_long_message(target, self.target_component, command,
                                                           confirmation, *p))
             deadline = time.monotonic() + self.ack_timeout_s
+            reply = None
             with self._cond:
-                while command not in self._acks and time.monotonic() < deadline:
-                    self._cond.wait(deadline - time.monotonic())
-                reply = self._acks.pop(command, None)
+                while reply is None and time.monotonic() < deadline:
+                    if command not in self._acks:
+                        self._cond.wait(deadline - time.monotonic())
+                        continue
+                    reply = self._acks.pop(command)
+                    if fresh is not None and not fresh(*reply):
+                        reply = None
             if reply is None:
                 continue
             result, param2 = reply
@@ -227,14 +236,26 @@ class MavlinkMotionDriver:
             raise bridge_error("lockstep flight_s", flight_s, "a finite number >= 0 (seconds)")
         self._lockstep_seq = (self._lockstep_seq + 1) % (1 << 24)  # float32-exact in param2
         self._send_setpoint()  # the step flies this setpoint, and the vehicle-time stream stays live
+        last = self._lockstep_clock_ms
+        step_ms = flight_s * 1000.0
+
+        def fresh(result: int, clock_ms: int) -> bool:  # a retried earlier step's second ack is stale
+            if result != M.MAV_RESULT_ACCEPTED or last is None:
+                return True
+            return clock_ms > last if step_ms > 0 else clock_ms >= last
+
         try:
-            _, clock_ms = self.command_reply(LOCKSTEP_COMMAND, round(flight_s * 1e6), self._lockstep_seq)
+            _, clock_ms = self.command_reply(LOCKSTEP_COMMAND, round(flight_s * 1e6), self._lockstep_seq,
+                                             fresh=fresh)
         except CommandRejectedError as err:
             if err.result == M.MAV_RESULT_UNSUPPORTED:
                 raise BridgeError("lockstep: the vehicle does not support lockstep steps (start our emulator "
                                   "with --lockstep; real autopilots run on wall time)") from err
             raise BridgeError(f"lockstep: the vehicle refused a {flight_s} s step ({RESULT_NAMES.get(err.result)}): "
                               "not a whole number of its physics steps? (emulator --physics-hz)") from err
+        if last is not None and abs(clock_ms - last - step_ms) > 1.0:
+            self.lockstep_clock_jumps += 1  # released in between (the vehicle flew on wall time)
+        self._lockstep_clock_ms = clock_ms
         deadline = time.monotonic() + timeout_s
         with self._cond:
             while self.telemetry is None or self.telemetry.time_boot_ms < clock_ms:
@@ -249,6 +270,7 @@ class MavlinkMotionDriver:
         from pps_bridge.emulator import LOCKSTEP_COMMAND, LOCKSTEP_RELEASE
 
         self.command(LOCKSTEP_COMMAND, LOCKSTEP_RELEASE, 0.0)
+        self._lockstep_clock_ms = None
 
     def set_mode(self, name: str) -> None:
         self._need_personality()

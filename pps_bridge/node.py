@@ -63,7 +63,7 @@ ROUND_LOG = 1000  # the last rounds' records kept in the status
 DEFAULT_PEER_DEADLINE = 0.25  # the decision waits at most this fraction of the control period for peer messages
 BEACON_HZ = 50.0  # position beacons to the neighbors near enough for the separation filter (wall Hz, at most)
 MAX_BEACON_EXTRAPOLATION_S = 0.25  # wall seconds a neighbor's beacon is moved on by its velocity at most
-LOCKSTEP_STEPS_KEPT = 8  # lockstep beacons kept per neighbor (a neighbor runs at most a step or two ahead)
+LOCKSTEP_STEPS_KEPT = 64  # lockstep beacons kept per neighbor (one not waiting for us runs < a period ahead)
 ACTIVATION_MARGIN_M = 0.25  # the filter takes over within the barrier's reach + this (estimates are not exact)
 
 
@@ -116,7 +116,8 @@ class PpsNode:
                  peer_deadline: float = DEFAULT_PEER_DEADLINE, round_sampling: bool = True,
                  separation: SeparationFilter | None = None,
                  compensation: LatencyCompensation | None = None, lockstep: bool = False,
-                 lockstep_physics_hz: float = 20.0, lockstep_wait_s: float = 5.0) -> None:
+                 lockstep_physics_hz: float = 20.0, lockstep_wait_s: float = 2.0,
+                 lockstep_beacon_wait_s: float = 1.0) -> None:
         if on_exit not in ON_EXIT:
             raise bridge_error("on_exit", on_exit, ON_EXIT)
         if not (isinstance(peer_deadline, (int, float)) and 0.0 <= peer_deadline < 1.0):
@@ -176,7 +177,8 @@ class PpsNode:
                                "compensation (the simulation's own flight, step by step)")
         self.lockstep = lockstep
         self.lockstep_physics_hz = float(lockstep_physics_hz)
-        self.lockstep_wait_s = float(lockstep_wait_s)
+        self.lockstep_wait_s = float(lockstep_wait_s)  # a decision waits this long for the expected messages
+        self.lockstep_beacon_wait_s = float(lockstep_beacon_wait_s)  # a step waits this long for a beacon
         self._lockstep_flight_due = False
         self._lockstep_gone = set()
         self.lockstep_beacons: dict[int, int] = {}  # neighbor -> the last step its beacon was tagged with
@@ -559,8 +561,8 @@ class PpsNode:
         self._lockstep_gone: set[int] = set()  # neighbors given up on this period (a missed beacon)
         try:
             for s in range(ticks):
-                if tel is not None and self._filters_in_lockstep():
-                    self._lockstep_separation(self.decided_period * ticks + s, tel)
+                if tel is not None and self.separation is not None and not self.spec.hold:
+                    self._lockstep_separation(self.decided_period * ticks + s, tel, self._filters_in_lockstep())
                 tel = d.lockstep_step(1.0 / self.lockstep_physics_hz)
                 self.stats.lockstep_ticks += 1
         except BridgeError as err:  # the vehicle stopped answering: the watchdog decides what follows
@@ -579,11 +581,12 @@ class PpsNode:
         return (self.separation is not None and not self.spec.hold and self.motion_goal is not None
                 and self.safety_state == SAFE_OK and self.period >= 0)
 
-    def _lockstep_separation(self, tick: int, tel: Any) -> None:
-        """Step ``tick``'s command: beacon out, the near free neighbors' beacons of this step in, the
-        barrier on the command (velocity setpoint while it binds, else the goal itself)."""
+    def _lockstep_separation(self, tick: int, tel: Any, filtering: bool = True) -> None:
+        """Step ``tick``: beacon out (always: a holding neighbor still moves), the near free neighbors'
+        beacons of this step in, then (``filtering``) the barrier on the command: velocity setpoint
+        while it binds, else the goal itself."""
         f, d = self.separation, self.driver
-        assert f is not None and d is not None and self.motion_goal is not None
+        assert f is not None and d is not None
         p = np.asarray(tel.position_m, dtype=float)
         known = self.neighbor_positions()
         free = [j for j in known if f.free[j] and j != self.spec.index]
@@ -595,13 +598,15 @@ class PpsNode:
             self.stats.beacons_sent += 1
         wait_for = {j for j in free if float(np.linalg.norm(known[j] - p)) < f.reach_m + ACTIVATION_MARGIN_M
                     and j not in self._lockstep_gone}
-        deadline = time.monotonic() + self.lockstep_wait_s
+        deadline = time.monotonic() + self.lockstep_beacon_wait_s
         while missing := {j for j in wait_for if self.lockstep_beacons.get(j, -1) < tick}:
             if time.monotonic() > deadline:  # (a neighbor that stopped: the mission ended, or it failed)
                 self.stats.lockstep_beacon_misses += len(missing)
                 self._lockstep_gone |= missing
                 break
             self.poll_peers(timeout_s=0.002)
+        if not filtering or self.motion_goal is None:
+            return
         neighbors = self.neighbor_positions()
         for j, held in self.lockstep_positions.items():  # each neighbor where it was at this very step
             at = max((k for k in held if k <= tick), default=None)
@@ -689,7 +694,8 @@ class PpsNode:
                 "beacons_sent": self.stats.beacons_sent, "beacons_received": self.stats.beacons_received,
                 "updates": self.stats.separation_updates},
             "lockstep": None if not self.lockstep else {
-                "ticks": self.stats.lockstep_ticks, "beacon_misses": self.stats.lockstep_beacon_misses},
+                "ticks": self.stats.lockstep_ticks, "beacon_misses": self.stats.lockstep_beacon_misses,
+                "clock_jumps": d.lockstep_clock_jumps if d else 0},
             "setpoints_sent": d.setpoints_sent if d else 0, "mavlink_received": d.messages_received if d else 0,
             "mavlink_bad_packets": d.link.bad_packets if d else 0, "final_mode": d.mode if d else "",
         }

@@ -60,7 +60,7 @@ def _check_lockstep(result, bridge, controller: str, periods: int) -> None:
     print(f"largest position difference from the simulation over {periods} periods: {err * 1e3:.4f} mm")
     assert err < 1e-4  # float32 telemetry and beacons (measured: < 0.01 mm)
     for status in result["nodes"].values():
-        assert status["lockstep"]["beacon_misses"] == 0
+        assert status["lockstep"]["beacon_misses"] == 0 and status["lockstep"]["clock_jumps"] == 0
         assert status["deadline_misses"] == 0 and status["late_messages"] == 0
 
 

@@ -23,7 +23,8 @@ DT = 1.0 / HZ
 
 
 def _airborne(pair_factory, personality="px4", **config):
-    emu, driver = pair_factory(personality, speed=4.0, physics_hz=HZ, **config)
+    config.setdefault("physics_hz", HZ)
+    emu, driver = pair_factory(personality, speed=4.0, **config)
     driver.connect(5.0)
     driver.takeoff(1.5)
     if personality == "px4":
@@ -114,8 +115,8 @@ def test_px4_offboard_loss_counts_vehicle_time_in_lockstep(pair_factory):
     assert emu.mode == "LOITER"
 
 
-def test_the_clock_goes_back_to_wall_time_on_release_or_when_steps_stop(pair_factory):
-    emu, driver = _airborne(pair_factory, lockstep=True, lockstep_release_s=0.5)
+def test_the_clock_goes_back_to_wall_time_on_release_or_when_the_companion_goes_silent(pair_factory):
+    emu, driver = _airborne(pair_factory, lockstep=True, lockstep_release_s=1.5)
     driver.set_velocity_target([0.5, 0.0, 0.0])
     x0 = driver.lockstep_step(0.0).position_m[0]
     driver.lockstep_release()
@@ -123,8 +124,44 @@ def test_the_clock_goes_back_to_wall_time_on_release_or_when_steps_stop(pair_fac
     assert not emu.lockstep_engaged and driver.telemetry.position_m[0] > x0 + 0.1  # flying on wall time
     driver.set_velocity_target([0.0, 0.0, 0.0])
     driver.lockstep_step(0.0)
-    assert emu.lockstep_engaged
-    deadline = time.monotonic() + 3.0
+    time.sleep(2.5)  # longer than the release time without a step: the companion's heartbeat keeps it
+    assert emu.lockstep_engaged and emu.lockstep_releases == 1
+    driver.close()  # the companion goes silent
+    deadline = time.monotonic() + 4.0
     while emu.lockstep_engaged and time.monotonic() < deadline:
         time.sleep(0.05)
-    assert not emu.lockstep_engaged  # no step for lockstep_release_s: a lost companion never freezes it
+    assert not emu.lockstep_engaged and emu.lockstep_releases == 2  # a lost companion never freezes it
+
+
+def test_a_stalled_step_retried_by_the_driver_is_flown_once_and_its_late_ack_skipped(pair_factory):
+    """The vehicle answers one step after the driver's ack timeout: the driver retries, the vehicle
+    acks both tries; the second ack must not be taken for the next step's."""
+    emu, driver = _airborne(pair_factory, lockstep=True)
+    stall = {"seq": driver._lockstep_seq + 5}
+    original = emu.lockstep_step
+
+    def stalled(step_us, seq):
+        if int(seq) == stall.get("seq"):
+            if not stall.get("stalled"):
+                stall["stalled"] = True
+                time.sleep(driver.ack_timeout_s + 0.05)
+            else:  # the retry, answered once the driver has sent the next step
+                time.sleep(0.02)
+        elif int(seq) == stall.get("seq", -9) + 1:  # the host busy again before it reads the next step,
+            time.sleep(0.05)  # so the retry's ack arrives alone while the driver waits for this one's
+        return original(step_us, seq)
+
+    emu.lockstep_step = stalled
+    driver.lockstep_step(0.0)
+    clocks = [driver.lockstep_step(DT).time_boot_ms for _ in range(12)]
+    assert stall.get("stalled")  # the stall happened
+    assert np.diff(clocks).tolist() == [round(1000 * DT)] * 11
+    assert emu.lockstep_steps == 12 and driver.lockstep_clock_jumps == 0
+
+
+def test_a_restarted_companion_is_flown_and_odd_rates_step(pair_factory):
+    emu, driver = _airborne(pair_factory, lockstep=True, physics_hz=30.0)
+    driver.lockstep_step(0.0)
+    _, first = driver.command_reply(LOCKSTEP_COMMAND, 1e6 / 30.0, 900)
+    _, restarted = driver.command_reply(LOCKSTEP_COMMAND, round(1e6 / 30.0), 1)  # a new count: flown
+    assert emu.lockstep_steps == 2 and restarted - first == pytest.approx(1000 / 30.0, abs=1)
