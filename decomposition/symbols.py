@@ -13,6 +13,7 @@ the FDM plan and the "j ∈ 𝒩∖{i, k}" of eq. (1) without an expanded sum.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import sympy as sp
@@ -113,24 +114,21 @@ def canonical_mul(*factors: sp.Expr) -> sp.Expr:
     evaluated Mul, but none of the assumption queries that sympy's Mul and Pow make to find that out
     (on a Sum of interference terms each costs milliseconds) is made.
     """
-    args: list[sp.Expr] = []
-    for f in factors:
-        args.extend(sp.Mul.make_args(f))
-    if len(args) == 1:
-        return args[0]
-    _mulsort(args)
-    return sp.Mul._from_args(args)
+    return _canonical(sp.Mul, _mulsort, factors)
 
 
 def canonical_add(*terms: sp.Expr) -> sp.Expr:
     """The sum in sympy's canonical argument order, without evaluating it (terms that do not combine)."""
-    args: list[sp.Expr] = []
-    for t in terms:
-        args.extend(sp.Add.make_args(t))
+    return _canonical(sp.Add, _addsort, terms)
+
+
+def _canonical(op: type, sort: Callable[[list[sp.Expr]], None], items: tuple[sp.Expr, ...]) -> sp.Expr:
+    """``op`` (Mul or Add) of the items' flattened arguments, sorted by ``sort`` as sympy does."""
+    args = [a for item in items for a in op.make_args(item)]
     if len(args) == 1:
         return args[0]
-    _addsort(args)
-    return sp.Add._from_args(args)
+    sort(args)
+    return op._from_args(args)
 
 
 def sinr(link_tx: sp.Expr, link_rx: sp.Expr) -> sp.Expr:

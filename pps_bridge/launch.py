@@ -120,16 +120,14 @@ def build_node(o: NodeOptions) -> tuple[PpsNode, np.ndarray]:
     if o.separation_filter and driver is not None and scenario.flight.min_separation_m > 0:
         separation = SeparationFilter.for_scenario(scenario, index)
     compensation = None
+    hz = physics_hz(o.message_size)  # the simulation's flight model step
     if o.latency_compensation and driver is not None and not o.lockstep:
-        from swarm_env.environment.config import DEFAULT_PHYSICS_HZ
-
         fl = scenario.flight
-        compensation = LatencyCompensation(fl.max_speed_mps, fl.max_accel_mps2, spec.control_period_s,
-                                           DEFAULT_PHYSICS_HZ[env_options()["physics"]])
+        compensation = LatencyCompensation(fl.max_speed_mps, fl.max_accel_mps2, spec.control_period_s, hz)
     node = PpsNode(DecisionPlane(policy, spec, register), register, radio, peers, driver,
                    fixed_position_m=start_m if driver is None else None, watchdog=watchdog, on_exit=o.on_exit,
                    position_report_hz=o.telemetry_hz, peer_deadline=o.peer_deadline, separation=separation,
-                   compensation=compensation, lockstep=o.lockstep, lockstep_physics_hz=physics_hz(o.message_size))
+                   compensation=compensation, lockstep=o.lockstep, lockstep_physics_hz=hz)
     node.telemetry_hz = o.telemetry_hz
     node.time_scale = float(o.time_scale)
     return node, start_m

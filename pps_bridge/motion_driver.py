@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from pps_bridge.emulator import LOCKSTEP_COMMAND, LOCKSTEP_RELEASE
 from pps_bridge.errors import BridgeError, bridge_error
 from pps_bridge.frames import VehicleFrame
 from pps_bridge.mavlink_link import MavlinkUdpLink
@@ -108,14 +109,20 @@ class MavlinkMotionDriver:
 
     def connect(self, timeout_s: float = 10.0) -> str:
         """Wait for the autopilot's HEARTBEAT; returns its personality ("px4" or "ardupilot")."""
+        self._wait_until(lambda: self.personality is not None, timeout_s,
+                         f"no autopilot HEARTBEAT within {timeout_s} s")
+        return self.personality
+
+    def _wait_until(self, ready: Callable[[], bool], timeout_s: float, timeout_message: str) -> None:
+        """Wait (on the receive thread's notifications) until ``ready()``; CommandTimeoutError after
+        ``timeout_s``."""
         deadline = time.monotonic() + timeout_s
         with self._cond:
-            while self.personality is None:
+            while not ready():
                 left = deadline - time.monotonic()
                 if left <= 0:
-                    raise CommandTimeoutError(f"no autopilot HEARTBEAT within {timeout_s} s")
+                    raise CommandTimeoutError(timeout_message)
                 self._cond.wait(left)
-        return self.personality
 
     def close(self) -> None:
         self._running = False
@@ -230,8 +237,6 @@ class MavlinkMotionDriver:
     def lockstep_step(self, flight_s: float, timeout_s: float = 5.0) -> VehicleTelemetry:
         """Fly a lockstep vehicle ``flight_s`` seconds (0: just take its clock) with the current setpoint;
         returns its telemetry at the clock reached. A vehicle without lockstep refuses (UNSUPPORTED)."""
-        from pps_bridge.emulator import LOCKSTEP_COMMAND
-
         if not (math.isfinite(flight_s) and flight_s >= 0):
             raise bridge_error("lockstep flight_s", flight_s, "a finite number >= 0 (seconds)")
         self._lockstep_seq = (self._lockstep_seq + 1) % (1 << 24)  # float32-exact in param2
@@ -256,19 +261,13 @@ class MavlinkMotionDriver:
         if last is not None and abs(clock_ms - last - step_ms) > 1.0:
             self.lockstep_clock_jumps += 1  # released in between (the vehicle flew on wall time)
         self._lockstep_clock_ms = clock_ms
-        deadline = time.monotonic() + timeout_s
-        with self._cond:
-            while self.telemetry is None or self.telemetry.time_boot_ms < clock_ms:
-                left = deadline - time.monotonic()
-                if left <= 0:
-                    raise CommandTimeoutError(f"lockstep: no telemetry at the vehicle clock {clock_ms} ms")
-                self._cond.wait(left)
-            return self.telemetry
+        self._wait_until(lambda: self.telemetry is not None and self.telemetry.time_boot_ms >= clock_ms, timeout_s,
+                         f"lockstep: no telemetry at the vehicle clock {clock_ms} ms")
+        assert self.telemetry is not None
+        return self.telemetry
 
     def lockstep_release(self) -> None:
         """The vehicle's clock back to wall time (before landing at the end of a lockstep mission)."""
-        from pps_bridge.emulator import LOCKSTEP_COMMAND, LOCKSTEP_RELEASE
-
         self.command(LOCKSTEP_COMMAND, LOCKSTEP_RELEASE, 0.0)
         self._lockstep_clock_ms = None
 

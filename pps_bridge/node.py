@@ -180,8 +180,7 @@ class PpsNode:
         self.lockstep_wait_s = float(lockstep_wait_s)  # a decision waits this long for the expected messages
         self.lockstep_beacon_wait_s = float(lockstep_beacon_wait_s)  # a step waits this long for a beacon
         self._lockstep_flight_due = False
-        self._lockstep_gone = set()
-        self.lockstep_beacons: dict[int, int] = {}  # neighbor -> the last step its beacon was tagged with
+        self._lockstep_gone: set[int] = set()  # neighbors given up on this period (a missed beacon)
         # neighbor -> {step: position}: a neighbor may already be a step ahead when its beacons are read
         self.lockstep_positions: dict[int, dict[int, np.ndarray]] = {}
 
@@ -350,10 +349,16 @@ class PpsNode:
             return
         if not self.lockstep and self.separation_step(force=True):
             return
+        self._send_goal()
+
+    def _send_goal(self) -> None:
+        """The motion goal itself to the vehicle (a position target or a velocity)."""
+        assert self.driver is not None and self.motion_goal is not None
+        kind, value = self.motion_goal
         if kind == "position":
-            self.driver.set_position_target(goal[1])
+            self.driver.set_position_target(value)
         else:
-            self.driver.set_velocity_target(goal[1])
+            self.driver.set_velocity_target(value)
 
     # --- the on-board separation filter ---------------------------------------------------------
     def own_motion(self, now: float | None = None) -> tuple[np.ndarray, np.ndarray] | None:
@@ -433,20 +438,25 @@ class PpsNode:
         p, _ = own
         neighbors = self.neighbor_positions(now)
         near = f.near(p, neighbors, ACTIVATION_MARGIN_M)
+        return self._stream_barrier(self._barrier_command(p, neighbors, near, 1e-6) if near else None, force)
+
+    def _barrier_command(self, p: np.ndarray, neighbors: dict[int, np.ndarray], near: list[int],
+                         atol: float) -> np.ndarray | None:
+        """The filtered velocity command toward the motion goal where the barrier (against ``near``)
+        changes the command by more than ``atol``; else None."""
+        f, d = self.separation, self.driver
+        assert f is not None and d is not None and self.motion_goal is not None
         kind, value = self.motion_goal
-        safe = None
-        if near:
-            command = f.position_command(p, self.driver.guard.position(value)) if kind == "position" else \
-                self.driver.guard.velocity(value, p)
-            filtered = f.filter(p, command, {j: neighbors[j] for j in near})
-            if not np.allclose(filtered, command, rtol=0.0, atol=1e-6):
-                safe = filtered
+        command = f.position_command(p, d.guard.position(value)) if kind == "position" else d.guard.velocity(value, p)
+        filtered = f.filter(p, command, {j: neighbors[j] for j in near})
+        return None if np.allclose(filtered, command, rtol=0.0, atol=atol) else filtered
+
+    def _stream_barrier(self, safe: np.ndarray | None, force: bool = False) -> bool:
+        """The filtered velocity while the barrier binds (True); else (back to) the goal itself."""
+        assert self.driver is not None
         if safe is None:
             if self.separating and not force:  # the barrier let go: the goal itself again
-                if kind == "position":
-                    self.driver.set_position_target(value)
-                else:
-                    self.driver.set_velocity_target(value)
+                self._send_goal()
             self.separating = False
             return False
         self.separating = True
@@ -521,8 +531,8 @@ class PpsNode:
         l0.write_many({"round_position_m": p, "round_velocity_mps": v, "round_period": self.sample_period}, "round")
         self.radio.report_position(p, v, self.sample_period)
 
-    def poll_peers(self, timeout_s: float | None = None) -> None:
-        for m in (self.peers.poll() if timeout_s is None else self.peers.poll(timeout_s)):
+    def poll_peers(self, timeout_s: float = 0.0) -> None:
+        for m in self.peers.poll(timeout_s):
             if m.kind == "beacon":
                 if m.values.shape in ((6,), (7,)):  # (position, velocity[, lockstep step])
                     self.neighbor_state[m.sender] = (m.values[:3].astype(float), m.values[3:6].astype(float),
@@ -530,7 +540,6 @@ class PpsNode:
                     self.stats.beacons_received += 1
                     if m.values.shape == (7,):
                         step = int(m.values[6])
-                        self.lockstep_beacons[m.sender] = max(step, self.lockstep_beacons.get(m.sender, -1))
                         held = self.lockstep_positions.setdefault(m.sender, {})
                         held[step] = m.values[:3].astype(float)
                         for old in [k for k in held if k < step - LOCKSTEP_STEPS_KEPT]:
@@ -558,7 +567,7 @@ class PpsNode:
         assert d is not None
         ticks = round(self.spec.control_period_s * self.lockstep_physics_hz)
         tel = d.telemetry
-        self._lockstep_gone: set[int] = set()  # neighbors given up on this period (a missed beacon)
+        self._lockstep_gone = set()
         try:
             for s in range(ticks):
                 if tel is not None and self.separation is not None and not self.spec.hold:
@@ -585,21 +594,21 @@ class PpsNode:
         """Step ``tick``: beacon out (always: a holding neighbor still moves), the near free neighbors'
         beacons of this step in, then (``filtering``) the barrier on the command: velocity setpoint
         while it binds, else the goal itself."""
-        f, d = self.separation, self.driver
-        assert f is not None and d is not None
+        f = self.separation
+        assert f is not None and self.driver is not None
         p = np.asarray(tel.position_m, dtype=float)
-        known = self.neighbor_positions()
-        free = [j for j in known if f.free[j] and j != self.spec.index]
+        distance = {j: float(np.linalg.norm(q - p)) for j, q in self.neighbor_positions().items()
+                    if f.free[j] and j != self.spec.index}  # to the free neighbors, as last known
         reach = self.beacon_range_m()
-        to = [j for j in free if float(np.linalg.norm(known[j] - p)) < reach]
+        to = [j for j, dist in distance.items() if dist < reach]
         if to:
             payload = np.concatenate([p, tel.velocity_mps, [tick]]).astype(np.float32)
             self.peers.send(self.decided_period, payload, kind="beacon", to=to)
             self.stats.beacons_sent += 1
-        wait_for = {j for j in free if float(np.linalg.norm(known[j] - p)) < f.reach_m + ACTIVATION_MARGIN_M
-                    and j not in self._lockstep_gone}
+        wait_for = {j for j, dist in distance.items()
+                    if dist < f.reach_m + ACTIVATION_MARGIN_M and j not in self._lockstep_gone}
         deadline = time.monotonic() + self.lockstep_beacon_wait_s
-        while missing := {j for j in wait_for if self.lockstep_beacons.get(j, -1) < tick}:
+        while missing := {j for j in wait_for if max(self.lockstep_positions.get(j, {}), default=-1) < tick}:
             if time.monotonic() > deadline:  # (a neighbor that stopped: the mission ended, or it failed)
                 self.stats.lockstep_beacon_misses += len(missing)
                 self._lockstep_gone |= missing
@@ -612,18 +621,8 @@ class PpsNode:
             at = max((k for k in held if k <= tick), default=None)
             if at is not None and j in neighbors:
                 neighbors[j] = held[at]
-        near = f.near(p, neighbors)
-        kind, value = self.motion_goal
-        command = f.position_command(p, d.guard.position(value)) if kind == "position" else d.guard.velocity(value, p)
-        filtered = f.filter(p, command, {j: neighbors[j] for j in near})
-        if np.allclose(filtered, command, rtol=0.0, atol=1e-9):
-            if self.separating:  # the barrier let go: the goal itself again
-                d.set_position_target(value) if kind == "position" else d.set_velocity_target(value)
-            self.separating = False
-            return
-        self.separating = True
-        self.stats.separation_updates += 1
-        d.set_velocity_target(filtered)
+        # always filtered (walls too), as the simulation filters every command
+        self._stream_barrier(self._barrier_command(p, neighbors, f.near(p, neighbors), 1e-9))
 
     def poll_once(self, timeout_s: float = 0.01) -> None:
         if self._lockstep_flight_due:

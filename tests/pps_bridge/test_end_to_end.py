@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 import swarm_env
-from pps_bridge.compare import pure_simulation, tail_mean
+from pps_bridge.compare import pure_simulation, simulate, tail_mean
 from pps_bridge.swarm import SwarmLaunch, run_swarm, run_swarm_threads
 
 
@@ -39,17 +39,7 @@ def _fly_and_compare(controller: str, periods: int, runner=run_swarm, **launch):
 
 
 def _simulated_positions(controller: str, periods: int) -> np.ndarray:
-    import swarm_env as env_pkg
-    from controllers import make_policies, run_episode
-    from pps_bridge.setup import controller_options, env_options
-
-    env = env_pkg.parallel_env("s5", **env_options())
-    try:
-        policies = make_policies(controller, env, **controller_options(controller, env.scenario))
-        trace = run_episode(env, policies, seed=0, max_steps=periods)
-        return np.array([snap.positions_m for snap in trace.snapshots])
-    finally:
-        env.close()
+    return np.array([snap.positions_m for snap in simulate("s5", controller, 0, periods).snapshots])
 
 
 def _check_lockstep(result, bridge, controller: str, periods: int) -> None:
