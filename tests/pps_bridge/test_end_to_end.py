@@ -13,8 +13,8 @@ flown one physics step of the simulation at a time, with the on-board barrier fe
 so the bridge flies the simulation's trajectory (positions within 1e-4 m, throughput equal period by
 period). In real time SwarmControl's end state on s5 is not reproducible at the 10 % level: the pure
 simulation itself, with the free relays' start moved by 5 mm (sigma), leaves its trajectory at period
-25 in 2 of 6 draws and ends at 109.2 instead of 123.9 kbit/s; a real-time flight's timing moves the
-relays by centimetres (measured below).
+26 in 2 of 6 draws (`python -m pps_bridge.sensitivity`) and ends at 109.2 instead of 123.9 kbit/s; a
+real-time flight's timing moves the relays by centimetres (measured below).
 """
 
 from __future__ import annotations
