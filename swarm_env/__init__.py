@@ -13,7 +13,7 @@ from __future__ import annotations
 from typing import Any
 
 from swarm_env import scenarios
-from swarm_env.scenario import Bounds, FlightLimits, NetworkParams, Node, Obstacle, Scenario, Session
+from swarm_env.scenario import Bounds, FlightLimits, NetworkParams, Node, Obstacle, Scenario, Session, SubBandPlan
 
 __version__ = "0.1.0"
 
@@ -45,6 +45,7 @@ __all__ = [
     "Obstacle",
     "Scenario",
     "Session",
+    "SubBandPlan",
     "env",
     "parallel_env",
     "scenarios",

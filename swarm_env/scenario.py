@@ -119,6 +119,19 @@ class NetworkParams:
     initial_rate_bps: float = 20_000.0
 
 
+SUB_BAND_RULES = ("hop_index",)
+
+
+@dataclass(frozen=True)
+class SubBandPlan:
+    """The FDM channel plan (`swarm_env.network.channels`): a rule evaluated on the current routes,
+    plus links pinned to a sub-band. ``pinned`` holds (transmitter id, receiver id, sub-band) triples;
+    two pinned in-links of one receiver may not share a sub-band."""
+
+    rule: str = "hop_index"
+    pinned: tuple[tuple[str, str, int], ...] = ()
+
+
 @dataclass(frozen=True)
 class Scenario:
     """A complete, validated description of one experiment's network and world."""
@@ -131,6 +144,7 @@ class Scenario:
     channel: ChannelParams = field(default_factory=ChannelParams)
     flight: FlightLimits = field(default_factory=FlightLimits)
     network: NetworkParams = field(default_factory=NetworkParams)
+    sub_band_plan: SubBandPlan = field(default_factory=SubBandPlan)
     control_period_s: float = 1.0
     max_periods: int = 120
     description: str = ""
@@ -139,6 +153,9 @@ class Scenario:
         object.__setattr__(self, "nodes", tuple(self.nodes))
         object.__setattr__(self, "sessions", tuple(self.sessions))
         object.__setattr__(self, "obstacles", tuple(self.obstacles))
+        if isinstance(self.sub_band_plan, SubBandPlan):
+            pinned = tuple(tuple(p) if isinstance(p, (list, tuple)) else p for p in self.sub_band_plan.pinned)
+            object.__setattr__(self, "sub_band_plan", replace(self.sub_band_plan, pinned=pinned))
         validate_scenario(self)
 
     # --- convenient views -------------------------------------------------------------------
@@ -183,6 +200,10 @@ class Scenario:
         )
         return mins, maxs, loss
 
+    def pinned_sub_bands(self) -> dict[tuple[int, int], int]:
+        """The plan's pinned links as (transmitter index, receiver index) -> sub-band."""
+        return {(self.index_of(tx), self.index_of(rx)): int(band) for tx, rx, band in self.sub_band_plan.pinned}
+
     def with_changes(self, **changes: Any) -> Scenario:
         """A copy with some top-level fields replaced (validated again)."""
         return replace(self, **changes)
@@ -213,6 +234,8 @@ class Scenario:
             "channel": self.channel.to_dict(),
             "flight": {f.name: getattr(self.flight, f.name) for f in fields(FlightLimits)},
             "network": {f.name: getattr(self.network, f.name) for f in fields(NetworkParams)},
+            "sub_band_plan": {"rule": self.sub_band_plan.rule,
+                              "pinned": [list(p) for p in self.sub_band_plan.pinned]},
         }
 
     @classmethod
@@ -271,6 +294,37 @@ def validate_scenario(sc: Scenario) -> None:
     for j, obstacle in enumerate(sc.obstacles):
         _validate_obstacle(obstacle, j)
     _validate_sessions(sc)
+    _validate_sub_band_plan(sc)
+
+
+def _validate_sub_band_plan(sc: Scenario) -> None:
+    plan = sc.sub_band_plan
+    if not isinstance(plan, SubBandPlan):
+        raise field_error("sub_band_plan", plan, "a SubBandPlan (rule, pinned)")
+    if plan.rule not in SUB_BAND_RULES:
+        raise field_error("sub_band_plan.rule", plan.rule, SUB_BAND_RULES)
+    ids = sc.node_ids
+    k = sc.channel.num_channels
+    seen: dict[tuple[str, int], str] = {}
+    for j, entry in enumerate(plan.pinned):
+        path = f"sub_band_plan.pinned[{j}]"
+        if not isinstance(entry, tuple) or len(entry) != 3:
+            raise field_error(path, entry, "[transmitter id, receiver id, sub-band]")
+        tx, rx, band = entry
+        if tx not in ids:
+            raise field_error(f"{path}.transmitter", tx, ids)
+        if rx not in ids or rx == tx:
+            raise field_error(f"{path}.receiver", rx, f"a node id other than the transmitter: {ids}")
+        if not isinstance(band, int) or isinstance(band, bool) or not 0 <= band < k:
+            raise field_error(f"{path}.sub_band", band, f"an integer in 0 .. {k - 1} (channel.num_channels = {k})")
+        other = seen.get((rx, band))
+        if other is not None and other != tx:
+            raise field_error(
+                f"{path}.sub_band", band,
+                f"a sub-band other than {band}: {other} -> {rx} already uses it (two in-links of one receiver "
+                "never share a sub-band)",
+            )
+        seen[(rx, band)] = tx
 
 
 def _validate_bounds(b: Bounds) -> None:
@@ -407,9 +461,16 @@ def _scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
     channel = ChannelParams.from_dict(dict(top.get("channel") or {}), "channel")
     flight = FlightLimits(**_take(top.get("flight") or {}, FlightLimits, "flight", ()))
     network = NetworkParams(**_take(top.get("network") or {}, NetworkParams, "network", ()))
+    plan = _take(top.get("sub_band_plan") or {}, SubBandPlan, "sub_band_plan", ())
+    pinned = plan.get("pinned") or []
+    if not isinstance(pinned, Sequence) or isinstance(pinned, str):
+        raise field_error("sub_band_plan.pinned", pinned, "a list of [transmitter id, receiver id, sub-band]")
+    sub_band_plan = SubBandPlan(rule=plan.get("rule", "hop_index"),
+                                pinned=tuple(tuple(p) if isinstance(p, list) else p for p in pinned))
     return Scenario(
         name=top["name"], nodes=tuple(nodes), sessions=tuple(sessions), bounds=bounds,
         obstacles=tuple(obstacles), channel=channel, flight=flight, network=network,
+        sub_band_plan=sub_band_plan,
         control_period_s=top.get("control_period_s", 1.0), max_periods=top.get("max_periods", 120),
         description=top.get("description", ""),
     )

@@ -32,6 +32,8 @@ class Commands:
     set_rate: np.ndarray  # (S,) bool: the session's source sets its rate
     source_rate_bps: np.ndarray  # (S,)
     messages: np.ndarray  # (N, M) float32
+    # (N,) int sub-band a controller asks for (MAC layer opted in), -1 = the channel plan's rule
+    sub_band: np.ndarray | None = None
 
 
 def check_value(space: spaces.Space, value: Any, path: str, rule: str) -> Any:

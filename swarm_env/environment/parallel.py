@@ -91,7 +91,7 @@ class SwarmParallelEnv(ParallelEnv):
         world.step(commands)
         rewards_arr = split_rewards(
             self.config.objective, self.config.reward_split, world.throughput_bps, world.session_active,
-            world.min_rate_bps, world.tx_power_w, world.airtime > 0, world.p_max_w, self._reward_members(),
+            world.min_rate_bps, world.tx_power_w, world.on_air > 0, world.p_max_w, self._reward_members(),
         )
         obs = self._observations()
         rewards = {a: float(rewards_arr[self._index[a]]) for a in self.agents}

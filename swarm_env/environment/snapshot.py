@@ -18,7 +18,8 @@ class Snapshot:
     positions_m: np.ndarray  # (N, 3)
     velocities_mps: np.ndarray  # (N, 3)
     tx_power_w: np.ndarray  # (N,)
-    airtime: np.ndarray  # (N,) fraction of the period each node transmitted
+    airtime: np.ndarray  # (N,) fraction of the period each node's radio carried data
+    on_air: np.ndarray  # (N,) fraction of the period each node interfered (FDM: 1 with traffic, else 0)
     channel: np.ndarray  # (N,) sub-channel of each transmitter
     gain: np.ndarray  # (N, N) linear, gain[i, k] from i to k
     noise_w: float

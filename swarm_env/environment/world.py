@@ -4,19 +4,24 @@ One `step` is one control period Δt of the scenario:
 
 1. the agents' commands set tx powers, next hops, controller-set source rates and motion setpoints;
 2. the flight backend integrates Δt (physics sub-steps inside);
-3. the radio model evaluates gains, SINR and GMSK goodput at the new positions. The SINR matrix
-   counts every node that transmitted last period as on the air; on the links that carry traffic
-   the goodput is the expectation over which interferers are on the air, each for the fraction of
-   the period it spends transmitting (`swarm_env.radio.collisions`), made consistent with the data
-   plane's airtimes by damped fixed-point passes (step 4);
+3. the radio model evaluates gains, SINR and GMSK goodput at the new positions;
 4. the fluid data plane moves traffic along the routes over the goodput matrix;
 5. AIMD updates the rates of sessions no controller drives; messages are delivered.
 
-The radios have a fluid MAC (`swarm_env.network.mac`): each limits the fraction of the period it
-may transmit, halving it after a period in which most of its packets collided and raising it
-additively otherwise (binary exponential backoff in fluid form). Without it, backlogged co-channel
-radios transmit all the time and a saturated shared band collapses for good (every packet collides).
-Like real backoff it is not fair: on a saturated band one session can capture the channel.
+Who is on the air depends on the scenario's MAC (``channel.mac``, MATH.md §2):
+
+* ``"fdm"`` (the paper's): every radio with traffic — a transmitter on an active session's working
+  path, or a node holding queued bits it can forward — transmits on its sub-band all period (GMSK
+  bursts back to back, no carrier sense), and every co-band transmitter interferes with every link,
+  as in the paper's eq. (1). The sub-bands come from the channel plan (`swarm_env.network.channels`),
+  which never gives two in-links of one receiver one sub-band. Goodput is deterministic given powers,
+  positions and routes.
+* ``"random_access"``: radios attempt for a fraction of the period (their airtime), independently; on
+  links that carry traffic the goodput is the expectation over which interferers are on the air
+  (`swarm_env.radio.collisions`), made consistent with the data plane's airtimes by damped
+  fixed-point passes, and each radio's attempts are capped by collision-driven backoff
+  (`swarm_env.network.mac`). A radio with a backlog keeps attempting at its cap even when its own link
+  delivers nothing, so it collides with the others instead of falling silent.
 """
 
 from __future__ import annotations
@@ -38,7 +43,7 @@ from swarm_env.network import (
     next_source_rates,
     trace_path,
 )
-from swarm_env.network.channels import fdm_channels
+from swarm_env.network.channels import assign_sub_bands, fdm_channels
 from swarm_env.network.mac import backoff_cap
 from swarm_env.radio.collisions import expected_link_goodput_bps
 from swarm_env.radio.gmsk import gmsk_goodput_bps
@@ -85,6 +90,8 @@ class SwarmWorld:
         mins, maxs, loss = sc.obstacle_arrays()
         self.radio = RadioModel(sc.channel, mins, maxs, loss)
         self.messages = MessageChannel(self.n, config.message_size, config.message_loss, config.message_delay_steps)
+        self.fdm = sc.channel.mac == "fdm"
+        self._pinned_sub_bands = sc.pinned_sub_bands()
         self.aimd = AimdParams(
             increase_bps=sc.network.aimd_increase_bps, decrease_factor=sc.network.aimd_decrease_factor,
             min_rate_bps=tuple(self.min_rate_bps), max_rate_bps=tuple(self.max_rate_bps),
@@ -124,6 +131,8 @@ class SwarmWorld:
         self.dropped_bps = np.zeros((self.num_sessions, self.n))
         # before any traffic has flowed, count every node on an active route as transmitting
         self.airtime = self._route_members_transmitting()
+        self.on_air = self.airtime.copy()
+        self.requested_sub_band = np.full(self.n, -1, dtype=np.int64)
         self.inbox = self.messages.inbox()
         self._evaluate_radio()
 
@@ -138,23 +147,51 @@ class SwarmWorld:
         self.next_hop = next_hop
         controller_rates = np.clip(commands.source_rate_bps, self.min_rate_bps, self.max_rate_bps)
         self.source_rate_bps = np.where(commands.set_rate, controller_rates, self.aimd_rate_bps)
+        if commands.sub_band is not None:
+            self.requested_sub_band = np.asarray(commands.sub_band, dtype=np.int64).copy()
         self.flight.apply(self._setpoints(commands))
         state = self.flight.advance(dt)
         self.positions_m = state.positions_m.copy()
         self.velocities_mps = state.velocities_mps.copy()
+        if self.fdm:
+            self.on_air = self._with_traffic()
         self._evaluate_radio()
         offered = np.where(self.session_active, self.source_rate_bps, 0.0)
+        flow = self._advance_fdm(offered) if self.fdm else self._advance_random_access(offered)
+        self.queues_bits = np.array(flow.queues_bits)
+        self.throughput_bps = np.array(flow.throughput_bps)
+        self.forwarded_bps = flow.transmitted_bits / dt
+        self.dropped_bps = flow.dropped_bits / dt
+        self.airtime = np.array(flow.airtime)
+        if not self.fdm:
+            self.on_air = self.airtime.copy()
+            self.mac_cap = backoff_cap(self.mac_cap, self.collision_success, self.on_air > 0)
+        self.aimd_rate_bps = next_source_rates(self.source_rate_bps, flow, self.sources, self.aimd)
+        self.in_range = self._reachable(self.radio_state.gain)
+        self.messages.send(commands.messages, self.in_range)
+        self.inbox = self.messages.advance()
+        self.step_count += 1
+        self.time_s = self.step_count * dt
+
+    def _flow(self, offered: np.ndarray, airtime_cap: np.ndarray | None) -> object:
         longest = max((len(p) - 1 for p in self.paths() if p), default=1)
-        # Collisions this period depend on this period's airtimes, which depend on the goodputs:
-        # a few damped fixed-point passes make the two consistent (one pass with last period's
-        # airtimes makes the shared band oscillate between all-on and all-off).
-        activity = self.airtime
+        return advance_flow(
+            self.queues_bits, self.next_hop, self.link_goodput_bps, offered, self.sources,
+            self.destinations, self.session_active, self.scenario.network.buffer_bits,
+            self.scenario.control_period_s, n_substeps=max(FLOW_SUBSTEPS, longest + 1), airtime_cap=airtime_cap,
+        )
+
+    def _advance_fdm(self, offered: np.ndarray) -> object:
+        """FDM: who is on the air does not depend on the goodputs, so one data-plane pass is exact."""
+        return self._flow(offered, None)
+
+    def _advance_random_access(self, offered: np.ndarray) -> object:
+        """Random access: collisions this period depend on this period's airtimes, which depend on the
+        goodputs; a few damped fixed-point passes make the two consistent (one pass with last period's
+        airtimes makes the shared band oscillate between all-on and all-off)."""
+        activity = self.on_air
         for fixed_point_pass in range(AIRTIME_FIXED_POINT_PASSES):
-            flow = advance_flow(
-                self.queues_bits, self.next_hop, self.link_goodput_bps, offered, self.sources,
-                self.destinations, self.session_active, sc.network.buffer_bits, dt,
-                n_substeps=max(FLOW_SUBSTEPS, longest + 1), airtime_cap=self.mac_cap,
-            )
+            flow = self._flow(offered, self.mac_cap)
             airtime = np.asarray(flow.airtime)
             if fixed_point_pass + 1 == AIRTIME_FIXED_POINT_PASSES or np.max(
                 np.abs(airtime - activity), initial=0.0
@@ -162,18 +199,23 @@ class SwarmWorld:
                 break
             activity = 0.5 * (activity + airtime)
             self.link_goodput_bps = self._link_goodput(activity)
-        self.queues_bits = np.array(flow.queues_bits)
-        self.throughput_bps = np.array(flow.throughput_bps)
-        self.forwarded_bps = flow.transmitted_bits / dt
-        self.dropped_bps = flow.dropped_bits / dt
-        self.airtime = np.array(flow.airtime)
-        self.mac_cap = backoff_cap(self.mac_cap, self.collision_success, self.airtime > 0)
-        self.aimd_rate_bps = next_source_rates(self.source_rate_bps, flow, self.sources, self.aimd)
-        self.in_range = self._reachable(self.radio_state.gain)
-        self.messages.send(commands.messages, self.in_range)
-        self.inbox = self.messages.advance()
-        self.step_count += 1
-        self.time_s = self.step_count * dt
+        return flow
+
+    def _backlogged(self, queues_bits: np.ndarray | None = None) -> np.ndarray:
+        """(N,) bool: the node holds bits of a session whose working path runs through it."""
+        queues = self.queues_bits if queues_bits is None else np.asarray(queues_bits)
+        out = np.zeros(self.n, dtype=bool)
+        for s, path in enumerate(self.paths()):
+            if path:
+                members = np.array(path[:-1], dtype=np.int64)
+                out[members[queues[s, members] > 0]] = True
+        return out & ~self.failed
+
+    def _with_traffic(self) -> np.ndarray:
+        """FDM's on-air set as 0/1 per node: transmitters on an active session's working path, and
+        nodes holding queued bits they can forward."""
+        on = self._route_members_transmitting() > 0
+        return np.where((on | self._backlogged()) & ~self.failed, 1.0, 0.0)
 
     def close(self) -> None:
         self.flight.close()
@@ -185,6 +227,7 @@ class SwarmWorld:
         self.failed[index] = True
         self.queues_bits[:, index] = 0.0
         self.airtime[index] = 0.0
+        self.on_air[index] = 0.0
         self.hover_target_m[index] = self.positions_m[index]
 
     def _active_sessions(self, time_s: float) -> np.ndarray:
@@ -207,17 +250,22 @@ class SwarmWorld:
 
     def _channels(self) -> np.ndarray:
         self.hop_index = hop_indices(self.next_hop, self.sources, self.destinations)
-        return fdm_channels(self.next_hop, self.sources, self.destinations, self.scenario.channel.num_channels)
+        if not self.fdm:
+            return fdm_channels(self.next_hop, self.sources, self.destinations, self.scenario.channel.num_channels)
+        return assign_sub_bands(
+            self.next_hop, self.sources, self.destinations, self.scenario.channel.num_channels,
+            pinned=self._pinned_sub_bands, requested=self.requested_sub_band,
+        )
 
     def _evaluate_radio(self) -> None:
         self.channel = self._channels()
         self.tx_power_w = np.where(self.failed, 0.0, dbm_to_w(self.tx_power_dbm))
         self.radio_state = self.radio.evaluate(
-            self.positions_m, self.tx_power_w, self.airtime, self.channel, rng=self.fading_rng,
+            self.positions_m, self.tx_power_w, self.on_air, self.channel, rng=self.fading_rng,
         )
-        active_power = self.tx_power_w * self.airtime
+        active_power = self.tx_power_w * self.on_air
         self.received_interference_w = active_power @ self.radio_state.gain
-        self.link_goodput_bps = self._link_goodput(self.airtime)
+        self.link_goodput_bps = self._link_goodput(self.on_air)
 
     def _link_goodput(self, activity: np.ndarray) -> np.ndarray:
         """The goodput matrix the data plane uses: collision-averaged on the links of every route
@@ -274,7 +322,7 @@ class SwarmWorld:
 
     def objective_value(self) -> float:
         return objective_value(self.config.objective, self.throughput_bps, self.session_active,
-                               self.min_rate_bps, self.tx_power_w, self.airtime > 0, self.p_max_w)
+                               self.min_rate_bps, self.tx_power_w, self.on_air > 0, self.p_max_w)
 
     def view_inputs(self) -> ViewInputs:
         rs = self.radio_state
@@ -295,7 +343,8 @@ class SwarmWorld:
             time_s=self.time_s, step=self.step_count, node_ids=self.scenario.node_ids,
             session_ids=tuple(s.id for s in self.scenario.sessions),
             positions_m=self.positions_m.copy(), velocities_mps=self.velocities_mps.copy(),
-            tx_power_w=self.tx_power_w.copy(), airtime=self.airtime.copy(), channel=self.channel.copy(),
+            tx_power_w=self.tx_power_w.copy(), airtime=self.airtime.copy(), on_air=self.on_air.copy(),
+            channel=self.channel.copy(),
             gain=rs.gain.copy(), noise_w=rs.noise_w, interference_w=rs.interference_w.copy(),
             sinr=rs.sinr.copy(), goodput_bps=self.link_goodput_bps.copy(), capacity_bps=rs.capacity_bps.copy(),
             routes=self.next_hop.copy(), paths=self.paths(), queues_bits=self.queues_bits.copy(),

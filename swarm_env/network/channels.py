@@ -1,12 +1,27 @@
-"""The FDM channel plan: which sub-channel each transmitter uses (MATH.md §1).
+"""The FDM channel plan: which sub-band each transmitter uses this period (MATH.md §2).
 
-Link (path[h], path[h+1]) of a session is hop h; its transmitter uses sub-channel h mod K, so the hops
-of one path are orthogonal (for paths up to K hops) while different sessions share channels. A node
-on several sessions' paths has one radio and takes the channel of the first session (lowest index)
-that it forwards for; nodes on no path use channel 0.
+Each radio transmits on one sub-band at a time; receivers channelize the whole plan, so a receiver
+decodes every in-link that sits on its own sub-band. A plan must never give two in-links of one
+receiver the same sub-band at once: a single-channel receiver decodes one co-channel stream at a
+time, and no power vector lets both decode (best common SIR 0 dB). The rule, evaluated on the
+current routes every period:
+
+1. base band: a pinned link's band (the scenario's ``sub_band_plan.pinned``, validated to be
+   conflict-free), else a controller's requested band (when a directive opts in the MAC layer),
+   else the hop index of the node on the first (lowest-index) session it forwards, mod K — so the
+   hops of one path alternate while the sessions' parallel hops share bands and interfere;
+2. conflicts: transmitters are visited pinned first, then by (session, hop); one whose band is
+   already taken by another transmitter into one of its receivers moves to the lowest free band.
+
+A transmitter has at most S receivers (one next hop per session) and a receiver at most S
+in-links, so with K ≥ S·(S − 1) + 1 sub-bands a free band always exists and the plan is
+conflict-free by construction (K = 3 for two sessions). With fewer, the rule is best effort and
+:func:`in_link_conflicts` reports what is left. Nodes that forward nothing sit on band 0.
 """
 
 from __future__ import annotations
+
+from collections.abc import Mapping
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -14,8 +29,105 @@ from numpy.typing import ArrayLike
 from swarm_env.network.routing import hop_indices
 
 
+def guaranteed_sub_bands(num_sessions: int) -> int:
+    """The smallest K for which the rule is conflict-free on any single-path routes: S·(S − 1) + 1."""
+    return num_sessions * (num_sessions - 1) + 1
+
+
+def out_links(
+    next_hop: ArrayLike, sources: ArrayLike, destinations: ArrayLike
+) -> dict[int, list[tuple[int, int, int]]]:
+    """transmitter -> [(session, hop index, receiver)] over the sessions' working paths, in session order."""
+    table = np.asarray(next_hop)
+    hops = hop_indices(table, sources, destinations)
+    links: dict[int, list[tuple[int, int, int]]] = {}
+    dst = np.asarray(destinations)
+    for s in range(hops.shape[0]):
+        on = np.flatnonzero(hops[s] >= 0)
+        for i in on[np.argsort(hops[s][on])]:
+            if int(i) == int(dst[s]):
+                continue
+            links.setdefault(int(i), []).append((s, int(hops[s, i]), int(table[s, i])))
+    return links
+
+
+def assign_sub_bands(
+    next_hop: ArrayLike,
+    sources: ArrayLike,
+    destinations: ArrayLike,
+    num_channels: int,
+    *,
+    pinned: Mapping[tuple[int, int], int] | None = None,
+    requested: ArrayLike | None = None,
+) -> np.ndarray:
+    """(N,) int sub-band of every node under the plan in the module docstring.
+
+    ``pinned`` maps (transmitter, receiver) node indices to a band: the transmitter uses it while
+    that link is its first out-link. ``requested`` (N,) holds a controller's band per node, −1 where
+    the controller leaves the rule in charge.
+    """
+    table = np.asarray(next_hop)
+    n = table.shape[1]
+    band = np.zeros(n, dtype=np.int64)
+    if num_channels == 1:
+        return band
+    pinned = dict(pinned or {})
+    wish = np.full(n, -1, dtype=np.int64) if requested is None else np.asarray(requested, dtype=np.int64)
+    links = out_links(table, sources, destinations)
+    fixed: set[int] = set()
+    order: list[tuple[int, int, int, int]] = []  # (not pinned, session, hop, node)
+    for i, outs in links.items():
+        s, h, k = outs[0]
+        if (i, k) in pinned:
+            band[i] = pinned[(i, k)]
+            fixed.add(i)
+        elif 0 <= wish[i] < num_channels:
+            band[i] = wish[i]
+        else:
+            band[i] = h % num_channels
+        order.append((0 if i in fixed else 1, s, h, i))
+    receivers = {i: {k for _, _, k in outs} for i, outs in links.items()}
+    into: dict[int, list[int]] = {}
+    for i, ks in receivers.items():
+        for k in ks:
+            into.setdefault(k, []).append(i)
+    placed: list[int] = []
+    for _, _, _, i in sorted(order):
+        rivals = {j for k in receivers[i] for j in into[k] if j != i and j in placed}
+        taken = {int(band[j]) for j in rivals}
+        if int(band[i]) in taken and i not in fixed:
+            free = [c for c in range(num_channels) if c not in taken]
+            if free:
+                band[i] = free[0]
+        placed.append(i)
+    return band
+
+
+def in_link_conflicts(
+    next_hop: ArrayLike, sources: ArrayLike, destinations: ArrayLike, band: ArrayLike
+) -> list[tuple[int, int, int]]:
+    """(receiver, transmitter, transmitter) triples where two in-links of one receiver share a band."""
+    chan = np.asarray(band)
+    into: dict[int, set[int]] = {}
+    for i, outs in out_links(next_hop, sources, destinations).items():
+        for _, _, k in outs:
+            into.setdefault(k, set()).add(i)
+    found = []
+    for k, txs in sorted(into.items()):
+        ordered = sorted(txs)
+        for a, i in enumerate(ordered):
+            for j in ordered[a + 1:]:
+                if chan[i] == chan[j]:
+                    found.append((k, i, j))
+    return found
+
+
 def fdm_channels(next_hop: ArrayLike, sources: ArrayLike, destinations: ArrayLike, num_channels: int) -> np.ndarray:
-    """(N,) int sub-channel of every node under the hop-index-mod-K plan."""
+    """The earlier plan, hop index of the first session mod K, without conflict resolution.
+
+    Degenerate (it can give two in-links of one receiver one sub-band, MATH.md §2); still what the
+    random-access world uses until the paper's scenarios are redesigned for the FDM world.
+    """
     table = np.asarray(next_hop)
     n = table.shape[1]
     channel = np.zeros(n, dtype=np.int64)

@@ -17,6 +17,10 @@ FADING_MODELS = ("none", "rician")
 # this; 1024-byte GMSK packets then fail less than 1 % of the time (PER 1 % at 11.7 dB, MATH.md §1).
 NEIGHBOR_SNR_DB = 12.0
 INTERFERER_SETS = ("active", "all")
+# "fdm": the paper's MAC — every radio with traffic transmits on its sub-band all period (GMSK bursts
+# back to back, no carrier sense) and every co-band transmitter interferes (eq. 1). "random_access":
+# uncoordinated on/off attempts with collision-driven backoff (swarm_env.network.mac), for studies.
+MAC_MODELS = ("fdm", "random_access")
 
 
 @dataclass(frozen=True)
@@ -50,6 +54,8 @@ class ChannelParams:
     adjacent_channel_leakage: float = 1e-3
     # who interferes: nodes that transmit this period ("active") or every node ("all", paper eq. 1)
     interferers: str = "active"
+    # medium access: see MAC_MODELS
+    mac: str = "random_access"
 
     @property
     def raw_bit_rate_bps(self) -> float:
@@ -94,6 +100,8 @@ class ChannelParams:
             raise field_error(f"{prefix}.fading", self.fading, FADING_MODELS)
         if self.interferers not in INTERFERER_SETS:
             raise field_error(f"{prefix}.interferers", self.interferers, INTERFERER_SETS)
+        if self.mac not in MAC_MODELS:
+            raise field_error(f"{prefix}.mac", self.mac, MAC_MODELS)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)

@@ -1,0 +1,62 @@
+"""The paper's FDM MAC in the world: who is on the air, and the goodput every route link gets, against
+eq. (1) computed by hand from the snapshot's gains and powers."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+import swarm_env
+from swarm_env.radio.gmsk import gmsk_goodput_bps
+from swarm_env.radio.params import ChannelParams
+
+
+def _fdm(name: str, **channel) -> swarm_env.Scenario:
+    base = swarm_env.scenarios.get(name)
+    return base.with_changes(channel=ChannelParams(**{**base.channel.to_dict(), "mac": "fdm", **channel}))
+
+
+@pytest.mark.parametrize(("name", "channels"), [("toy", 1), ("s3", 3)])
+def test_fdm_route_links_get_eq1_goodput_with_every_co_band_radio_on_the_air(name, channels):
+    sc = _fdm(name, num_channels=channels, adjacent_channel_leakage=1e-3)
+    env = swarm_env.parallel_env(sc, physics="kinematic", max_periods=6)
+    env.reset(seed=3)
+    for _ in range(4):
+        env.step({a: env.keep_action(a) for a in env.agents})
+    snap = env.snapshot()
+    transmitters = sorted({i for p in snap.paths if p for i in p[:-1]})
+    expected_on = np.zeros(sc.num_nodes)
+    expected_on[transmitters] = 1.0
+    assert snap.on_air.tolist() == expected_on.tolist()
+    leak = {0: 1.0, 1: 1e-3}
+    for path in snap.paths:
+        for i, k in itertools.pairwise(path):
+            interference = sum(
+                leak.get(abs(int(snap.channel[j]) - int(snap.channel[i])), 0.0) * snap.gain[j, k] * snap.tx_power_w[j]
+                for j in transmitters if j not in (i, k)
+            )
+            sinr = snap.gain[i, k] * snap.tx_power_w[i] / (snap.noise_w + interference)
+            assert snap.goodput_bps[i, k] == pytest.approx(float(gmsk_goodput_bps(np.array(sinr), sc.channel)),
+                                                           rel=1e-9, abs=1e-9)
+    env.close()
+
+
+def test_fdm_never_gives_two_in_links_of_one_receiver_one_band():
+    sc = _fdm("s3")
+    env = swarm_env.parallel_env(sc, physics="kinematic", max_periods=4)
+    env.reset(seed=0)
+    r1, r2 = sc.index_of("R1"), sc.index_of("R2")
+    actions = {a: env.keep_action(a) for a in env.agents}
+    # both sources into R1 (the old hop-index plan put both on band 0)
+    for src in ("S1", "S2"):
+        hops = np.array(actions[src]["next_hop"]).copy()
+        hops[:] = r1
+        actions[src]["next_hop"] = hops
+    env.step(actions)
+    snap = env.snapshot()
+    assert snap.paths[0][1] == r1 and snap.paths[1][1] == r1
+    assert snap.channel[sc.index_of("S1")] != snap.channel[sc.index_of("S2")]
+    assert r2 not in snap.paths[1]
+    env.close()

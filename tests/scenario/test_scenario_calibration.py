@@ -1,0 +1,60 @@
+"""Calibration from gains alone: the Foschini–Miljanic figure against independent computations, and a
+hand-worked link budget."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from swarm_env import scenarios
+from swarm_env.radio.noise import noise_w
+from swarm_env.scenarios.calibration import best_common_sir_db, calibrate, check_criteria
+
+
+def test_two_links_best_common_sir_is_the_closed_form():
+    g = np.array([1e-6, 4e-7])
+    f = np.array([[0.0, 2e-8], [5e-8, 0.0]])
+    expected = 10 * math.log10(math.sqrt(g[0] * g[1] / (f[0, 1] * f[1, 0])))
+    assert best_common_sir_db(g, f) == pytest.approx(expected, abs=1e-9)
+
+
+def test_best_common_sir_is_the_max_min_sir_over_power_vectors():
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        m = 4
+        g = rng.uniform(0.5, 2.0, m)
+        f = rng.uniform(0.0, 0.3, (m, m))
+        np.fill_diagonal(f, 0.0)
+        target = best_common_sir_db(g, f)
+        # Foschini–Miljanic power iteration (noise-free) equalizes every SIR at 1/rho
+        p = np.ones(m)
+        for _ in range(500):
+            p = (f @ p) / g
+            p /= p.max()
+        sir = g * p / (f @ p)
+        assert 10 * np.log10(sir) == pytest.approx(np.full(m, target), abs=1e-6)
+        # and no positive power vector does better on its worst link
+        for _ in range(200):
+            q = rng.uniform(0.01, 1.0, m)
+            assert 10 * np.log10(np.min(g * q / (f @ q))) <= target + 1e-9
+
+
+def test_toy_direct_link_budget_by_hand():
+    sc = scenarios.get("toy")
+    cal = calibrate(sc, 0)
+    a, e = sc.index_of("A"), sc.index_of("E")
+    d = math.dist(sc.nodes[a].position_m, sc.nodes[e].position_m)
+    path_loss_db = 20 * math.log10(4 * math.pi * 2.4e9 / 299_792_458.0) + 20 * math.log10(d) + 48.5
+    noise_dbm = 10 * math.log10(noise_w(sc.channel) * 1e3)
+    assert cal.snr_db(a, e) == pytest.approx(10.0 - path_loss_db - noise_dbm, abs=0.01)
+    assert not cal.candidate[a, e]  # out of radio range (12 dB rule)
+
+
+def test_criteria_report_by_name_and_reject_unknown_ones():
+    cal = calibrate(scenarios.get("toy"), 0)
+    (multi_hop,) = check_criteria(cal, ["multi_hop"])
+    assert multi_hop.holds and "direct" in multi_hop.detail
+    with pytest.raises(ValueError, match="criterion: got 'bogus'"):
+        check_criteria(cal, ["bogus"])
