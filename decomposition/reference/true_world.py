@@ -1,0 +1,288 @@
+"""The true-world reference: a full-knowledge search scored by stepping the environment itself.
+
+The centralized solvers in this package optimize the optimizers' *model* (smooth capacity, one full
+link capacity per link). Schemes are scored on the *truth* (GMSK goodput, a node's one radio
+time-shared between its out-links, the channel plan), so their gap must be measured against the best
+configuration the truth admits. This module searches static configurations with full knowledge:
+
+* routes: the candidate routes of `swarm_env.scenarios.calibration` (loop-free, ≤ 5 hops, per
+  session), every combination;
+* sub-bands: the channel plan's rule, then per transmitter every conflict-free alternative (greedy
+  passes, kept when the objective improves);
+* powers: coordinate search per transmitter over a dB grid below p_max (greedy passes);
+* rates: for fixed routes, bands and powers the FDM world's goodputs are fixed (who is on the air
+  does not depend on the rates), so the best rates solve a small convex problem exactly —
+  max Σ ln r_s (or Σ r_s) s.t. every radio's airtime Σ_{s through i} r_s / g_{i, next_s(i)} ≤ 1 and
+  r_s in the sessions' bounds.
+
+The best configurations found by that search are then *verified by stepping the env* (the world's
+own `SwarmWorld`, fixed commands, ``periods`` periods, the last ``average_last`` averaged): the
+reported figures are the stepped ones. The result is exact within the candidate set and the grids,
+not certified global. It needs ``channel.mac == "fdm"`` (under random access the goodputs depend on
+the airtimes, and this decomposition does not hold).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import linprog, minimize
+
+from swarm_env.environment.actions import MOTION_HOVER, Commands
+from swarm_env.environment.config import EnvConfig
+from swarm_env.environment.world import SwarmWorld
+from swarm_env.network.channels import assign_sub_bands, in_link_conflicts
+from swarm_env.radio.gmsk import gmsk_goodput_bps
+from swarm_env.scenario import Scenario
+from swarm_env.scenarios.calibration import calibrate
+from swarm_env.units import dbm_to_w
+
+RATE_UNIT_BPS = 1_000.0  # Σ ln(r / 1 kbit/s), the unit the reports use
+DEFAULT_POWER_STEPS_DB = (0.0, 2.0, 4.0, 7.0, 10.0, 15.0, 20.0, 30.0)
+OBJECTIVES = ("log_rate", "sum_rate")
+
+
+@dataclass(frozen=True)
+class Configuration:
+    """One static configuration: a route, the band and power of every node, the source rates."""
+
+    paths: tuple[tuple[int, ...], ...]
+    sub_band: tuple[int, ...]
+    tx_power_dbm: tuple[float, ...]
+    rate_bps: tuple[float, ...]
+
+    def next_hop(self, num_nodes: int) -> np.ndarray:
+        table = np.full((len(self.paths), num_nodes), -1, dtype=np.int64)
+        for s, p in enumerate(self.paths):
+            for a, b in itertools.pairwise(p):
+                table[s, a] = b
+        return table
+
+
+@dataclass(frozen=True)
+class ReferenceResult:
+    """The best verified configuration for one objective, and what stepping the env measured."""
+
+    objective: str
+    configuration: Configuration
+    throughput_bps: tuple[float, ...]  # per session, the stepped average
+    log_rate_utility: float  # Σ ln(throughput / 1 kbit/s), stepped
+    sum_throughput_bps: float
+    predicted_utility: float  # what the search's exact rate solve predicted
+    candidates_searched: int
+
+    @property
+    def min_session_rate_bps(self) -> float:
+        return min(self.throughput_bps)
+
+
+def true_world_reference(
+    scenario: Scenario,
+    seed: int = 0,
+    *,
+    objective: str = "log_rate",
+    power_steps_db: Sequence[float] = DEFAULT_POWER_STEPS_DB,
+    passes: int = 2,
+    verify_top: int = 3,
+    periods: int = 20,
+    average_last: int = 10,
+    max_routes: int = 8,
+) -> ReferenceResult:
+    """Search as in the module docstring; return the best stepped configuration for ``objective``."""
+    if objective not in OBJECTIVES:
+        raise ValueError(f"objective: got {objective!r}; allowed: {', '.join(OBJECTIVES)}")
+    if scenario.channel.mac != "fdm":
+        raise ValueError(f"channel.mac: got {scenario.channel.mac!r}; allowed: 'fdm' (the reference needs the "
+                         "paper's MAC, where goodputs do not depend on the rates)")
+    if not (1 <= average_last <= periods):
+        raise ValueError(f"average_last: got {average_last}; allowed: 1 .. periods ({periods})")
+    cal = calibrate(scenario, seed, max_routes=max_routes)
+    if not cal.combos:
+        raise ValueError(f"scenario {scenario.name!r}, seed {seed}: some session has no candidate route")
+    search = _Search(scenario, cal.gain, cal.noise_w, objective, tuple(power_steps_db), passes)
+    found = [search.best_for(combo.paths) for combo in cal.combos]
+    found.sort(key=lambda item: -item[1])
+    verified = []
+    for config, predicted in found[:verify_top]:
+        throughput = step_configuration(scenario, config, seed, periods=periods, average_last=average_last)
+        verified.append((_score(objective, throughput), config, predicted, throughput))
+    _, config, predicted, throughput = max(verified, key=lambda v: v[0])
+    return ReferenceResult(
+        objective=objective, configuration=config, throughput_bps=tuple(float(x) for x in throughput),
+        log_rate_utility=log_rate_utility(throughput), sum_throughput_bps=float(np.sum(throughput)),
+        predicted_utility=predicted, candidates_searched=search.evaluations,
+    )
+
+
+def log_rate_utility(throughput_bps: Sequence[float]) -> float:
+    """Σ ln(r / 1 kbit/s); a session at 0 gives −inf."""
+    r = np.asarray(throughput_bps, dtype=float)
+    with np.errstate(divide="ignore"):
+        return float(np.sum(np.log(r / RATE_UNIT_BPS)))
+
+
+def _score(objective: str, throughput: np.ndarray) -> float:
+    return log_rate_utility(throughput) if objective == "log_rate" else float(np.sum(throughput))
+
+
+def step_configuration(scenario: Scenario, config: Configuration, seed: int, *, periods: int = 20,
+                       average_last: int = 10) -> np.ndarray:
+    """Step the env's world with ``config`` held fixed; the per-session throughput averaged over the
+    last ``average_last`` periods."""
+    world = SwarmWorld(scenario, EnvConfig(physics="kinematic", max_periods=periods))
+    try:
+        world.reset(seed)
+        n, s = world.n, world.num_sessions
+        commands = Commands(
+            motion_mode=np.full(n, MOTION_HOVER), velocity_mps=np.zeros((n, 3)), position_m=world.positions_m.copy(),
+            tx_power_dbm=np.array(config.tx_power_dbm, dtype=float), next_hop=config.next_hop(n),
+            set_rate=np.ones(s, dtype=bool), source_rate_bps=np.array(config.rate_bps, dtype=float),
+            messages=np.zeros((n, world.config.message_size), dtype=np.float32),
+            sub_band=np.array(config.sub_band, dtype=np.int64),
+        )
+        history = []
+        for _ in range(periods):
+            world.step(commands)
+            history.append(world.throughput_bps.copy())
+        return np.mean(history[-average_last:], axis=0)
+    finally:
+        world.close()
+
+
+class _Search:
+    """Bands, powers and exact rates for one route combination (see the module docstring)."""
+
+    def __init__(self, sc: Scenario, gain: np.ndarray, noise_w: float, objective: str,
+                 power_steps_db: tuple[float, ...], passes: int) -> None:
+        self.sc = sc
+        self.gain = gain
+        self.noise_w = noise_w
+        self.objective = objective
+        self.p_min_dbm, self.p_max_dbm = sc.power_limits_dbm()
+        self.power_steps_db = power_steps_db
+        self.passes = passes
+        self.src, self.dst = sc.session_endpoints()
+        self.lo = np.array([x.min_rate_bps for x in sc.sessions])
+        self.hi = np.array([x.max_rate_bps for x in sc.sessions])
+        k = sc.channel.num_channels
+        self.zeta = np.where(np.eye(k) > 0, 1.0, 0.0) + sc.channel.adjacent_channel_leakage * (
+            np.abs(np.arange(k)[:, None] - np.arange(k)[None, :]) == 1)
+        self.evaluations = 0
+
+    def best_for(self, paths: tuple[tuple[int, ...], ...]) -> tuple[Configuration, float]:
+        n = self.sc.num_nodes
+        table = np.full((len(paths), n), -1, dtype=np.int64)
+        for s, p in enumerate(paths):
+            for a, b in itertools.pairwise(p):
+                table[s, a] = b
+        transmitters = sorted({i for p in paths for i in p[:-1]})
+        band = assign_sub_bands(table, self.src, self.dst, self.sc.channel.num_channels,
+                                pinned=self.sc.pinned_sub_bands())
+        power = self.p_max_dbm.copy()
+        value, rates = self._value(paths, transmitters, band, power)
+        for _ in range(self.passes):
+            improved = False
+            for i in transmitters:  # sub-bands: every conflict-free alternative, one node at a time
+                for c in range(self.sc.channel.num_channels):
+                    if c == band[i]:
+                        continue
+                    trial = band.copy()
+                    trial[i] = c
+                    if in_link_conflicts(table, self.src, self.dst, trial):
+                        continue
+                    v, r = self._value(paths, transmitters, trial, power)
+                    if _better(v, value):
+                        band, value, rates, improved = trial, v, r, True
+            for i in transmitters:  # powers: a dB grid below p_max, one node at a time
+                for step in self.power_steps_db:
+                    level = max(self.p_max_dbm[i] - step, self.p_min_dbm[i])
+                    if level == power[i]:
+                        continue
+                    trial = power.copy()
+                    trial[i] = level
+                    v, r = self._value(paths, transmitters, band, trial)
+                    if _better(v, value):
+                        power, value, rates, improved = trial, v, r, True
+            if not improved:
+                break
+        config = Configuration(paths=paths, sub_band=tuple(int(b) for b in band),
+                               tx_power_dbm=tuple(float(p) for p in power), rate_bps=tuple(float(r) for r in rates))
+        return config, value[0]
+
+    def goodput(self, paths: tuple[tuple[int, ...], ...], transmitters: list[int], band: np.ndarray,
+                power_dbm: np.ndarray) -> dict[tuple[int, int], float]:
+        """GMSK goodput of every route link with every route transmitter on the air (FDM, eq. 1)."""
+        p = dbm_to_w(power_dbm)
+        on = np.zeros(self.sc.num_nodes)
+        on[transmitters] = 1.0
+        out = {}
+        for path in paths:
+            for i, k in itertools.pairwise(path):
+                leak = self.zeta[band, band[i]] * on * p
+                leak[[i, k]] = 0.0
+                interference = float(leak @ self.gain[:, k])
+                sinr = self.gain[i, k] * p[i] / (self.noise_w + interference)
+                out[(i, k)] = float(gmsk_goodput_bps(np.array(sinr), self.sc.channel))
+        return out
+
+    def _value(self, paths, transmitters, band, power_dbm) -> tuple[tuple[float, float], np.ndarray]:
+        """((objective, Σ log(1 + goodput/1 kbit/s)), rates): the second entry ranks configurations
+        the first cannot (some link dead), so the greedy passes can climb out of them."""
+        self.evaluations += 1
+        g = self.goodput(paths, transmitters, band, power_dbm)
+        value, rates = best_rates(paths, g, self.lo, self.hi, self.objective)
+        return (value, float(np.sum(np.log1p(np.array(list(g.values())) / RATE_UNIT_BPS)))), rates
+
+
+def _better(a: tuple[float, float], b: tuple[float, float]) -> bool:
+    if a[0] > b[0] + 1e-9:
+        return True
+    return a[0] == b[0] and a[1] > b[1] + 1e-9
+
+
+def airtime_matrix(paths: Sequence[tuple[int, ...]], goodput: dict[tuple[int, int], float]) -> tuple[np.ndarray, bool]:
+    """(transmitters, sessions) airtime per bit/s: A[i, s] = 1 / g(i → next_s(i)); False when a route
+    link carries nothing."""
+    nodes = sorted({i for p in paths for i in p[:-1]})
+    row = {i: j for j, i in enumerate(nodes)}
+    a = np.zeros((len(nodes), len(paths)))
+    for s, p in enumerate(paths):
+        for i, k in itertools.pairwise(p):
+            g = goodput[(i, k)]
+            if g <= 1e-3:
+                return a, False
+            a[row[i], s] += 1.0 / g
+    return a, True
+
+
+def best_rates(paths: Sequence[tuple[int, ...]], goodput: dict[tuple[int, int], float], lo: np.ndarray,
+               hi: np.ndarray, objective: str) -> tuple[float, np.ndarray]:
+    """The exact best source rates for fixed goodputs: every radio's airtime A·r ≤ 1, lo ≤ r ≤ hi.
+
+    Returns (objective value, rates); −inf (log_rate) or 0 (sum_rate) with the floor rates when a
+    route link carries nothing or the floors do not fit.
+    """
+    a, alive = airtime_matrix(paths, goodput)
+    if not alive or np.any(a @ lo > 1.0 + 1e-12):
+        return (-math.inf if objective == "log_rate" else 0.0), lo.copy()
+    if objective == "sum_rate":
+        res = linprog(-np.ones(len(lo)), A_ub=a, b_ub=np.ones(a.shape[0]), bounds=list(zip(lo, hi, strict=True)),
+                      method="highs")
+        rates = np.clip(res.x, lo, hi)
+        return float(np.sum(rates)), rates
+    # max Σ ln r over y = ln r: concave objective, convex constraints A·e^y ≤ 1
+    y0 = np.log(lo)
+    cons = {"type": "ineq", "fun": lambda y: 1.0 - a @ np.exp(y), "jac": lambda y: -a * np.exp(y)[None, :]}
+    res = minimize(lambda y: -np.sum(y), y0, jac=lambda y: -np.ones_like(y), constraints=[cons],
+                   bounds=list(zip(np.log(lo), np.log(hi), strict=True)), method="SLSQP",
+                   options={"ftol": 1e-12, "maxiter": 200})
+    rates = np.clip(np.exp(res.x), lo, hi)
+    # shrink onto the feasible set if the solver stopped a hair outside it
+    load = float(np.max(a @ rates))
+    if load > 1.0:
+        rates = np.maximum(rates / load, lo)
+    return float(np.sum(np.log(rates / RATE_UNIT_BPS))), rates
