@@ -60,7 +60,8 @@ class CoChannelSet:
 
     sub_band: int
     links: tuple[tuple[int, int], ...]
-    best_common_sir_db: float  # 1/ρ(F̂): +inf for a single link
+    best_common_sir_db: float  # 1/ρ(F̂): +inf for a single link (or one-way interference)
+    best_common_sinr_db: float  # the same with noise and each node's power box
     min_sir_at_pmax_db: float  # the worst link's SIR with every transmitter at p_max (noise-free)
     min_sinr_at_pmax_db: float  # the same with noise
     max_i_over_n_db: float  # the strongest interference at p_max over noise
@@ -88,6 +89,11 @@ class RouteCombo:
     def best_common_sir_db(self) -> float:
         """The worst set's 1/ρ(F̂): the SIR every link of the combo can reach at once."""
         return min((s.best_common_sir_db for s in self.sets), default=math.inf)
+
+    @property
+    def best_common_sinr_db(self) -> float:
+        """The worst set's best common SINR within the power boxes: what power control can reach."""
+        return min((s.best_common_sinr_db for s in self.sets), default=math.inf)
 
 
 @dataclass(frozen=True)
@@ -133,14 +139,16 @@ class Calibration:
         for i, k in zip(*np.nonzero(self.candidate), strict=True):
             lines.append(f"| {self.name(i)}→{self.name(k)} | {self.snr_db(int(i), int(k)):.1f} | "
                          f"{float(self.nlos_db[i, k]):.1f} |")
-        lines += ["", "| routes | sub-bands | co-channel set | 1/ρ(F̂) (dB) | SIR at all-p_max (dB) | "
-                  "SINR at all-p_max (dB) | I/N at p_max (dB) |", "|---|---|---|---|---|---|---|"]
+        lines += ["", "| routes | sub-bands | co-channel set | 1/ρ(F̂) (dB) | best SINR, power box (dB) | "
+                  "SIR at all-p_max (dB) | SINR at all-p_max (dB) | I/N at p_max (dB) |",
+                  "|---|---|---|---|---|---|---|---|"]
         for combo in self.combos:
             route = " ; ".join("→".join(self.name(i) for i in p) for p in combo.paths)
             bands = ",".join(f"{self.name(i)}:{int(combo.sub_band[i])}" for p in combo.paths for i in p[:-1])
             for st in combo.sets:
                 links = " ".join(f"{self.name(a)}→{self.name(b)}" for a, b in st.links)
                 lines.append(f"| {route} | {bands} | {links} | {st.best_common_sir_db:.1f} | "
+                             f"{st.best_common_sinr_db:.1f} | "
                              f"{st.min_sir_at_pmax_db:.1f} | {st.min_sinr_at_pmax_db:.1f} | "
                              f"{st.max_i_over_n_db:.1f} |")
         return "\n".join(lines)
@@ -235,6 +243,7 @@ def _table_of(paths: Sequence[tuple[int, ...]], n: int) -> np.ndarray:
 
 def _combo(sc: Scenario, paths: tuple[tuple[int, ...], ...], gain: np.ndarray, p_max: np.ndarray,
            noise: float, src: np.ndarray, dst: np.ndarray) -> RouteCombo:
+    p_min = dbm_to_w(sc.power_limits_dbm()[0])
     table = _table_of(paths, sc.num_nodes)
     band = assign_sub_bands(table, src, dst, sc.channel.num_channels, pinned=sc.pinned_sub_bands())
     links = sorted({(a, b) for p in paths for a, b in itertools.pairwise(p)})
@@ -247,7 +256,7 @@ def _combo(sc: Scenario, paths: tuple[tuple[int, ...], ...], gain: np.ndarray, p
     for c in sorted(by_band):
         # a relay's out-links on this band are taken one at a time
         for choice in itertools.product(*by_band[c].values()):
-            st = co_channel_set(c, choice, gain, p_max, noise)
+            st = co_channel_set(c, choice, gain, p_max, noise, p_min)
             sets.append(st)
             for link, sinr_db, ion_db in zip(choice, *_per_link(choice, gain, p_max, noise), strict=True):
                 sinr_of[link] = min(sinr_of.get(link, math.inf), sinr_db)
@@ -283,8 +292,32 @@ def best_common_sir_db(direct_gain: np.ndarray, cross_gain: np.ndarray) -> float
     return math.inf if rho <= 0 else -10.0 * math.log10(rho)
 
 
+def best_common_sinr_db(direct_gain: np.ndarray, cross_gain: np.ndarray, noise_w: float, p_min_w: np.ndarray,
+                        p_max_w: np.ndarray, iterations: int = 500) -> float:
+    """The best common SINR of a link set within the power boxes (what power control can reach).
+
+    Max-min SINR under per-node power limits is a nonlinear Perron–Frobenius problem: iterate
+    T(p) = (F·p + N)/g scaled so that max_l p_l/p_max,l = 1; the scale converges to 1/γ*. The value
+    returned is the worst SINR at the final powers clipped to [p_min, p_max] (a feasible point, equal
+    to γ* unless a power floor binds).
+    """
+    g = np.asarray(direct_gain, dtype=float)
+    f = np.asarray(cross_gain, dtype=float)
+    lo, hi = np.asarray(p_min_w, dtype=float), np.asarray(p_max_w, dtype=float)
+    p = hi.copy()
+    for _ in range(iterations):
+        t = (f @ p + noise_w) / g
+        nxt = t / np.max(t / hi)
+        done = np.allclose(nxt, p, rtol=1e-10, atol=0.0)
+        p = nxt
+        if done:
+            break
+    p = np.clip(p, lo, hi)
+    return _db(float(np.min(g * p / (noise_w + f @ p))))
+
+
 def co_channel_set(sub_band: int, links: Sequence[tuple[int, int]], gain: np.ndarray, p_max: np.ndarray,
-                   noise: float) -> CoChannelSet:
+                   noise: float, p_min: np.ndarray | None = None) -> CoChannelSet:
     """The figures of one co-channel link set."""
     g, f = _coupling(links, gain)
     p = p_max[np.array([a for a, _ in links])]
@@ -292,8 +325,10 @@ def co_channel_set(sub_band: int, links: Sequence[tuple[int, int]], gain: np.nda
     with np.errstate(divide="ignore"):
         sir = np.where(interference > 0, g * p / np.maximum(interference, 1e-300), np.inf)
     sinr, ion = _per_link(links, gain, p_max, noise)
+    low = np.zeros(len(links)) if p_min is None else p_min[np.array([a for a, _ in links])]
     return CoChannelSet(
         sub_band=sub_band, links=tuple(links), best_common_sir_db=best_common_sir_db(g, f),
+        best_common_sinr_db=best_common_sinr_db(g, f, noise, low, p),
         min_sir_at_pmax_db=_db(float(np.min(sir))),
         min_sinr_at_pmax_db=min(sinr), max_i_over_n_db=max(ion),
     )
@@ -373,13 +408,14 @@ def _power_control(cal: Calibration) -> Criterion:
     """On the fewest-hop routes every co-channel set has 1/ρ(F̂) above the threshold while all-p_max
     leaves some link below it, and the interference at p_max is ≥ 10 dB over noise."""
     combo = cal.min_hop_combo()
-    rho_ok = combo.best_common_sir_db > cal.threshold_db
+    rho_ok = combo.best_common_sinr_db > cal.threshold_db
     pmax_bad = combo.min_sinr_at_pmax_db < cal.threshold_db
     i_n = max(combo.link_i_over_n_db.values())
     ok = rho_ok and pmax_bad and i_n >= INTERFERENCE_LIMITED_DB
-    holds = sum(1 for c in cal.combos if c.best_common_sir_db > cal.threshold_db > c.min_sinr_at_pmax_db)
+    holds = sum(1 for c in cal.combos if c.best_common_sinr_db > cal.threshold_db > c.min_sinr_at_pmax_db)
     return Criterion("power_control", ok,
-                     f"fewest-hop routes: 1/ρ {combo.best_common_sir_db:.1f} dB, worst SINR at p_max "
+                     f"fewest-hop routes: 1/ρ {combo.best_common_sir_db:.1f} dB, best common SINR in the power "
+                     f"box {combo.best_common_sinr_db:.1f} dB, worst SINR at p_max "
                      f"{combo.min_sinr_at_pmax_db:.1f} dB (threshold {cal.threshold_db:.1f}), max I/N {i_n:.1f} dB; "
                      f"{holds} of {len(cal.combos)} route pairs in the power-control regime")
 
@@ -412,13 +448,14 @@ def _motion(cal: Calibration) -> Criterion:
     combo = cal.min_hop_combo()
     spread = calibrate(cal.scenario, cal.seed, positions_m=spread_layout(cal.scenario, combo.paths))
     moved = next((c for c in spread.combos if c.paths == combo.paths), None)
-    start_bad = combo.best_common_sir_db < cal.threshold_db
-    moved_ok = moved is not None and moved.best_common_sir_db >= cal.threshold_db and (
+    start_bad = combo.best_common_sinr_db < cal.threshold_db
+    moved_ok = moved is not None and moved.best_common_sinr_db >= cal.threshold_db and (
         moved.min_sinr_at_pmax_db >= combo.min_sinr_at_pmax_db + ROUTE_COST_SPREAD_DB)
     after = "routes out of range" if moved is None else (
-        f"{moved.best_common_sir_db:.1f} dB / {moved.min_sinr_at_pmax_db:.1f} dB")
+        f"{moved.best_common_sinr_db:.1f} dB / {moved.min_sinr_at_pmax_db:.1f} dB")
     return Criterion("motion", start_bad and moved_ok,
-                     f"fewest-hop routes, 1/ρ / worst SINR at p_max: {combo.best_common_sir_db:.1f} dB / "
+                     f"fewest-hop routes, best common SINR in the power box / worst SINR at p_max: "
+                     f"{combo.best_common_sinr_db:.1f} dB / "
                      f"{combo.min_sinr_at_pmax_db:.1f} dB at the start, {after} with relays spread "
                      f"(threshold {cal.threshold_db:.1f})")
 

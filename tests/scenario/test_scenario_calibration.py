@@ -58,3 +58,19 @@ def test_criteria_report_by_name_and_reject_unknown_ones():
     assert multi_hop.holds and "direct" in multi_hop.detail
     with pytest.raises(ValueError, match="criterion: got 'bogus'"):
         check_criteria(cal, ["bogus"])
+
+
+def test_best_common_sinr_in_the_power_box_by_brute_force():
+    from swarm_env.scenarios.calibration import best_common_sinr_db
+
+    rng = np.random.default_rng(11)
+    for _ in range(5):
+        g = rng.uniform(1.0, 5.0, 2)
+        f = np.array([[0.0, rng.uniform(0.05, 0.5)], [rng.uniform(0.05, 0.5), 0.0]])
+        noise, lo, hi = 0.05, np.array([0.01, 0.01]), np.array([1.0, 1.0])
+        grid = np.geomspace(0.01, 1.0, 400)
+        p1, p2 = np.meshgrid(grid, grid, indexing="ij")
+        s1 = g[0] * p1 / (noise + f[0, 1] * p2)
+        s2 = g[1] * p2 / (noise + f[1, 0] * p1)
+        brute = 10 * np.log10(np.max(np.minimum(s1, s2)))
+        assert best_common_sinr_db(g, f, noise, lo, hi) == pytest.approx(brute, abs=0.06)
