@@ -19,8 +19,6 @@ Nothing here imports torch until a model is loaded, so ``import controllers`` st
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 import zipfile
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -31,6 +29,7 @@ import numpy as np
 from gymnasium import spaces
 
 from controllers.base import Action, Observation, PolicySpec
+from swarm_env.files import atomic_path
 from swarm_env.wrappers.flat import FlatParallelEnv
 
 META_MEMBER = "swarmcontrol_rl.json"
@@ -97,17 +96,10 @@ def save_model(model: Any, path: str | Path, meta: FlatMeta) -> Path:
     path = Path(path)
     if path.suffix != ".zip":
         path = path.with_name(path.name + ".zip")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(suffix=".zip", dir=path.parent, prefix=f".{path.stem}.")
-    os.close(fd)
-    try:
-        model.save(tmp)
+    with atomic_path(path, suffix=".zip") as tmp:  # SB3 appends .zip to a name without it
+        model.save(str(tmp))
         with zipfile.ZipFile(tmp, "a") as archive:
             archive.writestr(META_MEMBER, json.dumps(asdict(meta)))
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
     return path
 
 

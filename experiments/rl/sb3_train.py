@@ -18,8 +18,6 @@ Timesteps are SB3's: one per agent per env step (each agent is one row of the sh
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -27,6 +25,7 @@ from typing import Any
 
 from controllers.rl_policy import FlatMeta, algorithm_class, save_model
 from experiments.rl.envs import EnvSpec, make_vec_env
+from swarm_env.files import atomic_write_text
 
 DEFAULT_EVAL_SCHEMES = ("random", "no_control", "best_response", "swarmcontrol", "jotp")
 PPO_DEFAULTS: dict[str, Any] = {"n_steps": 128, "batch_size": 256, "n_epochs": 5, "learning_rate": 3e-4}
@@ -83,16 +82,7 @@ class TrainConfig:
 
 def write_json(path: str | Path, data: Any) -> None:
     """Write ``data`` as JSON atomically (a temp file in the same folder, then rename)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(data, f, indent=2)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    atomic_write_text(path, json.dumps(data, indent=2))
 
 
 @dataclass
