@@ -7,7 +7,15 @@ from typing import Any
 
 
 class SwarmEnvError(ValueError):
-    """Base class for every input error raised by ``swarm_env``."""
+    """Base class for every input error raised by ``swarm_env``.
+
+    ``field`` is the bad field's path (``nodes[0].role``) where one is known, so a file reader can
+    point at the line that holds it.
+    """
+
+    def __init__(self, message: str, field: str | None = None) -> None:
+        super().__init__(message)
+        self.field = field
 
 
 class ScenarioError(SwarmEnvError):
@@ -27,4 +35,4 @@ def field_error(
     """Build an error that says which field is wrong, what it holds and what it may hold."""
     if not isinstance(allowed, str):
         allowed = ", ".join(repr(a) for a in allowed)
-    return cls(f"{field}: got {value!r}; allowed: {allowed}")
+    return cls(f"{field}: got {value!r}; allowed: {allowed}", field=field)

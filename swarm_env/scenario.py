@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
@@ -17,8 +18,10 @@ from typing import Any
 import numpy as np
 import yaml
 
-from swarm_env.errors import field_error
+from swarm_env.errors import ScenarioError, field_error
+from swarm_env.files import atomic_write_text
 from swarm_env.radio.params import ChannelParams
+from swarm_env.scenario_files import located, parse_document
 
 ROLES = ("source", "relay", "destination", "ground")
 BOUNDS_KINDS = ("room", "open_sky")
@@ -223,29 +226,62 @@ class Scenario:
         return yaml.safe_dump(self.to_dict(), sort_keys=False)
 
     @classmethod
-    def from_yaml(cls, text: str) -> Scenario:
-        return cls.from_dict(yaml.safe_load(text))
+    def from_yaml(cls, text: str, source: str | None = None) -> Scenario:
+        """Parse YAML; any mistake raises `ScenarioError` naming ``source``, the line and the field."""
+        return _from_document(text, "yaml", source)
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), indent=2)
 
     @classmethod
-    def from_json(cls, text: str) -> Scenario:
-        return cls.from_dict(json.loads(text))
+    def from_json(cls, text: str, source: str | None = None) -> Scenario:
+        """Parse JSON; any mistake raises `ScenarioError` naming ``source``, the line and the field."""
+        return _from_document(text, "json", source)
 
     def save(self, path: str | Path) -> None:
         """Write YAML (.yaml/.yml) or JSON (.json), atomically."""
         path = Path(path)
-        text = self.to_json() if path.suffix == ".json" else self.to_yaml()
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(text)
-        tmp.replace(path)
+        atomic_write_text(path, self.to_json() if path.suffix == ".json" else self.to_yaml())
 
     @classmethod
     def load(cls, path: str | Path) -> Scenario:
+        """Read a YAML or JSON (.json) file; an unreadable or bad file raises a one-line `ScenarioError`."""
         path = Path(path)
-        text = path.read_text()
-        return cls.from_json(text) if path.suffix == ".json" else cls.from_yaml(text)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+            raise ScenarioError(f"{path}: cannot read the scenario file ({reason}); allowed: a readable YAML "
+                                "(.yaml, .yml) or JSON (.json) file") from None
+        return _from_document(text, "json" if path.suffix == ".json" else "yaml", str(path))
+
+    def __repr__(self) -> str:
+        """One line (the dataclass repr of a 500-drone swarm ran to ~80 kB): what the scenario is, in counts."""
+        roles = Counter(n.role for n in self.nodes)
+        role_text = ", ".join(f"{roles[r]} {r}" for r in ROLES if roles[r])
+        lo, hi = self.bounds.min_m, self.bounds.max_m
+        return (f"<Scenario {self.name!r}: {self.num_nodes} nodes ({role_text}), {len(self.sessions)} sessions, "
+                f"{len(self.obstacles)} obstacles, {self.bounds.kind} {_span(lo)}..{_span(hi)} m, "
+                f"{_channel_summary(self.channel)}, {self.control_period_s:g} s periods>")
+
+
+def _from_document(text: str, fmt: str, source: str | None) -> Scenario:
+    data = parse_document(text, fmt, source)
+    try:
+        return _scenario_from_dict(data)
+    except ScenarioError as exc:
+        raise located(exc, text, source) from None
+
+
+def _span(point: Sequence[float]) -> str:
+    return "(" + ", ".join(f"{v:g}" for v in point) + ")"
+
+
+def _channel_summary(ch: ChannelParams) -> str:
+    """Carrier, bandwidth, channel count and MAC: the radio settings that tell scenarios apart."""
+    text = f"{ch.carrier_hz / 1e9:g} GHz, {ch.bandwidth_hz / 1e3:g} kHz × {ch.num_channels} channel(s)"
+    mac = getattr(ch, "mac", None)  # the MAC model, where the channel has one
+    return f"{text}, mac {mac}" if mac else text
 
 
 # --- validation ---------------------------------------------------------------------------------
