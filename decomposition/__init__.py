@@ -22,6 +22,7 @@ from decomposition.roles import NodeRole
 from decomposition.runtime import DistributedTrace, run_distributed
 from decomposition.solvers import make_node_solver
 from decomposition.state import LinkSet, NetworkState
+from swarm_env.lazy import lazy_submodules
 
 compile = compile_directive
 
@@ -42,3 +43,6 @@ __all__ = [
     "run_distributed",
     "solve_centralized",
 ]
+
+# the other submodules (decomposition.<name>) are imported on first access
+__getattr__, __dir__ = lazy_submodules(__name__, __path__, globals())

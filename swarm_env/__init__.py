@@ -13,9 +13,13 @@ from __future__ import annotations
 from typing import Any
 
 from swarm_env import scenarios
+from swarm_env.lazy import lazy_submodules
 from swarm_env.scenario import Bounds, FlightLimits, NetworkParams, Node, Obstacle, Scenario, Session
 
 __version__ = "0.1.0"
+
+# swarm_env.wrappers, swarm_env.flight, ...: imported on first access (see swarm_env.lazy)
+__getattr__, __dir__ = lazy_submodules(__name__, __path__, globals())
 
 
 def parallel_env(scenario: str | Scenario = "s1", physics: str = "pybullet", **options: Any):

@@ -21,6 +21,7 @@ from swarm_env.flight.base import (
     FlightSetpoints,
     FlightState,
 )
+from swarm_env.lazy import lazy_submodules
 
 FLIGHT_BACKENDS: tuple[str, ...] = ("pybullet", "kinematic")
 
@@ -51,3 +52,6 @@ __all__ = [
     "FlightState",
     "make_flight_backend",
 ]
+
+# the other submodules (flight.<name>) are imported on first access
+__getattr__, __dir__ = lazy_submodules(__name__, __path__, globals())
