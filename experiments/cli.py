@@ -18,43 +18,59 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
-import swarm_env
-from experiments.engines import ENGINES, SweepOutcome, check_engine, default_workers, run_specs
-from experiments.episode import execute
-from experiments.report import write_report
-from experiments.spec import UsageError, controller_names
-from experiments.store import ResultStore
-from experiments.studies import STUDIES
-from swarm_env.environment.config import OBJECTIVES
+from experiments.studies import STUDIES, TITLES
 
+if TYPE_CHECKING:
+    from experiments.engines import SweepOutcome
+    from experiments.spec import RunSpec
+    from experiments.store import ResultStore
+
+# Heavy modules (the controllers and cvxpy, numpy, matplotlib, the engines) are imported inside the
+# commands that use them, so ``swarmcontrol --help`` stays well under a second.
 EXIT_OK, EXIT_RUNS_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
-COMMANDS = (*STUDIES, "list", "train")
+COMMANDS = (*TITLES, "list", "train")
 
 
-def _parser() -> argparse.ArgumentParser:
+def _parser(studies: Iterable[str] | None = None) -> argparse.ArgumentParser:
+    """The command line; only the ``studies`` named (default: all) get their options, which imports them."""
     parser = argparse.ArgumentParser(
         prog="swarmcontrol", description="Run the SwarmControl paper's experiments and write a report folder. "
         "With no command: compare (the paper's main comparison on the defaults).")
     sub = parser.add_subparsers(dest="command", metavar="{" + ",".join(COMMANDS) + "}")
-    for name, study in STUDIES.items():
-        p = sub.add_parser(name, help=study.TITLE, description=(study.__doc__ or "").strip().splitlines()[0])
-        study.add_arguments(p)
-        p.add_argument("--out", default=None, help=f"output folder (default results/{name})")
-        p.add_argument("--workers", type=int, default=None,
-                       help=f"parallel processes or Ray tasks (default: cores = {default_workers()})")
-        p.add_argument("--engine", default="local", help=f"{', '.join(ENGINES)} (ray needs the 'ray' extra)")
-        p.add_argument("--ray-address", default=None, help="an existing Ray cluster (default: start a local one)")
-        p.add_argument("--resume", action="store_true", help="keep finished runs in --out and run only the others")
-        p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    selected = set(TITLES if studies is None else studies)
+    for name, title in TITLES.items():
+        p = sub.add_parser(name, help=title)
+        if name in selected:
+            _add_study_arguments(p, name)
     sub.add_parser("list", help="scenarios, controllers, objectives and experiments")
     sub.add_parser("train", help="train an RL policy (experiments.train; the 'rl' extra)", add_help=False)
     return parser
 
 
+def _add_study_arguments(p: argparse.ArgumentParser, name: str) -> None:
+    from experiments.engines import ENGINES, default_workers
+
+    study = STUDIES[name]
+    p.description = (study.__doc__ or "").strip().splitlines()[0]
+    study.add_arguments(p)
+    p.add_argument("--out", default=None, help=f"output folder (default results/{name})")
+    p.add_argument("--workers", type=int, default=None,
+                   help=f"parallel processes or Ray tasks (default: cores = {default_workers()})")
+    p.add_argument("--engine", default="local", help=f"{', '.join(ENGINES)} (ray needs the 'ray' extra)")
+    p.add_argument("--ray-address", default=None, help="an existing Ray cluster (default: start a local one)")
+    p.add_argument("--resume", action="store_true", help="keep finished runs in --out and run only the others")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
 def _list() -> int:
+    import swarm_env
+    from experiments.spec import controller_names
+    from swarm_env.environment.config import OBJECTIVES
+
     print("scenarios:")
     for name in swarm_env.scenarios.names():
         first = swarm_env.scenarios.describe(name).strip().splitlines()[0]
@@ -88,10 +104,17 @@ def _train(argv: list[str]) -> int:
 
 
 def _sweep(args: argparse.Namespace, argv: Sequence[str]) -> int:
+    from experiments.engines import check_engine, default_workers
+    from experiments.report import write_report
+    from experiments.spec import UsageError
+    from experiments.store import ResultStore
+
     study = STUDIES[args.command]
     check_engine(args.engine, args.workers)
-    sweep, specs = study.build_specs(args)
     out_dir = Path(args.out or Path("results") / args.command)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise UsageError(f"--out: got {str(out_dir)!r}, a file; allowed: a folder (new or from an earlier sweep)")
+    sweep, specs = study.build_specs(args)
     store = ResultStore(out_dir)
     command = ["swarmcontrol", *argv]
     store.write_manifest(specs, command, {"study": args.command, "engine": args.engine,
@@ -110,6 +133,11 @@ def _sweep(args: argparse.Namespace, argv: Sequence[str]) -> int:
             signal.signal(signal.SIGTERM, previous)
     wall_s = time.perf_counter() - started
     records = store.load_runs(specs)
+    if not records:  # a report of nothing but "n/a" would only hide the failures
+        first = next(iter(outcome.errors.values()), "no run finished").splitlines()[0]
+        print(f"{args.command}: {_outcome_line(outcome, len(specs), wall_s)} No run finished, so no report was "
+              f"written. First error: {first}", file=sys.stderr)
+        return EXIT_RUNS_FAILED
     tables = store.write_tables(records)
     body, plots = study.report(records, sweep, args, out_dir)
     line = _outcome_line(outcome, len(specs), wall_s)
@@ -121,6 +149,13 @@ def _sweep(args: argparse.Namespace, argv: Sequence[str]) -> int:
                           [*plots, *tables, store.out_dir / "manifest.json"], outcome.errors, line)
     print(f"{line}\nreport: {report}", file=sys.stderr)
     return EXIT_RUNS_FAILED if outcome.errors else EXIT_OK
+
+
+def execute(spec: RunSpec) -> dict[str, Any]:
+    """Run one spec: `experiments.episode.execute`, imported on first use (it loads the controllers)."""
+    from experiments.episode import execute as run
+
+    return run(spec)
 
 
 def _interrupt(signum: int, frame: object) -> None:
@@ -136,6 +171,8 @@ def _stop_on_sigterm() -> object:
 
 def _run_waves(study: object, specs: list, store: ResultStore, args: argparse.Namespace) -> SweepOutcome:
     """All specs at once, or wave by wave where the study plans waves (``waves``/``prune``, e.g. scale)."""
+    from experiments.engines import SweepOutcome, run_specs
+
     waves = study.waves(specs) if hasattr(study, "waves") else [specs]
     total = SweepOutcome()
     args.skipped_runs = {}
@@ -163,13 +200,15 @@ def main(argv: list[str] | None = None) -> int:
         return _train(argv[1:])
     if not argv or (argv[0] not in COMMANDS and argv[0] not in ("-h", "--help")):
         argv = ["compare", *argv]
-    parser = _parser()
+    parser = _parser([argv[0]] if argv[0] in TITLES else [])
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse already printed the message
         return int(exc.code or 0) if exc.code in (0, None) else EXIT_USAGE
     if args.command == "list":
         return _list()
+    from experiments.spec import UsageError
+
     try:
         return _sweep(args, argv)
     except UsageError as exc:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import os
 from dataclasses import dataclass
 from typing import Any
@@ -85,6 +86,12 @@ def resolve(args: argparse.Namespace, defaults: Defaults) -> Sweep:
     seeds = args.seeds if args.seeds is not None else (defaults.full_seeds if args.full else defaults.seeds)
     if seeds < 1:
         raise UsageError(f"--seeds: got {seeds}; allowed: an integer >= 1")
+    if args.first_seed < 0:
+        raise UsageError(f"--first-seed: got {args.first_seed}; allowed: an integer >= 0 (random seeds are "
+                         "non-negative)")
+    min_sinr_db = getattr(args, "min_sinr_db", None)  # the studies with add_min_sinr_argument
+    if min_sinr_db is not None and not math.isfinite(min_sinr_db):
+        raise UsageError(f"--min-sinr-db: got {min_sinr_db}; allowed: a finite number of dB")
     periods = args.periods if args.periods is not None else (defaults.full_periods if args.full
                                                              else defaults.periods)
     if periods < 1:
