@@ -1,4 +1,4 @@
-"""Compile benchmark: directive -> every node program ready, for 8, 100 and 1000 nodes.
+"""Compile benchmark: directive -> every node program ready, for 8, 100 and 1000 nodes (``--sizes``: other swarms).
 
     python -m decomposition.bench_compile
 
@@ -15,7 +15,9 @@ the first compile of the process, so it also carries sympy's one-time first-call
 
 from __future__ import annotations
 
+import argparse
 import time
+from collections.abc import Sequence
 from dataclasses import replace
 
 from decomposition.compile import clear_symbolic_caches, compile_directive
@@ -26,6 +28,7 @@ from swarm_env import scenarios
 DIRECTIVE = Directive(objective="min_power", layers=("motion", "physical", "network"),
                       constraints={"min_sinr_db": 10.0})
 RATE_DIRECTIVE = Directive(objective="max_log_rate", layers=("physical", "transport"))
+DEFAULT_SIZES = (100, 1000)
 
 
 def run_once(scenario, state, cold: bool) -> tuple[float, int]:
@@ -45,8 +48,23 @@ def recompile_once(scenario, state, speed_mps: float) -> float:
     return time.perf_counter() - start
 
 
-def main() -> None:
-    cases = [("s1", scenarios.get("s1")), ("swarm100", scenarios.swarm(100)), ("swarm1000", scenarios.swarm(1000))]
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m decomposition.bench_compile",
+                                     description=__doc__.splitlines()[0])
+    parser.add_argument("--sizes", type=int, nargs="+", default=list(DEFAULT_SIZES),
+                        help="generated swarm sizes timed after s1, in drones (default "
+                             f"{' '.join(map(str, DEFAULT_SIZES))}; each >= 2)")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """Parse the options (``--help`` and a bad option stop here, before any timing) and print the table."""
+    parser = _parser()
+    args = parser.parse_args(argv)
+    bad = [n for n in args.sizes if n < 2]
+    if bad:
+        parser.error(f"--sizes: got {' '.join(map(str, bad))}; allowed: integers >= 2 (drones)")
+    cases = [("s1", scenarios.get("s1")), *((f"swarm{n}", scenarios.swarm(n)) for n in args.sizes)]
     print(f"{'scenario':>10} {'nodes':>6} {'state (s)':>10} {'cold (s)':>9} {'warm (s)':>9} {'recompile (s)':>14}")
     for name, scenario in cases:
         t0 = time.perf_counter()
