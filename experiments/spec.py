@@ -67,8 +67,10 @@ def check_scenarios(names: list[str]) -> None:
     bad = [n for n in names if n not in scenario_names() and not (GENERATED_SWARM.match(n) and
                                                                    int(GENERATED_SWARM.match(n).group(1)) >= 2)]
     if bad:
+        files = any(n.lower().endswith((".yaml", ".yml", ".json")) for n in bad)
         raise UsageError(f"--scenarios: got {', '.join(map(repr, bad))}; allowed: {', '.join(scenario_names())} "
-                         f"or swarm<N> (N >= 2)")
+                         f"or swarm<N> (N >= 2)" + ("; sweeps take no scenario files (run one with python -m "
+                                                     "swarm_env --scenario FILE)" if files else ""))
 
 
 def check_objectives(option: str, names: list[str]) -> None:

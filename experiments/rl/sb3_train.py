@@ -63,6 +63,10 @@ class TrainConfig:
                 raise ValueError(f"{name}: got {value!r}; allowed: an integer >= 0 (0 = off)")
         if not self.eval_seeds:
             raise ValueError("eval_seeds: got (); allowed: at least one seed")
+        for name, seeds in (("seed", (self.seed,)), ("eval_seeds", self.eval_seeds)):
+            bad = [s for s in seeds if not isinstance(s, int) or s < 0]
+            if bad:  # numpy would fail on them only after the run folder was written
+                raise ValueError(f"{name}: got {bad[0]!r}; allowed: integers >= 0 (random seeds are non-negative)")
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)

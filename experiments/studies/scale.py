@@ -40,7 +40,7 @@ def build_specs(args: argparse.Namespace) -> tuple[Sweep, list[RunSpec]]:
     bad = [n for n in args.sizes if n < 8]
     if bad or not args.sizes:
         raise UsageError(f"--sizes: got {bad or args.sizes}; allowed: integers >= 8 (drones)")
-    if args.max_seconds <= 0:
+    if not args.max_seconds > 0:  # NaN too
         raise UsageError(f"--max-seconds: got {args.max_seconds}; allowed: a number of seconds > 0")
     if args.scenarios:
         raise UsageError("--scenarios: not used by scale; allowed: --sizes N ... (generated swarm<N> scenarios)")

@@ -20,7 +20,7 @@ import numpy as np
 from experiments import plots
 from experiments.paper import PAPER_RECONFIGURATION_S, PAPER_SESSION_STOP_S, PAPER_SWITCH
 from experiments.report import fmt, markdown_table
-from experiments.spec import RunSpec, UsageError, check_objectives
+from experiments.spec import RunSpec, UsageError, check_objectives, resolve_scenario
 from experiments.stats import mean_ci
 from experiments.studies.common import (
     Defaults,
@@ -69,6 +69,11 @@ def build_specs(args: argparse.Namespace) -> tuple[Sweep, list[RunSpec]]:
     check_objective_schemes(next((o for o in args.objectives if o != "max_log_rate"), "max_log_rate"),
                             sweep.controllers)
     stop_s, switch_s = _times(args, sweep)
+    for sc in sweep.scenarios:
+        count = len(resolve_scenario(sc).sessions)
+        if not 0 <= args.stop_session < count:
+            raise UsageError(f"--stop-session: got {args.stop_session}; allowed: a session index in [0, {count - 1}] "
+                             f"({sc} has {count} sessions)")
     specs = []
     for sc in sweep.scenarios:
         for c in sweep.controllers:

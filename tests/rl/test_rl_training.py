@@ -102,6 +102,11 @@ def test_the_cli_names_bad_options(tmp_path, capsys):
     with pytest.raises(SystemExit, match="--resume"):
         train_cli.main(["--resume", "--out", str(tmp_path / "none")])
     assert train_cli.main(["--timesteps", "0", "--out", str(tmp_path / "z"), "--quiet"]) == 2
+    for flag, value in (("--seed", "-1"), ("--eval-seeds", "1,-2")):
+        out = tmp_path / f"seed{flag}"
+        assert train_cli.main([flag, value, "--out", str(out), "--quiet"]) == 2
+        assert f"{flag.lstrip('-').replace('-', '_')}: got -" in capsys.readouterr().err
+        assert not out.exists()  # refused before the run folder was made (numpy used to fail only later)
 
 
 @pytest.mark.slow
