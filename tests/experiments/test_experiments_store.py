@@ -20,7 +20,7 @@ def test_atomic_write_keeps_the_old_file_on_failure(tmp_path, monkeypatch):
     def broken_fsync(fd):
         raise OSError("disk full")
 
-    monkeypatch.setattr("experiments.store.os.fsync", broken_fsync)
+    monkeypatch.setattr("swarm_env.files.os.fsync", broken_fsync)  # the helper store re-exports
     with pytest.raises(OSError, match="disk full"):
         atomic_write_text(path, "new\n")
     assert path.read_text() == "old\n"
