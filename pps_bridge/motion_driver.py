@@ -236,7 +236,9 @@ class MavlinkMotionDriver:
 
     def lockstep_step(self, flight_s: float, timeout_s: float = 5.0) -> VehicleTelemetry:
         """Fly a lockstep vehicle ``flight_s`` seconds (0: just take its clock) with the current setpoint;
-        returns its telemetry at the clock reached. A vehicle without lockstep refuses (UNSUPPORTED)."""
+        returns its telemetry at the clock reached. A vehicle without lockstep refuses (UNSUPPORTED).
+        Take the clock (``lockstep_step(0.0)``) before changing the setpoint: until then the vehicle
+        flies any setpoint it receives on wall time."""
         if not (math.isfinite(flight_s) and flight_s >= 0):
             raise bridge_error("lockstep flight_s", flight_s, "a finite number >= 0 (seconds)")
         self._lockstep_seq = (self._lockstep_seq + 1) % (1 << 24)  # float32-exact in param2

@@ -64,9 +64,11 @@ def test_emulator_config_names_bad_lockstep_fields():
 @pytest.mark.parametrize("personality", ["px4", "ardupilot"])
 def test_each_step_flies_exactly_its_physics_steps_and_nothing_moves_between(pair_factory, personality):
     emu, driver = _airborne(pair_factory, personality, lockstep=True)
-    driver.set_velocity_target([1.0, 0.0, 0.0])  # east, 1 m/s: the speed limit; accel limit 2 m/s²
+    # the clock first, then the command: a setpoint sent while the vehicle still runs on wall time is
+    # flown on wall time (on a loaded machine a physics step of it could fly before the clock was taken)
     start = driver.lockstep_step(0.0)  # takes the clock, flies nothing
     assert emu.lockstep_engaged and emu.lockstep_steps == 0
+    driver.set_velocity_target([1.0, 0.0, 0.0])  # east, 1 m/s: the speed limit; accel limit 2 m/s²
     x0, t0 = start.position_m.copy(), start.time_boot_ms
     time.sleep(0.3)  # wall time passes, vehicle time does not
     assert driver.telemetry.time_boot_ms == t0
@@ -120,8 +122,11 @@ def test_the_clock_goes_back_to_wall_time_on_release_or_when_the_companion_goes_
     driver.set_velocity_target([0.5, 0.0, 0.0])
     x0 = driver.lockstep_step(0.0).position_m[0]
     driver.lockstep_release()
-    time.sleep(0.4)
-    assert not emu.lockstep_engaged and driver.telemetry.position_m[0] > x0 + 0.1  # flying on wall time
+    assert not emu.lockstep_engaged
+    deadline = time.monotonic() + 5.0  # flying on wall time (however slowly a loaded machine serves it)
+    while driver.telemetry.position_m[0] <= x0 + 0.1 and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert driver.telemetry.position_m[0] > x0 + 0.1
     driver.set_velocity_target([0.0, 0.0, 0.0])
     driver.lockstep_step(0.0)
     time.sleep(2.5)  # longer than the release time without a step: the companion's heartbeat keeps it
