@@ -1,7 +1,8 @@
 """PNG figures for the report, drawn with matplotlib's object API (no pyplot, no display needed).
 
-Every figure has a title, axis labels with units and a legend; values are plotted in the units the
-labels say (kbit/s, dBm, s, m).
+Every figure has a title, axis labels with units and a legend outside the axes (a legend inside
+covers data: error bars, the ends of curves); values are plotted in the units the labels say
+(kbit/s, dBm, s, m).
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import NullLocator
 
-from experiments.stats import Estimate
+from experiments.stats import FAILED_MARK, Estimate
 from experiments.store import atomic_write_bytes
 
 DPI = 110
@@ -35,6 +36,36 @@ def color_for(name: str, index: int) -> str:
     return CONTROLLER_COLORS.get(base, f"C{index % 10}")
 
 
+def legend_outside(fig: Figure, axes: Sequence | None = None, title: str | None = None, fontsize: float = 8,
+                   ncols: int = 1) -> None:
+    """One legend for ``axes`` (default: all of the figure's), to the right of the figure, outside
+    every axes; an entry per label (the first artist drawn with it)."""
+    handles: dict[str, object] = {}
+    for ax in axes if axes is not None else fig.axes:
+        for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
+            handles.setdefault(label, handle)
+    if handles:
+        fig.legend(list(handles.values()), list(handles), loc="outside right upper", title=title,
+                   fontsize=fontsize, title_fontsize=fontsize, ncols=ncols)
+
+
+def legend_beside(ax, sources: Sequence | None = None, fontsize: float = 7, ncols: int = 1) -> None:
+    """A legend of ``sources``' artists (default: ``ax``'s) just right of ``ax``, outside it (for a row of
+    panels whose series differ from the other rows')."""
+    handles: dict[str, object] = {}
+    for source in sources if sources is not None else [ax]:
+        for handle, label in zip(*source.get_legend_handles_labels(), strict=True):
+            handles.setdefault(label, handle)
+    if handles:
+        ax.legend(list(handles.values()), list(handles), fontsize=fontsize, ncols=ncols, loc="upper left",
+                  bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
+
+
+def _series_names(panels: Mapping[str, Mapping[str, object]]) -> list[str]:
+    """Series names over every panel, first seen first: one colour per name across the panels."""
+    return list(dict.fromkeys(name for series in panels.values() for name in series))
+
+
 def save(fig: Figure, path: Path) -> Path:
     """Render ``fig`` to PNG and write it atomically."""
     import io
@@ -48,8 +79,10 @@ def save(fig: Figure, path: Path) -> Path:
 
 def grouped_bars(path: Path, title: str, groups: Sequence[str], series: Mapping[str, Sequence[Estimate]],
                  ylabel: str, scale: float = 1.0) -> Path:
-    """One group of bars per scenario, one bar per scheme, 95 % CI whiskers (Fig. 7 / Fig. 12 style)."""
-    fig = Figure(figsize=(max(6.0, 1.3 * len(groups) + 2.5), 4.2), layout="constrained")
+    """One group of bars per scenario, one bar per scheme, whiskers from each estimate's interval (which
+    need not be symmetric: a bootstrap interval within the quantity's bounds); a cell with no finished
+    run has no bar but the `FAILED_MARK` (Fig. 7 / Fig. 12 style)."""
+    fig = Figure(figsize=(max(6.0, 1.3 * len(groups) + 3.5), 4.2), layout="constrained")
     ax = fig.add_subplot(1, 1, 1)
     names = list(series)
     width = 0.8 / max(1, len(names))
@@ -57,15 +90,21 @@ def grouped_bars(path: Path, title: str, groups: Sequence[str], series: Mapping[
     for i, name in enumerate(names):
         est = series[name]
         means = np.array([e.mean / scale for e in est])
-        errs = np.array([e.half_width / scale if np.isfinite(e.half_width) else 0.0 for e in est])
-        ax.bar(x + (i - (len(names) - 1) / 2) * width, np.nan_to_num(means), width, yerr=errs, capsize=3,
-               label=name, color=color_for(name, i), edgecolor="black", linewidth=0.5)
+        below = np.array([(e.mean - e.low) / scale if np.isfinite(e.low) else 0.0 for e in est])
+        above = np.array([(e.high - e.mean) / scale if np.isfinite(e.high) else 0.0 for e in est])
+        at = x + (i - (len(names) - 1) / 2) * width
+        ax.bar(at, np.nan_to_num(means), width, yerr=np.vstack([np.maximum(below, 0.0), np.maximum(above, 0.0)]),
+               capsize=3, label=name, color=color_for(name, i), edgecolor="black", linewidth=0.5)
+        for xi, e in zip(at, est, strict=True):
+            if e.n == 0:
+                ax.annotate(FAILED_MARK, (xi, 0.0), xytext=(0, 3), textcoords="offset points", rotation=90,
+                            ha="center", va="bottom", fontsize=7, color="black")
     ax.set_xticks(x, groups)
     ax.set_xlabel("scenario")
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.grid(axis="y", alpha=0.3)
-    ax.legend(title="scheme", fontsize=8, ncols=min(4, len(names)))
+    legend_outside(fig, title="scheme")
     return save(fig, path)
 
 
@@ -76,11 +115,12 @@ def time_series_grid(path: Path, title: str, panels: Mapping[str, Mapping[str, t
     keys = list(panels)
     ncols = max(1, min(ncols, len(keys)))
     nrows = int(np.ceil(len(keys) / ncols))
-    fig = Figure(figsize=(4.6 * ncols, 3.2 * nrows + 0.6), layout="constrained")
+    fig = Figure(figsize=(4.6 * ncols + 1.6, 3.2 * nrows + 0.6), layout="constrained")
+    names = _series_names(panels)
     for k, key in enumerate(keys):
         ax = fig.add_subplot(nrows, ncols, k + 1)
-        for i, (name, (t, y)) in enumerate(panels[key].items()):
-            ax.plot(t, np.asarray(y) / scale, label=name, color=color_for(name, i), linewidth=1.4,
+        for name, (t, y) in panels[key].items():
+            ax.plot(t, np.asarray(y) / scale, label=name, color=color_for(name, names.index(name)), linewidth=1.4,
                     linestyle=style_for(name))
         for label, at in (vlines or {}).items():
             ax.axvline(at, color="black", linestyle="--", linewidth=0.8, label=label)
@@ -88,7 +128,7 @@ def time_series_grid(path: Path, title: str, panels: Mapping[str, Mapping[str, t
         ax.set_xlabel(xlabel)
         ax.set_ylabel(ylabel if isinstance(ylabel, str) else ylabel[key])
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+    legend_outside(fig)
     fig.suptitle(title)
     return save(fig, path)
 
@@ -123,7 +163,7 @@ def trajectories(path: Path, title: str, panels: Mapping[str, dict],
     """
     keys = list(panels)
     ncols = 3 if throughput else 2
-    fig = Figure(figsize=(4.8 * ncols, 4.4 * len(keys) + 0.8), layout="constrained")
+    fig = Figure(figsize=(4.8 * ncols + 1.8, 4.4 * len(keys) + 0.8), layout="constrained")
     for k, key in enumerate(keys):
         detail = panels[key]
         pos = np.asarray(detail["positions_m"], dtype=float)
@@ -149,21 +189,21 @@ def trajectories(path: Path, title: str, panels: Mapping[str, dict],
         top.set_ylabel("y (m)")
         top.set_title(f"{key}: top view (○ start, ■ end)", fontsize=10)
         top.grid(alpha=0.3)
-        top.legend(fontsize=7, loc="lower right")
         alt.set_xlabel("time (s)")
         alt.set_ylabel("altitude (m)")
         alt.set_title(f"{key}: altitude", fontsize=10)
         alt.grid(alpha=0.3)
-        alt.legend(fontsize=7, ncols=2, loc="best")
+        row = [alt, top]
         if throughput and key in throughput:
             ax = fig.add_subplot(len(keys), ncols, k * ncols + 3)
             ts, bps = throughput[key]
-            ax.plot(ts, np.asarray(bps) / 1e3, color="black", linewidth=1.2, label="network")
+            ax.plot(ts, np.asarray(bps) / 1e3, color="black", linewidth=1.2, label="network throughput")
             ax.set_xlabel("time (s)")
             ax.set_ylabel("network throughput (kbit/s)")
             ax.set_title(f"{key}: throughput", fontsize=10)
             ax.grid(alpha=0.3)
-            ax.legend(fontsize=7)
+            row.append(ax)
+        legend_beside(row[-1], row)  # the row's nodes, routes and throughput right of the row
     fig.suptitle(title)
     return save(fig, path)
 
@@ -171,11 +211,12 @@ def trajectories(path: Path, title: str, panels: Mapping[str, dict],
 def scaling(path: Path, title: str, panels: Mapping[str, Mapping[str, tuple[np.ndarray, np.ndarray]]],
             ylabels: Mapping[str, str], log_y: Sequence[str] = ()) -> Path:
     """Metrics versus swarm size, one line per scheme, log-scaled x."""
-    fig = Figure(figsize=(5.0 * len(panels), 4.0), layout="constrained")
+    fig = Figure(figsize=(5.0 * len(panels) + 1.6, 4.0), layout="constrained")
+    names = _series_names(panels)
     for p, (panel, series) in enumerate(panels.items()):
         ax = fig.add_subplot(1, len(panels), p + 1)
-        for i, (name, (n, y)) in enumerate(series.items()):
-            ax.plot(n, y, marker="o", label=name, color=color_for(name, i), linestyle=style_for(name))
+        for name, (n, y) in series.items():
+            ax.plot(n, y, marker="o", label=name, color=color_for(name, names.index(name)), linestyle=style_for(name))
         ax.set_xscale("log")
         sizes = sorted({int(v) for _, (n, _) in series.items() for v in n})
         ax.set_xticks(sizes, [str(v) for v in sizes])
@@ -186,6 +227,6 @@ def scaling(path: Path, title: str, panels: Mapping[str, Mapping[str, tuple[np.n
         ax.set_ylabel(ylabels[panel])
         ax.set_title(panel, fontsize=10)
         ax.grid(alpha=0.3, which="both")
-        ax.legend(fontsize=8)
+    legend_outside(fig)
     fig.suptitle(title)
     return save(fig, path)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections import defaultdict
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
@@ -9,7 +10,14 @@ from typing import Any
 
 import numpy as np
 
-from experiments.stats import Estimate, mean_ci
+from experiments.stats import (
+    FAILED_MARK,
+    NA_MARK,
+    NEVER_SETTLES_MARK,
+    UNBOUNDED,
+    Estimate,
+    bootstrap_ci,
+)
 from experiments.store import atomic_write_text, git_revision, package_version
 
 
@@ -27,8 +35,38 @@ def group_summaries(records: Sequence[dict[str, Any]], by: Callable[[dict[str, A
     return dict(groups)
 
 
-def estimate(summaries: Sequence[dict[str, Any]], column: str) -> Estimate:
-    return mean_ci([s.get(column) if s.get(column) is not None else float("nan") for s in summaries])
+NONNEGATIVE = (0.0, math.inf)
+# the range of each summary column (`experiments.metrics.summarize_trace`): the intervals stay inside it
+COLUMN_DOMAINS: dict[str, tuple[float, float]] = {
+    "throughput_bps": NONNEGATIVE, "throughput_std_bps": NONNEGATIVE, "min_session_throughput_bps": NONNEGATIVE,
+    "jain_fairness": (0.0, 1.0), "tx_power_total_w": NONNEGATIVE, "settle_s": NONNEGATIVE,
+    "act_s_per_step": NONNEGATIVE, "act_s_per_node_step": NONNEGATIVE, "env_step_s": NONNEGATIVE,
+    "setup_s": NONNEGATIVE, "policy_failures": NONNEGATIVE, "objective_value": UNBOUNDED,
+}
+MARK_MEANINGS = {
+    FAILED_MARK: "no run of the cell finished (each raised: see Failed runs)",
+    NEVER_SETTLES_MARK: "the run's throughput never stayed within ±10 % of its final-window mean",
+    NA_MARK: "undefined for another reason (e.g. the fairness of sessions that all got nothing)",
+}
+
+
+def column_domain(column: str) -> tuple[float, float]:
+    """The range a summary column's values (and so its interval) lie in; unbounded when unknown."""
+    if column.startswith("session") and column.endswith("_throughput_bps"):
+        return NONNEGATIVE
+    return COLUMN_DOMAINS.get(column, UNBOUNDED)
+
+
+def estimate(summaries: Sequence[dict[str, Any]], column: str, runs: int | None = None) -> Estimate:
+    """The column's mean and bootstrap interval over the runs' summaries, within the column's domain.
+    ``runs``: how many runs the cell was meant to have (those missing from ``summaries`` failed)."""
+    est = bootstrap_ci([s.get(column) for s in summaries], column_domain(column))
+    return est.with_failed(runs - len(summaries)) if runs is not None else est
+
+
+def marks_legend(text: str) -> list[str]:
+    """One line per table mark that ``text`` uses, saying what the mark means."""
+    return [f"`{mark}`: {meaning}" for mark, meaning in MARK_MEANINGS.items() if mark in text]
 
 
 def mean_steps(records: Sequence[dict[str, Any]], column: str) -> tuple[np.ndarray, np.ndarray]:
@@ -41,16 +79,17 @@ def mean_steps(records: Sequence[dict[str, Any]], column: str) -> tuple[np.ndarr
     return t, values.mean(axis=0)
 
 
-def fmt(value: float | None, digits: int = 1, scale: float = 1.0) -> str:
+def fmt(value: float | None, digits: int = 1, scale: float = 1.0, undefined: str = NA_MARK) -> str:
+    """One number for a table, or the ``undefined`` mark (e.g. `FAILED_MARK`) when there is none."""
     if value is None or not np.isfinite(value):
-        return "n/a"
+        return undefined
     return f"{round(value / scale, digits) + 0.0:.{digits}f}"  # + 0.0: no "-0"
 
 
 def pct(value: float | None, digits: int = 0) -> str:
     """A percentage for a table: '52 %', or 'n/a' when undefined."""
     text = fmt(value, digits)
-    return text if text == "n/a" else f"{text} %"
+    return text if text == NA_MARK else f"{text} %"
 
 
 def write_report(out_dir: Path, title: str, command: Sequence[str], protocol: Sequence[str], body: str,
@@ -62,6 +101,9 @@ def write_report(out_dir: Path, title: str, command: Sequence[str], protocol: Se
              outcome_line, "", "## Protocol", ""]
     lines += [f"- {p}" for p in protocol]
     lines += ["", body.rstrip(), ""]
+    legend = marks_legend(body)
+    if legend:
+        lines += ["Marks in the tables: " + "; ".join(legend) + ".", ""]
     if errors:
         lines += ["## Failed runs", "",
                   "These runs raised; they are not in the tables and `--resume` retries them.", ""]

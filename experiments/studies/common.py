@@ -17,6 +17,7 @@ from experiments.spec import (
     controller_names,
     file_digest,
 )
+from experiments.stats import bootstrap_method_line
 from swarm_env.environment.config import PHYSICS
 
 
@@ -113,7 +114,8 @@ def protocol_lines(sweep: Sweep, extra: list[str] | None = None) -> list[str]:
         f"seeds: {', '.join(map(str, sweep.seeds))}",
         f"{sweep.periods} control periods of 1 s per run, {sweep.physics} flight backend",
         f"throughput: mean network throughput (sum over sessions delivered to the destinations) over the "
-        f"last {sweep.window} periods; tables give mean ± 95 % CI (Student t over seeds)",
+        f"last {sweep.window} periods",
+        bootstrap_method_line(),
     ]
     return lines + (extra or [])
 

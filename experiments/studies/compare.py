@@ -16,7 +16,7 @@ from experiments import plots
 from experiments.paper import PAPER_AVERAGE_GAIN_PERCENT, PAPER_BASELINES, PAPER_GAIN_PERCENT
 from experiments.report import estimate, fmt, group_summaries, markdown_table, mean_steps, pct
 from experiments.spec import RunSpec, UsageError, check_objectives
-from experiments.stats import gain_percent
+from experiments.stats import FAILED_MARK, NEVER_SETTLES_MARK, gain_percent
 from experiments.studies.common import (
     Defaults,
     Sweep,
@@ -87,7 +87,8 @@ def gain_rows(sweep: Sweep, groups: dict[tuple, list]) -> list[list[str]]:
         paper = PAPER_GAIN_PERCENT.get(sc)
         gain = gain_percent(means[SC], other_mean)
         flight_gains[sc] = gain
-        rows.append([sc, fmt(means[SC], 1, KBPS), f"{other} ({fmt(other_mean, 1, KBPS)})" if other else "n/a",
+        rows.append([sc, fmt(means[SC], 1, KBPS, FAILED_MARK),
+                     f"{other} ({fmt(other_mean, 1, KBPS, FAILED_MARK)})" if other else "n/a",
                      pct(gain), f"{paper:.0f} %" if paper is not None else "— (not reported)",
                      ", ".join(PAPER_BASELINES.get(sc, ())) or "—"])
     if all(sc in flight_gains for sc in FLIGHT_SCENARIOS):
@@ -101,15 +102,17 @@ def report(records: list[dict[str, Any]], sweep: Sweep, args: argparse.Namespace
     """Markdown sections and PNG plots for a comparison."""
     groups = group_summaries(records, lambda s: (s["scenario"], s["controller"]))
     header = ["scenario", *sweep.controllers]
-    table = [[sc, *(estimate(groups.get((sc, c), []), "throughput_bps").format(KBPS) for c in sweep.controllers)]
-             for sc in sweep.scenarios]
-    parts = [f"## Network throughput (kbit/s, mean ± 95 % CI over {len(sweep.seeds)} seeds)", "",
+    runs = len(sweep.seeds)
+    table = [[sc, *(estimate(groups.get((sc, c), []), "throughput_bps", runs).format(KBPS)
+                    for c in sweep.controllers)] for sc in sweep.scenarios]
+    parts = [f"## Network throughput (kbit/s, mean [95 % CI] over {len(sweep.seeds)} seeds)", "",
              markdown_table(header, table), ""]
     same = [sc for sc in sweep.scenarios if len(sweep.seeds) > 1 and all(
         len({s["throughput_bps"] for s in groups.get((sc, c), [])}) == 1 for c in sweep.controllers)]
     if same:
-        parts += [f"On {', '.join(same)} every seed gave the same run (± 0.0): the seed drives shadowing, fading "
-                  "and message loss, and these scenarios have none (e.g. the anechoic chamber of s5/s6).", ""]
+        parts += [f"On {', '.join(same)} every seed gave the same run (an interval of zero width): the seed drives "
+                  "shadowing, fading and message loss, and these scenarios have none (e.g. the anechoic chamber "
+                  "of s5/s6).", ""]
     gains = gain_rows(sweep, groups)
     if gains:
         parts += ["## SwarmControl's gain over the second-best scheme, ours vs the paper's", "",
@@ -121,23 +124,24 @@ def report(records: list[dict[str, Any]], sweep: Sweep, args: argparse.Namespace
     for sc in sweep.scenarios:
         for c in sweep.controllers:
             g = groups.get((sc, c), [])
-            detail_rows.append([sc, c, estimate(g, "min_session_throughput_bps").format(KBPS),
-                                estimate(g, "jain_fairness").format(1, 3),
-                                estimate(g, "tx_power_total_w").format(1e-3, 1),
-                                estimate(g, "settle_s").format(1, 1),
-                                estimate(g, "act_s_per_step").format(1e-3, 2),
+            detail_rows.append([sc, c, estimate(g, "min_session_throughput_bps", runs).format(KBPS),
+                                estimate(g, "jain_fairness", runs).format(1, 3),
+                                estimate(g, "tx_power_total_w", runs).format(1e-3, 1),
+                                estimate(g, "settle_s", runs).format(1, 1, NEVER_SETTLES_MARK),
+                                estimate(g, "act_s_per_step", runs).format(1e-3, 2),
                                 sum(int(s.get("policy_failures") or 0) for s in g)])
-    parts += ["## Per-run details (mean ± 95 % CI)", "",
+    parts += ["## Per-run details (mean [95 % CI])", "",
               markdown_table(["scenario", "scheme", "worst session (kbit/s)", "Jain fairness", "total tx power (mW)",
                               "settling time (s)", "controller time per period (ms, all nodes)",
                               "policy failures (node-steps)"], detail_rows), "",
               "Settling time: first time after which the 3-period moving mean of the network throughput stays "
-              "within ±10 % of its final-window mean (n/a: never settles).", ""]
+              f"within ±10 % of its final-window mean ({NEVER_SETTLES_MARK}: it never does).", ""]
     files = [plots.grouped_bars(
         out_dir / f"{prefix}_throughput.png",
-        f"Network throughput per scheme (mean ± 95 % CI over {len(sweep.seeds)} seed(s), last {sweep.window} s)",
+        f"Network throughput per scheme (mean, 95 % CI over {len(sweep.seeds)} seed(s), last {sweep.window} s)",
         list(sweep.scenarios),
-        {c: [estimate(groups.get((sc, c), []), "throughput_bps") for sc in sweep.scenarios] for c in sweep.controllers},
+        {c: [estimate(groups.get((sc, c), []), "throughput_bps", runs) for sc in sweep.scenarios]
+         for c in sweep.controllers},
         "network throughput (kbit/s)", KBPS)]
     by_run = {}
     for r in records:
