@@ -51,6 +51,7 @@ from decomposition.solvers import make_node_solver
 from decomposition.solvers.base import NodeInputs, NodeSolution, NodeSolver
 from decomposition.state import LinkSet, NetworkState
 from swarm_env import scenarios
+from swarm_env.benchmarking import MISSED, misses_target
 from swarm_env.scenario import Scenario
 
 DIRECTIVE = Directive(objective="max_log_rate", layers=("physical", "transport"))
@@ -209,6 +210,14 @@ def per_node_probe(scenario: Scenario, state: NetworkState, roles: Sequence[Node
                                solvers=solvers, control_range_db=control_range_db)
 
 
+def iterations_that_fit(left_s: float, per_iteration_s: float, want: int) -> int:
+    """Batch iterations to run: ``want``, or as many as `BUDGET_MARGIN` of the time left allows (<= 0:
+    none fits)."""
+    if per_iteration_s <= 0:
+        return want
+    return min(want, int(BUDGET_MARGIN * left_s / per_iteration_s))
+
+
 def bench_size(n: int, checkpoints: Sequence[int], seed: int, max_seconds: float,
                control_range_db: float = CONTROL_RANGE_DB) -> SizeResult:
     """All figures for one size within ``max_seconds`` of wall time."""
@@ -230,8 +239,7 @@ def bench_size(n: int, checkpoints: Sequence[int], seed: int, max_seconds: float
                       control_range_db=control_range_db)
     per_iteration = float(np.median(quick.iteration_time_s))
     left = max_seconds - (time.perf_counter() - t_start)
-    fits = int(BUDGET_MARGIN * left / per_iteration) if per_iteration > 0 else want
-    run = min(want, fits)
+    run = iterations_that_fit(left, per_iteration, want)
     if run < want:
         result.skipped = (f"budget: {left:.0f} s left after compile, reference and probes, "
                           f"{per_iteration:.3f} s per batch iteration -> {max(run, 0)} of {want} iterations")
@@ -270,13 +278,13 @@ def report(results: Sequence[SizeResult], checkpoints: Sequence[int], seed: int,
              "(1) directive -> all node programs ready   (2) per-node sub-problem solve   "
              "(3) one distributed iteration, all nodes: per-node harness (sequential) / batch engine"]
     head = (f"{'scenario':>10} {'nodes':>6} {'links':>6} {'sess':>5} | {'ready cold':>10} {'ready warm':>10} "
-            f"{'paper':>6} {'target':>7} {'met c/w':>7} | {'node solve med':>14} | {'iteration med':>13} "
+            f"{'paper':>6} {'target':>7} {'met c/w':>13} | {'node solve med':>14} | {'iteration med':>13} "
             f"{'node solves/it':>14} {'batch it med':>12} {'iters':>6}")
     lines += [head, "-" * len(head)]
     for r in results:
         target = READY_TARGET_S.get(r.nodes)
         met = "—" if target is None else "/".join(
-            "yes" if t < target else "NO" for t in (r.ready_cold_s, r.ready_warm_s))
+            MISSED if misses_target(t, target) else "yes" for t in (r.ready_cold_s, r.ready_warm_s))
         solve = f"{1e3 * float(np.median(r.node_solve_s)):.3f} ms" if r.node_solve_s else "n/a"
         per_node = f"{1e3 * r.per_node_iteration_s:.1f} ms" if math.isfinite(r.per_node_iteration_s) else "n/a"
         solves = f"{1e3 * float(np.sum(r.node_solve_s)) / PROBE_ITERATIONS:.1f} ms" if r.node_solve_s else "n/a"
@@ -286,12 +294,12 @@ def report(results: Sequence[SizeResult], checkpoints: Sequence[int], seed: int,
             batch = "n/a"
         lines.append(f"{r.name:>10} {r.nodes:>6} {r.links:>6} {r.sessions:>5} | {r.ready_cold_s:>8.3f} s "
                      f"{r.ready_warm_s:>8.3f} s {'< 3 s':>6} {'—' if target is None else f'< {target:g} s':>7} "
-                     f"{met:>7} | {solve:>14} | {per_node:>13} {solves:>14} {batch:>12} {r.iterations_run:>6}")
+                     f"{met:>13} | {solve:>14} | {per_node:>13} {solves:>14} {batch:>12} {r.iterations_run:>6}")
     lines += ["", "(4) optimality gap δ = exp((U − U_run)/S) − 1 of the delivered objective against the certified "
               f"bracket U_lb <= U* <= U_ub (goal δ <= {100 * GAP_GOAL:g} % at 8 nodes in <= 100 iterations, "
               "100 in <= 500, 1000 in <= 2000)"]
     head = (f"{'scenario':>10} {'iters':>6} | {'U delivered':>11} {'U nominal':>10} {'violation':>10} | "
-            f"{'U_ub':>10} {'δ (upper)':>11} {'δ (lower)':>11} | {'goal':>14} {'met':>4}")
+            f"{'U_ub':>10} {'δ (upper)':>11} {'δ (lower)':>11} | {'goal':>14} {'met':>6}")
     lines += [head, "-" * len(head)]
     for r in results:
         goal_it = GAP_GOAL_ITERATIONS.get(r.nodes)
@@ -304,7 +312,7 @@ def report(results: Sequence[SizeResult], checkpoints: Sequence[int], seed: int,
             goal = "—" if goal_it is None or c != goal_it else f"≤ 1 % by {goal_it}"
             if r.trace is None or c > r.iterations_run:
                 lines.append(f"{r.name:>10} {c:>6} | {'n/a (budget)':>11} {'':>10} {'':>10} | {ref_s:>10} "
-                             f"{'n/a':>11} {'n/a':>11} | {goal:>14} {'n/a' if goal != '—' else '—':>4}")
+                             f"{'n/a':>11} {'n/a':>11} | {goal:>14} {'n/a' if goal != '—' else '—':>6}")
                 continue
             u, nominal, viol = (float(a[c - 1]) for a in (r.trace.delivered_objective, r.trace.objective,
                                                             r.trace.violation))
@@ -312,9 +320,9 @@ def report(results: Sequence[SizeResult], checkpoints: Sequence[int], seed: int,
                 up_s, lo_s, met = "n/a", "n/a", "n/a" if goal != "—" else "—"
             else:
                 up_s, lo_s = _fmt_gap(upper[c - 1], "≤"), _fmt_gap(lower[c - 1], "≥")
-                met = "—" if goal == "—" else ("yes" if upper[c - 1] <= GAP_GOAL else "NO")
+                met = "—" if goal == "—" else (MISSED if upper[c - 1] > GAP_GOAL else "yes")
             lines.append(f"{r.name:>10} {c:>6} | {u:>11.4f} {nominal:>10.4f} {viol:>10.4f} | {ref_s:>10} "
-                         f"{up_s:>11} {lo_s:>11} | {goal:>14} {met:>4}")
+                         f"{up_s:>11} {lo_s:>11} | {goal:>14} {met:>6}")
     lines += ["", "δ (upper) stays <= 1 % from iteration: " + ", ".join(f"{r.name} {stays_within_goal(r)}"
                                                                          for r in results),
               "", "Reference (same directive and state):"]
@@ -325,7 +333,8 @@ def report(results: Sequence[SizeResult], checkpoints: Sequence[int], seed: int,
         if r.trace is not None and r.trace.failures:
             lines.append(f"  {r.name}: {len(r.trace.failures)} node-solve failures in the batch run")
     lines += ["", "Notes: ready = validate + NCP + decomposition + index sets + instantiate_all (network state "
-              "not counted); met c/w: cold/warm against the target; cold clears the symbolic caches. "
+              "not counted); met c/w: cold/warm against the target (MISSED: not below it); cold clears the "
+              "symbolic caches. "
               f"node solve = one solver.step in {PROBE_ITERATIONS} iterations of the per-node harness, median "
               "over nodes and iterations; iteration med = one synchronous iteration of that harness (all nodes' "
               "steps one after another plus measurements and message passing); node solves/it = the steps "

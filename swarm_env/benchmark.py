@@ -19,6 +19,7 @@ import numpy as np
 from tqdm import tqdm
 
 import swarm_env
+from swarm_env.benchmarking import target_mark, with_target
 from swarm_env.scenario import Scenario
 
 REFERENCE_CTRLAVIARY_RTF = {1: 22.0, 8: 3.1, 32: 0.8}
@@ -61,6 +62,25 @@ def time_radio(num_nodes: int, num_obstacles: int) -> float:
     return time_radio_update(num_nodes, num_obstacles=num_obstacles)
 
 
+def format_env_rows(rows: Sequence[tuple[str, int, dict[str, float]]]) -> list[str]:
+    """The environment table: one line per (backend, drones, `time_env` result), `MISSED` beside a
+    real-time factor under its target."""
+    lines = [f"{'backend':<10} {'drones':>6} {'steps/s':>10} {'real-time x':>12} {'target x':>9} {'CtrlAviary x':>13}"]
+    for backend, n, r in rows:
+        target = TARGET_PYBULLET_RTF.get(n) if backend == "pybullet" else None
+        ref = REFERENCE_CTRLAVIARY_RTF.get(n) if backend == "pybullet" else None
+        lines.append(f"{backend:<10} {n:>6} {r['steps_per_s']:>10.2f} {r['real_time_factor']:>12.1f} "
+                     f"{'' if target is None else f'{target:.0f}':>9} {'' if ref is None else f'{ref:.1f}':>13}  "
+                     f"{target_mark(r['real_time_factor'], target, 'higher')}".rstrip())
+    return lines
+
+
+def format_radio_line(obstacles: int, ms: float, target_ms: float = TARGET_RADIO_MS_1000) -> str:
+    """One radio-update figure with its target, `MISSED` when it is not below it."""
+    return with_target(f"  {obstacles:>2} obstacles, static positions: {ms:8.2f} ms   (target < {target_ms:.0f} ms)",
+                       ms, target_ms, "lower")
+
+
 def main(argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m swarm_env.benchmark", description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[8, 32, 128])
@@ -79,17 +99,14 @@ def main(argv: Sequence[str] | None = None) -> None:
     for backend, n in tqdm(jobs, desc="env benchmark", unit="case"):
         rows.append((backend, n, time_env(backend, n, args.periods, args.seed)))
     print("\nEnvironment (one step = one control period of 1 s; pybullet at 240 Hz physics)")
-    print(f"{'backend':<10} {'drones':>6} {'steps/s':>10} {'real-time x':>12} {'target x':>9} {'CtrlAviary x':>13}")
-    for backend, n, r in rows:
-        target = TARGET_PYBULLET_RTF.get(n) if backend == "pybullet" else None
-        ref = REFERENCE_CTRLAVIARY_RTF.get(n) if backend == "pybullet" else None
-        print(f"{backend:<10} {n:>6} {r['steps_per_s']:>10.2f} {r['real_time_factor']:>12.1f} "
-              f"{'' if target is None else f'{target:.0f}':>9} {'' if ref is None else f'{ref:.1f}':>13}")
+    print("\n".join(format_env_rows(rows)))
 
     print(f"\nRadio update at {args.radio_nodes} nodes (gains, SINR, GMSK goodput, capacity)")
     for obstacles in (0, 10):
         ms = 1e3 * time_radio(args.radio_nodes, obstacles)
-        print(f"  {obstacles:>2} obstacles, static positions: {ms:8.2f} ms   (target < {TARGET_RADIO_MS_1000:.0f} ms)")
+        # the target is for 1 000 nodes; other sizes print the figure alone
+        print(format_radio_line(obstacles, ms) if args.radio_nodes == 1000 else
+              f"  {obstacles:>2} obstacles, static positions: {ms:8.2f} ms")
 
 
 if __name__ == "__main__":

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import pytest
+
 from decomposition import benchmark
+from swarm_env.benchmarking import MISSED
 
 
 def test_benchmark_prints_the_tables_on_the_smallest_case(capsys):
@@ -35,10 +38,34 @@ def test_a_budget_too_small_for_the_checkpoints_prints_na(monkeypatch):
     assert "n/a (budget)" in text and "batch run cut by the budget" in text
 
 
-def test_a_run_cut_by_the_budget_reports_its_last_iteration():
-    text = benchmark.main(["--sizes", "8", "--iterations", "5", "1000000", "--max-seconds", "6"])
+def test_a_run_cut_by_the_budget_reports_its_last_iteration(monkeypatch):
+    # the budget allows 7 iterations whatever the machine's load (the wall-clock budget is tested alone)
+    monkeypatch.setattr(benchmark, "iterations_that_fit", lambda left_s, per_iteration_s, want: min(want, 7))
+    text = benchmark.main(["--sizes", "8", "--iterations", "5", "1000000", "--max-seconds", "60"])
     run = int(next(line for line in text.splitlines() if line.split()[:1] == ["s3"]).split()[-1])
-    assert 5 <= run < 1000000
+    assert run == 7
     gap_rows = [line.split() for line in text.splitlines() if line.split()[:2] == ["s3", str(run)]]
     assert gap_rows and "%" in gap_rows[0]
     assert "n/a (budget)" in text and f"-> {run} of 1000000 iterations" in text
+
+
+def test_the_budget_fits_what_its_margin_of_the_time_left_allows(monkeypatch):
+    monkeypatch.setattr(benchmark, "BUDGET_MARGIN", 0.9)
+    assert benchmark.iterations_that_fit(10.0, 0.5, 100) == 18
+    assert benchmark.iterations_that_fit(10.0, 0.01, 100) == 100  # all wanted fit
+    assert benchmark.iterations_that_fit(-2.0, 0.5, 100) < 1  # compile and probes used the budget up
+    assert benchmark.iterations_that_fit(10.0, 0.0, 100) == 100
+
+
+def _size(cold_s: float, warm_s: float) -> benchmark.SizeResult:
+    ref = benchmark.Reference(None, None, "no reference (test)", 0.0)
+    return benchmark.SizeResult("s3", 8, 5, 2, cold_s, warm_s, ref)
+
+
+@pytest.mark.parametrize("cold_s, warm_s, met", [(0.05, 0.02, "yes/yes"), (0.25, 0.02, f"{MISSED}/yes"),
+                                                 (0.25, 0.1, f"{MISSED}/{MISSED}")])
+def test_ready_times_over_their_target_are_marked_missed(cold_s, warm_s, met):
+    assert benchmark.READY_TARGET_S[8] == 0.1
+    text = benchmark.report([_size(cold_s, warm_s)], [5], seed=0)
+    row = next(line for line in text.splitlines() if line.split()[:2] == ["s3", "8"])
+    assert row.split("|")[1].split()[-1] == met
