@@ -44,7 +44,6 @@ import math
 from itertools import chain
 
 import numpy as np
-import pybullet as p
 
 from swarm_env.flight.base import (
     GRAVITY_MPS2,
@@ -59,6 +58,9 @@ from swarm_env.flight.guidance import BRAKING_FRACTION, DEFAULT_POSITION_GAIN_PE
 from swarm_env.flight.pid import CascadedController, ControllerGains
 from swarm_env.flight.quadrotor_params import QuadrotorParams, default_urdf_path
 from swarm_env.flight.safety import DEFAULT_WALL_MARGIN_M, SafetyFilter
+from swarm_env.pybullet_import import import_pybullet
+
+p = import_pybullet()  # without its "pybullet build time" console line
 
 # the rigid body lags its velocity setpoint by a fraction of a second; keep this much extra
 # distance in the separation barrier so that the *measured* separation holds, not just the command

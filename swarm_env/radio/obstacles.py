@@ -160,7 +160,9 @@ class PyBulletObstacleScene:
         self.num_boxes = self.box_min_m.shape[0]
         self.num_threads = int(num_threads)
         self.rays_cast = 0  # running total, for tests and benchmarks
-        import pybullet as p  # deferred: only scenes with boxes need it
+        from swarm_env.pybullet_import import import_pybullet
+
+        p = import_pybullet()  # deferred: only scenes with boxes need it
 
         self._p = p
         # the largest batch that the build answers correctly (see the module docstring)
@@ -251,7 +253,9 @@ class PyBulletObstacleScene:
 
 
 def _disconnect(client: int) -> None:
-    import pybullet as p
+    from swarm_env.pybullet_import import import_pybullet
+
+    p = import_pybullet()
 
     with contextlib.suppress(p.error):  # already gone (e.g. at interpreter shutdown)
         p.disconnect(physicsClientId=client)
