@@ -24,7 +24,7 @@ import subprocess
 import sys
 import tempfile
 from collections.abc import Iterable, Sequence
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -150,7 +150,7 @@ class ResultStore:
 
     def write_manifest(self, specs: Sequence[RunSpec], command: Sequence[str], extra: dict[str, Any]) -> Path:
         manifest = {
-            "created_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+            "created_utc": datetime.now(UTC).isoformat(timespec="seconds"),
             "command": list(command),
             "package": "swarmcontrol",
             "package_version": package_version(),
