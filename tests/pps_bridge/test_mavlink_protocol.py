@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import time
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from pps_bridge import emulator as emulator_module
 from pps_bridge.emulator import GUIDED_VELOCITY_TIMEOUT_S, PX4_OFFBOARD_LOSS_S
 from pps_bridge.modes import custom_mode_of, mode_name, px4_custom_mode
 from pps_bridge.motion_driver import CommandRejectedError, CommandTimeoutError
@@ -61,7 +63,11 @@ def test_heartbeat_and_autopilot_version(pair_factory, personality, autopilot):
 
 
 def test_px4_refuses_offboard_without_stream_then_leaves_it_when_stream_stops(pair_factory):
-    _emu, driver = pair_factory("px4", speed=4.0)
+    emu_thread, driver = pair_factory("px4", speed=4.0)
+    emu = emu_thread.emulator
+    holds = []  # (vehicle time, last setpoint's vehicle time) when the vehicle leaves offboard by itself
+    hold_here = emu._hold_here
+    emu._hold_here = lambda mode: (holds.append((emu.now_s(), emu.setpoint_times[-1])), hold_here(mode))
     driver.connect(5.0)
     driver.arm()
     driver.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, float("nan"), float("nan"), float("nan"), 1.5)
@@ -77,9 +83,9 @@ def test_px4_refuses_offboard_without_stream_then_leaves_it_when_stream_stops(pa
     assert wait_for(lambda: np.linalg.norm(driver.telemetry.position_m - [2.0, 1.0, 2.0]) < 0.2, 10.0)
     # stop the stream: after COM_OF_LOSS_T the vehicle leaves offboard and holds
     driver.stop_streaming()
-    t0 = time.monotonic()
     assert wait_for(lambda: driver.mode == "LOITER", 5.0)
-    assert time.monotonic() - t0 >= PX4_OFFBOARD_LOSS_S - 0.35  # not before the timeout (heartbeat at 1 Hz)
+    # not before the timeout, counted on the vehicle's clock from its last setpoint (not on the test's)
+    assert len(holds) == 1 and holds[0][0] - holds[0][1] >= PX4_OFFBOARD_LOSS_S
     # land: AUTO_LAND, on the ground, then the autopilot disarms by itself
     driver.land()
     assert wait_for(lambda: driver.landed_state == M.MAV_LANDED_STATE_ON_GROUND and not driver.armed, 15.0)
@@ -97,12 +103,14 @@ def test_ardupilot_guided_velocity_times_out(pair_factory):
     with pytest.raises(CommandRejectedError):  # disarming in the air is denied
         driver.disarm()
     driver.stop_streaming()  # send one velocity command only
+    x0 = driver.telemetry.position_m[0]
     driver.set_velocity_target([1.0, 0.0, 0.0])
     driver.stop_streaming()
     assert wait_for(lambda: driver.telemetry.velocity_mps[0] > 0.5, 3.0)
-    t0 = time.monotonic()
     assert wait_for(lambda: abs(driver.telemetry.velocity_mps[0]) < 0.05, 5.0)
-    assert time.monotonic() - t0 > 0.2  # it flew until the timeout, then stopped
+    # it flew until the timeout, then stopped: 0.6 s at speed 4 is 2.4 s of flight at up to 1 m/s
+    # (0.5 s of it accelerating at 2 m/s²), so ≥ 1.9 m; stopping at half the timeout flies < 1 m
+    assert driver.telemetry.position_m[0] - x0 > 1.5
     x = driver.telemetry.position_m[0]
     time.sleep(0.4)
     assert abs(driver.telemetry.position_m[0] - x) < 0.1  # and holds
@@ -124,13 +132,52 @@ def test_arming_rules_and_message_interval(pair_factory):
     driver.disarm()
     assert wait_for(lambda: not driver.armed, 3.0)
     got = []
-    driver.link.mav.set_callback(lambda m: got.append((time.monotonic(), m.get_type())))
+    driver.link.mav.set_callback(lambda m: got.append(m.get_type()))
     driver.request_message_interval(M.MAVLINK_MSG_ID_ATTITUDE, 50.0)
-    time.sleep(1.0)
-    stamps = [t for t, k in got if k == "ATTITUDE"]
-    assert len(stamps) >= 30  # about 50 Hz now (was 10 Hz)
+    assert _emu.emulator.streams_hz[M.MAVLINK_MSG_ID_ATTITUDE] == 50.0  # acked: the stream's rate is set
+    assert wait_for(lambda: got.count("ATTITUDE") >= 5, 5.0)  # and it streams (its rate: the next test)
     with pytest.raises(CommandRejectedError):
         driver.request_message_interval(99999 % 65536, 1.0)
+
+
+class _SentLink:
+    """A link that keeps what the emulator sends and receives nothing."""
+
+    def __init__(self) -> None:
+        self.sent: list = []
+
+    def send(self, msg) -> None:
+        self.sent.append(msg)
+
+    def recv(self, timeout_s: float = 0.0) -> list:
+        return []
+
+    def close(self) -> None:
+        pass
+
+
+def test_a_stream_runs_at_the_interval_set_on_the_emulators_clock(monkeypatch):
+    """The stream schedule against a simulated clock (1 ms ticks): 10 Hz by default, 50 Hz once
+    SET_MESSAGE_INTERVAL asks for 20 000 µs, off for -1 (no dependence on how fast the machine is)."""
+    clock = {"s": 1000.0}
+    monkeypatch.setattr(emulator_module, "time", SimpleNamespace(monotonic=lambda: clock["s"], sleep=time.sleep))
+    link = _SentLink()
+    emu = emulator_module.VehicleEmulator(emulator_module.EmulatorConfig(), link)
+
+    def attitudes_in(seconds: float) -> int:
+        link.sent.clear()
+        for _ in range(round(seconds * 1000)):
+            clock["s"] += 0.001
+            emu._send_due()
+        return sum(1 for m in link.sent if m.get_type() == "ATTITUDE")
+
+    attitudes_in(0.5)  # past the first sends of every stream
+    assert attitudes_in(2.0) == 20
+    emu.handle_command(M.MAV_CMD_SET_MESSAGE_INTERVAL, [float(M.MAVLINK_MSG_ID_ATTITUDE), 20_000.0, 0, 0, 0, 0, 0])
+    attitudes_in(0.1)
+    assert attitudes_in(2.0) == 100
+    emu.handle_command(M.MAV_CMD_SET_MESSAGE_INTERVAL, [float(M.MAVLINK_MSG_ID_ATTITUDE), -1.0, 0, 0, 0, 0, 0])
+    assert attitudes_in(1.0) == 0
 
 
 def test_command_retries_survive_lost_packets(pair_factory):
