@@ -47,7 +47,9 @@ class OneNodeHarness:
         while not self.stop.is_set():
             self.node.poll_once(0.005)
 
-    def run(self, wall_s: float, period_s: float = 0.25) -> None:
+    def run(self, wall_s: float, period_s: float = 0.25, until=None) -> None:
+        """Step the medium every ``period_s`` for ``wall_s``, or only until ``until()`` holds (then the
+        test waits for an event, however slowly a loaded machine gets there, instead of a fixed time)."""
         m = self.medium
         positions = m.scenario.initial_positions_m()
         for i in range(m.n):
@@ -60,7 +62,7 @@ class OneNodeHarness:
             m.start()
         end = time.monotonic() + wall_s
         next_step = time.monotonic() + period_s
-        while time.monotonic() < end:
+        while time.monotonic() < end and not (until is not None and until()):
             m._receive(0.01)
             self.modes.append(self.emu.emulator.mode)
             if time.monotonic() >= next_step and self.stepping.is_set():
@@ -91,10 +93,11 @@ def test_watchdog_rules():
 def test_vehicle_heartbeat_loss_holds_then_lands():
     h = OneNodeHarness(heartbeat_timeout_s=2.2, land_after_s=1.5)  # heartbeats come at 1 Hz
     try:
-        h.run(4.0)
+        h.run(60.0, until=lambda: h.node.stats.periods >= 5 and h.emu.emulator.mode == "OFFBOARD")
         assert h.node.stats.periods >= 5 and h.emu.emulator.mode == "OFFBOARD"
+        assert not h.node.stats.failsafe_events
         h.emu.emulator.heartbeat = lambda: None  # the autopilot's heartbeat stops; commands still work
-        h.run(6.5)
+        h.run(60.0, until=lambda: len(h.node.stats.failsafe_events) >= 2 and "LAND" in h.modes)
         events = [state for _, state, _ in h.node.stats.failsafe_events]
         assert events[:2] == [SAFE_HOLD, SAFE_LAND], h.node.stats.failsafe_events
         assert "heartbeat" in h.node.stats.failsafe_events[0][2]
@@ -112,7 +115,8 @@ def test_vehicle_heartbeat_loss_holds_then_lands():
 def test_stale_solution_holds_and_forged_or_replayed_peers_are_dropped():
     h = OneNodeHarness(solution_timeout_s=1.0, land_after_s=30.0)
     try:
-        h.run(3.0)
+        h.run(60.0, until=lambda: h.node.stats.periods >= 3 and h.emu.emulator.mode == "OFFBOARD")
+        assert h.node.safety_state == SAFE_OK and not h.node.stats.failsafe_events
         # forged, replayed and malformed packets at the node's peer port
         good = PeerCodec(KEY, 0, 8)
         forger = PeerCodec(b"x" * 32, 0, 8)
@@ -122,14 +126,14 @@ def test_stale_solution_holds_and_forged_or_replayed_peers_are_dropped():
         for data in (packet, packet, forger.encode(h.medium.period, np.zeros(64)), b"\x00" * 10):
             sock.sendto(data, addr)
         h.stepping.clear()  # the medium stops: no measurement, the solution goes stale
-        h.run(2.5)
+        h.run(60.0, until=lambda: h.node.peers.codec.counters.malformed >= 1 and h.emu.emulator.mode == "LOITER")
         c = h.node.peers.codec.counters
         assert (c.accepted, c.replayed, c.forged, c.malformed) == (1, 1, 1, 1)
         assert [s for _, s, _ in h.node.stats.failsafe_events][:1] == [SAFE_HOLD]
         assert "solution stale" in h.node.stats.failsafe_events[0][2]
         assert h.emu.emulator.mode == "LOITER"
         h.stepping.set()  # fresh solutions again: back to offboard control
-        h.run(3.0)
+        h.run(60.0, until=lambda: h.node.safety_state == SAFE_OK and h.emu.emulator.mode == "OFFBOARD")
         assert h.node.safety_state == SAFE_OK and h.emu.emulator.mode == "OFFBOARD"
         h.stop.set()
         h.thread.join(timeout=5)
