@@ -36,14 +36,19 @@ def color_for(name: str, index: int) -> str:
     return CONTROLLER_COLORS.get(base, f"C{index % 10}")
 
 
-def legend_outside(fig: Figure, axes: Sequence | None = None, title: str | None = None, fontsize: float = 8,
-                   ncols: int = 1) -> None:
-    """One legend for ``axes`` (default: all of the figure's), to the right of the figure, outside
-    every axes; an entry per label (the first artist drawn with it)."""
+def _labelled_artists(axes: Sequence) -> dict[str, object]:
+    """Label -> the first artist drawn with it, over ``axes`` (one legend entry per label)."""
     handles: dict[str, object] = {}
-    for ax in axes if axes is not None else fig.axes:
+    for ax in axes:
         for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
             handles.setdefault(label, handle)
+    return handles
+
+
+def legend_outside(fig: Figure, axes: Sequence | None = None, title: str | None = None, fontsize: float = 8,
+                   ncols: int = 1) -> None:
+    """One legend for ``axes`` (default: all of the figure's), right of the figure, outside every axes."""
+    handles = _labelled_artists(fig.axes if axes is None else axes)
     if handles:
         fig.legend(list(handles.values()), list(handles), loc="outside right upper", title=title,
                    fontsize=fontsize, title_fontsize=fontsize, ncols=ncols)
@@ -52,10 +57,7 @@ def legend_outside(fig: Figure, axes: Sequence | None = None, title: str | None 
 def legend_beside(ax, sources: Sequence | None = None, fontsize: float = 7, ncols: int = 1) -> None:
     """A legend of ``sources``' artists (default: ``ax``'s) just right of ``ax``, outside it (for a row of
     panels whose series differ from the other rows')."""
-    handles: dict[str, object] = {}
-    for source in sources if sources is not None else [ax]:
-        for handle, label in zip(*source.get_legend_handles_labels(), strict=True):
-            handles.setdefault(label, handle)
+    handles = _labelled_artists([ax] if sources is None else sources)
     if handles:
         ax.legend(list(handles.values()), list(handles), fontsize=fontsize, ncols=ncols, loc="upper left",
                   bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)

@@ -37,3 +37,26 @@ def test_a_failed_cell_and_a_never_settling_run_get_their_own_marks(tmp_path):
         objective="max_log_rate")), body, files, {}, "3 runs").read_text()
     assert "percentile bootstrap" in report
     assert f"`{FAILED_MARK}`: no run of the cell finished" in report and f"`{NEVER_SETTLES_MARK}`:" in report
+
+
+def test_a_legend_outside_covers_no_axes():
+    import numpy as np
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from experiments.plots import legend_beside, legend_outside
+
+    fig = Figure(figsize=(8, 3), layout="constrained")
+    left, right = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
+    for ax in (left, right):
+        for k in range(4):
+            ax.plot(np.arange(10), np.arange(10) * k, label=f"scheme {k}")
+    legend_outside(fig)
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    box = fig.legends[0].get_window_extent()
+    assert len(fig.legends[0].get_texts()) == 4  # one entry per label over both panels
+    assert not any(box.overlaps(ax.get_window_extent()) for ax in (left, right))
+    legend_beside(left, [left, right])
+    canvas.draw()
+    assert not left.get_legend().get_window_extent().overlaps(left.get_window_extent())
