@@ -46,11 +46,12 @@ def _labelled_artists(axes: Sequence) -> dict[str, object]:
 
 
 def legend_outside(fig: Figure, axes: Sequence | None = None, title: str | None = None, fontsize: float = 8,
-                   ncols: int = 1) -> None:
-    """One legend for ``axes`` (default: all of the figure's), right of the figure, outside every axes."""
+                   ncols: int = 1, loc: str = "outside right upper") -> None:
+    """One legend for ``axes`` (default: all of the figure's), outside every axes (``loc``: a constrained
+    layout's "outside ..." place, right of the figure by default)."""
     handles = _labelled_artists(fig.axes if axes is None else axes)
     if handles:
-        fig.legend(list(handles.values()), list(handles), loc="outside right upper", title=title,
+        fig.legend(list(handles.values()), list(handles), loc=loc, title=title,
                    fontsize=fontsize, title_fontsize=fontsize, ncols=ncols)
 
 
@@ -84,7 +85,7 @@ def grouped_bars(path: Path, title: str, groups: Sequence[str], series: Mapping[
     """One group of bars per scenario, one bar per scheme, whiskers from each estimate's interval (which
     need not be symmetric: a bootstrap interval within the quantity's bounds); a cell with no finished
     run has no bar but the `FAILED_MARK` (Fig. 7 / Fig. 12 style)."""
-    fig = Figure(figsize=(max(6.0, 1.3 * len(groups) + 3.5), 4.2), layout="constrained")
+    fig = Figure(figsize=(max(6.0, 1.3 * len(groups) + 2.5), 4.6), layout="constrained")
     ax = fig.add_subplot(1, 1, 1)
     names = list(series)
     width = 0.8 / max(1, len(names))
@@ -106,7 +107,7 @@ def grouped_bars(path: Path, title: str, groups: Sequence[str], series: Mapping[
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.grid(axis="y", alpha=0.3)
-    legend_outside(fig, title="scheme")
+    legend_outside(fig, title="scheme", ncols=min(len(names), 5), loc="outside lower center")  # clear of the title
     return save(fig, path)
 
 
