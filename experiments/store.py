@@ -22,7 +22,7 @@ import platform
 import subprocess
 import sys
 from collections.abc import Iterable, Sequence
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -129,7 +129,7 @@ class ResultStore:
 
     def write_manifest(self, specs: Sequence[RunSpec], command: Sequence[str], extra: dict[str, Any]) -> Path:
         manifest = {
-            "created_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+            "created_utc": datetime.now(UTC).isoformat(timespec="seconds"),
             "command": list(command),
             "package": "swarmcontrol",
             "package_version": package_version(),
