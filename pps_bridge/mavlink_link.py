@@ -95,6 +95,7 @@ class MavlinkUdpLink:
             except Exception:  # pymavlink raises MAVError and struct errors on some junk
                 self.bad_packets += 1
                 msgs = []
+            self._reset_parser()  # a datagram holds whole frames: a partial one must not eat the next datagram
             for m in msgs:
                 if m.get_type() == "BAD_DATA":
                     self.bad_packets += 1
@@ -104,6 +105,16 @@ class MavlinkUdpLink:
         return out
 
     _learns = False
+
+    def _reset_parser(self) -> None:
+        """Drop whatever the parser kept of an incomplete frame (pymavlink's initial parser state)."""
+        mav = self.mav
+        if mav.buf_len():
+            self.bad_packets += 1
+        mav.buf = bytearray()
+        mav.buf_index = 0
+        mav.expected_length = mavlink2.HEADER_LEN_V1 + 2
+        mav.have_prefix_error = False
 
     def close(self) -> None:
         self.sock.close()
