@@ -114,7 +114,8 @@ class Bench:
         if self.emu.personality == "ardupilot":
             assert self.set_mode("GUIDED") == M.MAV_RESULT_ACCEPTED
         assert self.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
-        assert self.command(M.MAV_CMD_NAV_TAKEOFF, *[0.0] * 6, altitude_m) == M.MAV_RESULT_ACCEPTED
+        result = self.command(M.MAV_CMD_NAV_TAKEOFF, *[0.0] * 6, altitude_m)
+        assert result == M.MAV_RESULT_ACCEPTED, list(self.emu.statustexts)
         assert self.until(lambda: self.emu.takeoff_alt_m is None and not self.emu.landed, vehicle_s=30)
 
     def stream(self, msg_factory, *, wall_s: float, until=None) -> bool:
