@@ -5,8 +5,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -15,6 +17,7 @@ from typing import Any
 
 from pps_bridge.emulator import DEFAULT_BASE_PORT, EmulatorConfig, VehicleEmulator
 from pps_bridge.errors import BridgeError
+from pps_bridge.mavlink_link import MavlinkUdpLink
 from pps_bridge.modes import PERSONALITIES
 from pps_bridge.swarm import KEY_ENV, PERSONALITY_MIXES, SwarmLaunch, personality_of, run_swarm
 
@@ -174,6 +177,8 @@ def emulate_parser() -> argparse.ArgumentParser:
                    help="px4, ardupilot, or mixed (even indices PX4, odd ArduPilot)")
     p.add_argument("--base-port", type=int, default=DEFAULT_BASE_PORT, help="vehicle i sends to base + i")
     p.add_argument("--host", default="127.0.0.1", help="where the vehicle sends its stream")
+    p.add_argument("--local-port", type=int, default=0,
+                   help="the UDP port vehicle --index binds (PX4 SITL: 14580 + index; 0: any free port)")
     p.add_argument("--speed", type=float, default=1.0, help="flight time runs this many times faster than wall time")
     p.add_argument("--duration", type=float, default=None, help="stop after this many wall seconds")
     p.add_argument("--physics-hz", type=float, default=50.0,
@@ -185,10 +190,36 @@ def emulate_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _emulate_args_error(args: argparse.Namespace) -> str | None:
+    """The first bad flag, as one line naming it and what it may be (None: all good)."""
+    if args.count < 1:
+        return f"--count: got {args.count}; allowed: an integer >= 1"
+    last = args.index + args.count - 1
+    if not 0 <= args.index <= 254 or last > 254:
+        return f"--index: got {args.index}; allowed: an integer in [0, {255 - args.count}] (system id = index + 1)"
+    if not 1 <= args.base_port <= 65535 - last:
+        return f"--base-port: got {args.base_port}; allowed: an integer in [1, {65535 - last}] (vehicle i sends to " \
+               f"base + i)"
+    if not (math.isfinite(args.speed) and args.speed > 0):
+        return f"--speed: got {args.speed}; allowed: a finite number > 0 (flight seconds per wall second)"
+    if not (math.isfinite(args.physics_hz) and args.physics_hz > 0):
+        return f"--physics-hz: got {args.physics_hz}; allowed: a finite number > 0 (Hz)"
+    if args.duration is not None and not args.duration >= 0:
+        return f"--duration: got {args.duration}; allowed: a number of seconds >= 0"
+    if not 0 <= args.local_port <= 65535 or (args.local_port and args.count > 1):
+        return f"--local-port: got {args.local_port}; allowed: 0 (any free port) or a port in [1, 65535], one vehicle"
+    try:
+        socket.getaddrinfo(args.host, None, socket.AF_INET, socket.SOCK_DGRAM)
+    except (OSError, UnicodeError):
+        return f"--host: got {args.host!r}; allowed: an IPv4 address or a resolvable host name"
+    return None
+
+
 def emulate_main(argv: list[str] | None = None) -> int:
     args = emulate_parser().parse_args(argv)
-    if args.count < 1:
-        print("swarmcontrol-emulate: --count: allowed: an integer >= 1", file=sys.stderr)
+    problem = _emulate_args_error(args)
+    if problem is not None:
+        print(f"swarmcontrol-emulate: {problem}", file=sys.stderr)
         return 2
     if args.count > 1:
         children = []
@@ -223,7 +254,15 @@ def emulate_main(argv: list[str] | None = None) -> int:
     except BridgeError as err:
         print(f"swarmcontrol-emulate: {err}", file=sys.stderr)
         return 2
-    emulator = VehicleEmulator(config, target=(args.host, args.base_port + args.index))
+    target = (args.host, args.base_port + args.index)
+    try:
+        link = MavlinkUdpLink(("0.0.0.0" if args.host != "127.0.0.1" else "127.0.0.1", args.local_port), target,
+                              source_system=config.index + 1, source_component=1)
+    except OSError as err:
+        print(f"swarmcontrol-emulate: --local-port: {args.local_port} cannot be bound ({err.strerror}); allowed: "
+              "a free UDP port, or 0 (any)", file=sys.stderr)
+        return 2
+    emulator = VehicleEmulator(config, link)
     if args.mute_heartbeat_after is not None:
         _mute_heartbeat(emulator, args.mute_heartbeat_after)
     stop = _stop_on_signals()
