@@ -1,7 +1,8 @@
 """MAVSDK (the native ``mavsdk`` >= 4 binding; skipped where it is not installed) against the emulator:
 health, missions (upload, start, abort by hold, resume, finish), goto, geofence upload/clear,
 offboard velocity in NED and body frames, and RTL, on both personalities where MAVSDK supports them.
-Outcomes are read off the emulated vehicle (its state, in vehicle time) with generous wall timeouts."""
+Outcomes are read off the emulated vehicle (its state, in vehicle time) with generous wall timeouts.
+The longer flights are marked slow (`pytest -m slow`); health, geofence and a goto run by default."""
 
 from __future__ import annotations
 
@@ -77,6 +78,7 @@ def test_health_all_ok_and_a_3d_fix(connected, personality):
     assert position.latitude_deg == pytest.approx(vehicle.config.home_lat_deg, abs=1e-5)
 
 
+@pytest.mark.slow
 def test_px4_mission_upload_start_pause_resume_finish(connected):
     from mavsdk.plugins.action import Action
     from mavsdk.plugins.mission import Mission, MissionItem, MissionPlan
@@ -111,7 +113,7 @@ def test_px4_mission_upload_start_pause_resume_finish(connected):
     assert vehicle.mission_items() == []
 
 
-@pytest.mark.parametrize("personality", ["px4", "ardupilot"])
+@pytest.mark.parametrize("personality", ["px4", pytest.param("ardupilot", marks=pytest.mark.slow)])
 def test_goto_location(connected, personality):
     system, vehicle = connected(personality)
     act, _tel = _airborne(system, vehicle)
@@ -136,6 +138,7 @@ def test_geofence_upload_and_clear(connected, personality):
     assert vehicle.fence.empty
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("personality", ["px4", "ardupilot"])
 def test_offboard_velocity_ned_and_body(connected, personality):
     from mavsdk.plugins.offboard import Offboard, VelocityBodyYawspeed, VelocityNedYaw
@@ -160,6 +163,7 @@ def test_offboard_velocity_ned_and_body(connected, personality):
     off.stop()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("personality", ["px4", "ardupilot"])
 def test_return_to_launch_lands_at_home_and_disarms(connected, personality):
     system, vehicle = connected(personality, rtl_altitude_m=3.5, speed=10.0)
