@@ -26,9 +26,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
-import os
 import socket
-import tempfile
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -42,6 +40,7 @@ from swarm_env.environment.config import EnvConfig
 from swarm_env.environment.observations import build_views
 from swarm_env.environment.spaces import POSITION_MARGIN_M, Layout, action_space
 from swarm_env.environment.world import SwarmWorld
+from swarm_env.files import atomic_path
 from swarm_env.flight.base import FlightSetpoints, FlightState, make_state
 from swarm_env.scenario import Scenario
 from swarm_env.scenarios import get as get_scenario
@@ -306,14 +305,7 @@ class RadioMedium:
 
 
 def write_json_atomic(path: str, data: Any) -> None:
-    """Write JSON to a temporary file in the same folder, then rename it over ``path``."""
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=".json")
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(data, f)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    """Write JSON to a temporary file beside ``path`` (mode set by the umask, as ``open()`` gives), then
+    rename it over ``path``: readers see the old file or the new one, never half of one."""
+    with atomic_path(path, ".json") as tmp, open(tmp, "w") as f:
+        json.dump(data, f)
