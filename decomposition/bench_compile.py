@@ -24,6 +24,7 @@ from decomposition.compile import clear_symbolic_caches, compile_directive
 from decomposition.directive import Directive
 from decomposition.state import NetworkState
 from swarm_env import scenarios
+from swarm_env.arguments import integer
 
 DIRECTIVE = Directive(objective="min_power", layers=("motion", "physical", "network"),
                       constraints={"min_sinr_db": 10.0})
@@ -51,7 +52,7 @@ def recompile_once(scenario, state, speed_mps: float) -> float:
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m decomposition.bench_compile",
                                      description=__doc__.splitlines()[0])
-    parser.add_argument("--sizes", type=int, nargs="+", default=list(DEFAULT_SIZES),
+    parser.add_argument("--sizes", type=integer(2, note="drones"), nargs="+", default=list(DEFAULT_SIZES),
                         help="generated swarm sizes timed after s1, in drones (default "
                              f"{' '.join(map(str, DEFAULT_SIZES))}; each >= 2)")
     return parser
@@ -61,9 +62,6 @@ def main(argv: Sequence[str] | None = None) -> None:
     """Parse the options (``--help`` and a bad option stop here, before any timing) and print the table."""
     parser = _parser()
     args = parser.parse_args(argv)
-    bad = [n for n in args.sizes if n < 2]
-    if bad:
-        parser.error(f"--sizes: got {' '.join(map(str, bad))}; allowed: integers >= 2 (drones)")
     cases = [("s1", scenarios.get("s1")), *((f"swarm{n}", scenarios.swarm(n)) for n in args.sizes)]
     print(f"{'scenario':>10} {'nodes':>6} {'state (s)':>10} {'cold (s)':>9} {'warm (s)':>9} {'recompile (s)':>14}")
     for name, scenario in cases:

@@ -51,6 +51,7 @@ from decomposition.solvers import make_node_solver
 from decomposition.solvers.base import NodeInputs, NodeSolution, NodeSolver
 from decomposition.state import LinkSet, NetworkState
 from swarm_env import scenarios
+from swarm_env.arguments import integer, number
 from swarm_env.benchmarking import MISSED, misses_target
 from swarm_env.scenario import Scenario
 
@@ -347,19 +348,17 @@ def report(results: Sequence[SizeResult], checkpoints: Sequence[int], seed: int,
 
 def main(argv: Sequence[str] | None = None) -> str:
     """Run the benchmark, print and return its tables."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--sizes", type=int, nargs="+", default=[8, 100, 1000])
-    parser.add_argument("--iterations", type=int, nargs="+", default=[100, 500, 2000])
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--max-seconds", type=float, default=3600.0, help="wall-time budget per size")
-    parser.add_argument("--control-range-db", type=float, default=CONTROL_RANGE_DB,
+    parser = argparse.ArgumentParser(prog="python -m decomposition.benchmark", description=__doc__.splitlines()[0])
+    parser.add_argument("--sizes", type=integer(2, note="drones; 8 is s3"), nargs="+", default=[8, 100, 1000])
+    parser.add_argument("--iterations", type=integer(1), nargs="+", default=[100, 500, 2000],
+                        help="checkpoints of the batch run")
+    parser.add_argument("--seed", type=integer(0, note="random seeds are non-negative"), default=0)
+    parser.add_argument("--max-seconds", type=number(above=0, unit="s"), default=3600.0,
+                        help="wall-time budget per size")
+    parser.add_argument("--control-range-db", type=number(unit="dB"), default=CONTROL_RANGE_DB,
                         help="SNR at full power down to which a neighbor hears a control broadcast")
     args = parser.parse_args(argv)
     checkpoints = sorted(set(args.iterations))
-    if checkpoints[0] < 1 or not math.isfinite(args.max_seconds) or args.max_seconds <= 0:
-        parser.error("iterations must be >= 1 and --max-seconds a positive number")
-    if not math.isfinite(args.control_range_db):
-        parser.error("--control-range-db must be a finite number of dB")
     results = []
     for n in tqdm(args.sizes, desc="sizes", unit="size", file=sys.stderr):
         results.append(bench_size(n, checkpoints, args.seed, args.max_seconds, args.control_range_db))

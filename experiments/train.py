@@ -21,6 +21,9 @@ DEFAULTS = {
 }
 
 
+BASELINES = ("swarmcontrol", "jotp", "best_response")  # the message-passing schemes evaluated beside the model
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m experiments.train", description=__doc__.splitlines()[0])
     add = p.add_argument
@@ -73,6 +76,11 @@ def _config(args: argparse.Namespace):
     message_size = args.message_size
     if message_size is None:
         message_size = teacher_message_size(_value(args, "scenario"), _value(args, "physics"))
+    else:  # the baselines evaluated in the same env must fit their messages (else: a failure after training)
+        need = teacher_message_size(_value(args, "scenario"), _value(args, "physics"), schemes=BASELINES, floor=1)
+        if message_size < need:
+            raise SystemExit(f"--message-size: got {message_size}; allowed: an integer >= {need} (what "
+                             f"{', '.join(BASELINES)} need on {_value(args, 'scenario')})")
     try:
         seeds = tuple(int(s) for s in str(_value(args, "eval_seeds")).split(",") if s.strip())
     except ValueError:

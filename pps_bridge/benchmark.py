@@ -36,6 +36,7 @@ from pps_bridge.mavlink_link import udpin
 from pps_bridge.motion_driver import MavlinkMotionDriver, VehicleTelemetry
 from pps_bridge.safety import SetpointGuard
 from pps_bridge.swarm import free_base_port, personality_of
+from swarm_env.arguments import integer, number
 
 M = mavlink2
 
@@ -152,7 +153,7 @@ def run(drones: int, seconds: float, telemetry_hz: float, stream_hz: float,
         steps = lockstep_rates(drivers, lockstep_steps) if lockstep_steps > 0 else [(float("nan"),) * 2] * drones
         rows = []
         for k, (d, p) in enumerate(zip(drivers, probes, strict=True)):
-            lat = np.array(p.latency_s) * 1e3
+            lat = np.array(p.latency_s or [np.nan]) * 1e3  # nan, not a crash, when no telemetry came back
             received = (counts1[k] - counts0[k]) / wall if None not in (counts0[k], counts1[k]) else float("nan")
             rows.append({"drone": k, "personality": d.personality, "latency_p50_ms": float(np.median(lat)),
                          "latency_p95_ms": float(np.percentile(lat, 95)), "latency_max_ms": float(lat.max()),
@@ -171,11 +172,15 @@ def run(drones: int, seconds: float, telemetry_hz: float, stream_hz: float,
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m pps_bridge.benchmark", description=__doc__.split("\n")[0])
-    ap.add_argument("--drones", type=int, default=8)
-    ap.add_argument("--seconds", type=float, default=10.0)
-    ap.add_argument("--telemetry-hz", type=float, default=50.0)
-    ap.add_argument("--stream-hz", type=float, default=10.0)
-    ap.add_argument("--lockstep-steps", type=int, default=200, help="lockstep steps per drone (0: skip)")
+    ap.add_argument("--drones", type=integer(1, 255, note="one MAVLink system id each"), default=8,
+                    help="emulated vehicles (default 8)")
+    ap.add_argument("--seconds", type=number(minimum=1, unit="s"), default=10.0, help="measured flight time")
+    ap.add_argument("--telemetry-hz", type=number(above=0, unit="Hz"), default=50.0,
+                    help="LOCAL_POSITION_NED rate asked of each vehicle")
+    ap.add_argument("--stream-hz", type=number(above=2, unit="Hz; PX4 leaves offboard below 2 Hz"), default=10.0,
+                    help="setpoint stream rate")
+    ap.add_argument("--lockstep-steps", type=integer(0, note="0: skip"), default=200,
+                    help="lockstep steps per drone (0: skip)")
     args = ap.parse_args(argv)
     rows = run(args.drones, args.seconds, args.telemetry_hz, args.stream_hz, args.lockstep_steps)
     print(f"{args.drones} drones, LOCAL_POSITION_NED at {args.telemetry_hz:g} Hz, stream {args.stream_hz:g} Hz, "

@@ -21,6 +21,7 @@ from tqdm import tqdm
 import swarm_env
 from pps_bridge.compare import simulate, tail_mean
 from pps_bridge.errors import bridge_error
+from swarm_env.arguments import integer, number
 
 
 def perturbed(scenario: swarm_env.Scenario, sigma_m: float, seed: int) -> swarm_env.Scenario:
@@ -60,10 +61,11 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m pps_bridge.sensitivity", description=__doc__.split("\n")[0])
     ap.add_argument("--scenario", default="s5")
     ap.add_argument("--controller", default="swarmcontrol")
-    ap.add_argument("--sigmas", type=float, nargs="+", default=[1e-6, 1e-4, 1e-3, 5e-3, 2e-2])
-    ap.add_argument("--draws", type=int, default=6)
-    ap.add_argument("--periods", type=int, default=30)
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--sigmas", type=number(minimum=0, unit="m"), nargs="+", default=[1e-6, 1e-4, 1e-3, 5e-3, 2e-2],
+                    help="start-position standard deviations of the free relays (m)")
+    ap.add_argument("--draws", type=integer(1), default=6, help="perturbed runs per sigma")
+    ap.add_argument("--periods", type=integer(1), default=30, help="control periods per run")
+    ap.add_argument("--seed", type=integer(0, note="random seeds are non-negative"), default=0)
     args = ap.parse_args(argv)
     try:
         rows = sensitivity(args.scenario, args.controller, args.sigmas, args.draws, args.periods, args.seed)

@@ -19,6 +19,7 @@ import numpy as np
 from tqdm import tqdm
 
 import swarm_env
+from swarm_env.arguments import integer
 from swarm_env.benchmarking import target_mark, with_target
 from swarm_env.scenario import Scenario
 
@@ -83,16 +84,12 @@ def format_radio_line(obstacles: int, ms: float, target_ms: float = TARGET_RADIO
 
 def main(argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m swarm_env.benchmark", description=__doc__.splitlines()[0])
-    parser.add_argument("--sizes", type=int, nargs="+", default=[8, 32, 128])
+    parser.add_argument("--sizes", type=integer(2, note="drones"), nargs="+", default=[8, 32, 128])
     parser.add_argument("--backends", nargs="+", default=["kinematic", "pybullet"], choices=["kinematic", "pybullet"])
-    parser.add_argument("--periods", type=int, default=10, help="env steps (control periods) per measurement")
-    parser.add_argument("--radio-nodes", type=int, default=1000)
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--periods", type=integer(1), default=10, help="env steps (control periods) per measurement")
+    parser.add_argument("--radio-nodes", type=integer(1, note="nodes"), default=1000)
+    parser.add_argument("--seed", type=integer(0, note="random seeds are non-negative"), default=0)
     args = parser.parse_args(argv)
-    if any(n < 2 for n in args.sizes):
-        parser.error("--sizes: every size must be >= 2")
-    if args.periods < 1:
-        parser.error("--periods: must be >= 1")
 
     rows = []
     jobs = [(b, n) for b in args.backends for n in args.sizes]

@@ -19,6 +19,7 @@ import time
 from dataclasses import dataclass
 
 from experiments.rl.envs import EnvSpec, make_vec_env
+from swarm_env.arguments import integer, integers
 
 
 @dataclass(frozen=True)
@@ -78,17 +79,14 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m experiments.rl.benchmark", description=__doc__.splitlines()[0])
     p.add_argument("--scenario", default="toy")
     p.add_argument("--physics", default="kinematic", choices=("kinematic", "pybullet"))
-    p.add_argument("--num-envs", type=int, default=4, help="env copies (default 4)")
-    p.add_argument("--cpus", default="1,2", help="comma-separated num_cpus values (1 = in-process; default 1,2)")
-    p.add_argument("--sample-steps", type=int, default=200, help="vector steps timed for sampling")
-    p.add_argument("--learn-timesteps", type=int, default=4096, help="SB3 timesteps timed for PPO.learn")
-    p.add_argument("--torch-threads", type=int, default=1)
+    p.add_argument("--num-envs", type=integer(1), default=4, help="env copies (default 4)")
+    p.add_argument("--cpus", type=integers(1), default=[1, 2],
+                   help="comma-separated num_cpus values (1 = in-process; default 1,2)")
+    p.add_argument("--sample-steps", type=integer(1), default=200, help="vector steps timed for sampling")
+    p.add_argument("--learn-timesteps", type=integer(1), default=4096, help="SB3 timesteps timed for PPO.learn")
+    p.add_argument("--torch-threads", type=integer(1), default=1)
     args = p.parse_args(argv)
-    try:
-        cpus = [int(c) for c in args.cpus.split(",") if c.strip()]
-    except ValueError:
-        print(f"error: --cpus: got {args.cpus!r}; allowed: comma-separated integers >= 1", file=sys.stderr)
-        return 2
+    cpus = args.cpus
     import torch
 
     torch.set_num_threads(args.torch_threads)

@@ -62,6 +62,7 @@ class EnvSpec:
         return SeededFlatEnv(self.make(), seed)
 
 
+NEEDS_SCENARIO = ("swarmcontrol", "jotp")  # the schemes built with the env's scenario (they compile a directive)
 SIZE_ERROR = re.compile(r"message_size: got \d+; allowed: >= (\d+)")
 
 
@@ -82,7 +83,8 @@ def teacher_message_size(scenario: str, physics: str = "kinematic", schemes: tup
         spec = controllers.spec_for(env, agent)
         for scheme in schemes:
             try:
-                controllers.make_policies(scheme, env, scenario=env.scenario)[agent].reset(agent, spec)
+                options = {"scenario": env.scenario} if scheme in NEEDS_SCENARIO else {}
+                controllers.make_policies(scheme, env, **options)[agent].reset(agent, spec)
             except ValueError as err:
                 match = SIZE_ERROR.search(str(err))
                 if match is None:

@@ -20,10 +20,9 @@ from tqdm import tqdm
 import controllers
 from controllers.base import Action, Observation, PolicySpec
 from controllers.rl_policy import action_decoder
-from experiments.rl.envs import EnvSpec
+from experiments.rl.envs import NEEDS_SCENARIO, EnvSpec
 
 BASELINES = ("random", "no_control", "best_response", "swarmcontrol", "jotp")
-NEEDS_SCENARIO = ("swarmcontrol", "jotp")
 
 
 class RandomFlatPolicy:

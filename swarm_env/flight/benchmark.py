@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from swarm_env.arguments import integer, number
 from swarm_env.flight import FLIGHT_BACKENDS, FlightConfig, FlightSetpoints, make_flight_backend
 from swarm_env.flight.base import MODE_POSITION, MODE_VELOCITY
 
@@ -96,12 +97,13 @@ def time_flight(backend: str, num_drones: int, sim_seconds: float = 5.0, seed: i
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m swarm_env.flight.benchmark",
+                                     description=__doc__.splitlines()[0])
     parser.add_argument("--backends", nargs="+", default=list(FLIGHT_BACKENDS), choices=FLIGHT_BACKENDS)
-    parser.add_argument("--drones", nargs="+", type=int, default=[8, 32, 128])
-    parser.add_argument("--sim-seconds", type=float, default=5.0)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--drones", nargs="+", type=integer(1, note="drones"), default=[8, 32, 128])
+    parser.add_argument("--sim-seconds", type=number(above=0, unit="simulated s"), default=5.0)
+    parser.add_argument("--seed", type=integer(0, note="random seeds are non-negative"), default=0)
+    parser.add_argument("--repeats", type=integer(1), default=3, help="runs per case (the best is shown)")
     args = parser.parse_args(argv)
     print(
         f"{'backend':>10} {'drones':>6} {'steps/s':>10} {'drone-steps/s':>14} {'RTF':>8} {'RTF(cpu)':>9} {'reset s':>8}"

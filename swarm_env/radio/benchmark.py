@@ -17,6 +17,7 @@ import time
 
 import numpy as np
 
+from swarm_env.arguments import integer
 from swarm_env.radio.model import RadioModel
 from swarm_env.radio.params import ChannelParams
 
@@ -68,15 +69,17 @@ def time_radio_update(
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("num_nodes", type=int, nargs="*", default=[100, 1000])
-    parser.add_argument("--obstacles", type=int, default=20, help="boxes in the obstacle cases")
-    parser.add_argument("--repeats", type=int, default=20)
-    parser.add_argument("--moving-obstacle-repeats", type=int, default=3, help="that case is slow")
+    parser = argparse.ArgumentParser(prog="python -m swarm_env.radio.benchmark",
+                                     description=__doc__.splitlines()[0])
+    parser.add_argument("num_nodes", type=integer(1, note="nodes"), nargs="*", default=[100, 1000],
+                        help="swarm sizes to time (default 100 1000)")
+    parser.add_argument("--obstacles", type=integer(0), default=20, help="boxes in the obstacle cases")
+    parser.add_argument("--repeats", type=integer(1), default=20, help="timed calls per case (median)")
+    parser.add_argument("--moving-obstacle-repeats", type=integer(1), default=3, help="that case is slow")
     args = parser.parse_args(argv)
     print(f"{'nodes':>6} {'obstacles':>9} {'motion':>7} {'median ms':>10}")
     for n in args.num_nodes:
-        for boxes in (0, args.obstacles):
+        for boxes in dict.fromkeys((0, args.obstacles)):  # once when --obstacles 0
             for moving in (False, True):
                 reps = args.moving_obstacle_repeats if (moving and boxes) else args.repeats
                 t = time_radio_update(n, repeats=reps, num_obstacles=boxes, moving=moving)

@@ -26,8 +26,8 @@ def test_help_prints_usage_and_runs_nothing(capsys, no_benchmark):
 
 @pytest.mark.parametrize(("argv", "expected"), [
     (["--bogus"], "unrecognized arguments: --bogus"),
-    (["--sizes", "1", "100"], "--sizes: got 1; allowed: integers >= 2 (drones)"),
-    (["--sizes", "many"], "argument --sizes: invalid int value: 'many'"),
+    (["--sizes", "1", "100"], "error: argument --sizes: got '1'; allowed: an integer >= 2 (drones)\n"),
+    (["--sizes", "many"], "error: argument --sizes: got 'many'; allowed: an integer >= 2 (drones)\n"),
 ])
 def test_bad_options_are_usage_errors(capsys, no_benchmark, argv, expected):
     with pytest.raises(SystemExit) as exc:
