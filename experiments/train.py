@@ -63,9 +63,9 @@ def _json_object(args: argparse.Namespace, name: str) -> dict:
     try:
         value = json.loads(_value(args, name))
     except json.JSONDecodeError as err:
-        raise SystemExit(f"{flag}: got {getattr(args, name)!r}; allowed: a JSON object ({err})") from None
+        raise ValueError(f"{flag}: got {getattr(args, name)!r}; allowed: a JSON object ({err})") from None
     if not isinstance(value, dict):
-        raise SystemExit(f"{flag}: got {getattr(args, name)!r}; allowed: a JSON object")
+        raise ValueError(f"{flag}: got {getattr(args, name)!r}; allowed: a JSON object")
     return value
 
 
@@ -79,12 +79,12 @@ def _config(args: argparse.Namespace):
     else:  # the baselines evaluated in the same env must fit their messages (else: a failure after training)
         need = teacher_message_size(_value(args, "scenario"), _value(args, "physics"), schemes=BASELINES, floor=1)
         if message_size < need:
-            raise SystemExit(f"--message-size: got {message_size}; allowed: an integer >= {need} (what "
+            raise ValueError(f"--message-size: got {message_size}; allowed: an integer >= {need} (what "
                              f"{', '.join(BASELINES)} need on {_value(args, 'scenario')})")
     try:
         seeds = tuple(int(s) for s in str(_value(args, "eval_seeds")).split(",") if s.strip())
     except ValueError:
-        raise SystemExit(f"--eval-seeds: got {args.eval_seeds!r}; allowed: comma-separated integers") from None
+        raise ValueError(f"--eval-seeds: got {args.eval_seeds!r}; allowed: comma-separated integers") from None
     algo_kwargs = _json_object(args, "algo_kwargs")
     env_options = _json_object(args, "env_options")
     env = EnvSpec(scenario=_value(args, "scenario"), objective=_value(args, "objective"),
@@ -103,7 +103,7 @@ def _resumed_config(args: argparse.Namespace):
 
     path = Path(_value(args, "out")) / "config.json"
     if not path.is_file():
-        raise SystemExit(f"--resume: no {path}; allowed: an --out folder of an earlier run")
+        raise ValueError(f"--resume: no {path}; allowed: an --out folder of an earlier run")
     config = TrainConfig.from_dict(json.loads(path.read_text()))
     changes = {k: getattr(args, k) for k in ("timesteps", "eval_every", "checkpoint_every", "num_cpus")
                if getattr(args, k) is not None}

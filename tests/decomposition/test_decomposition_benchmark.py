@@ -69,3 +69,19 @@ def test_ready_times_over_their_target_are_marked_missed(cold_s, warm_s, met):
     text = benchmark.report([_size(cold_s, warm_s)], [5], seed=0)
     row = next(line for line in text.splitlines() if line.split()[:2] == ["s3", "8"])
     assert row.split("|")[1].split()[-1] == met
+
+
+@pytest.mark.parametrize(("argv", "line"), [
+    (["--sizes", "0"], "argument --sizes: got '0'; allowed: an integer >= 2 (drones; 8 is s3)"),
+    (["--iterations", "5", "0"], "argument --iterations: got '0'; allowed: an integer >= 1"),
+    (["--seed", "-1"], "argument --seed: got '-1'; allowed: an integer >= 0 (random seeds are non-negative)"),
+    (["--max-seconds", "0"], "argument --max-seconds: got '0'; allowed: a finite number > 0 (s)"),
+    (["--max-seconds", "inf"], "argument --max-seconds: got 'inf'; allowed: a finite number > 0 (s)"),
+    (["--control-range-db", "nan"], "argument --control-range-db: got 'nan'; allowed: a finite number (dB)"),
+])
+def test_bad_inputs_are_one_line_usage_errors(capsys, monkeypatch, argv, line):
+    monkeypatch.setattr(benchmark, "bench_size", lambda *a, **k: pytest.fail("the benchmark ran"))
+    with pytest.raises(SystemExit) as exc:
+        benchmark.main(argv)
+    assert exc.value.code == 2
+    assert capsys.readouterr().err.splitlines()[-1] == f"python -m decomposition.benchmark: error: {line}"

@@ -36,3 +36,17 @@ def test_the_env_benchmark_marks_a_slow_radio_update_and_a_slow_pybullet_swarm()
     assert "target x" in header
     assert MISSED in slow and MISSED not in fast and MISSED not in kinematic
     assert slow.split()[:2] == ["pybullet", "8"]
+
+
+@pytest.mark.parametrize(("argv", "line"), [
+    (["--sizes", "8", "1"], "argument --sizes: got '1'; allowed: an integer >= 2 (drones)"),
+    (["--periods", "0"], "argument --periods: got '0'; allowed: an integer >= 1"),
+    (["--radio-nodes", "0"], "argument --radio-nodes: got '0'; allowed: an integer >= 1 (nodes)"),
+    (["--seed", "-1"], "argument --seed: got '-1'; allowed: an integer >= 0 (random seeds are non-negative)"),
+])
+def test_bad_inputs_are_one_line_usage_errors(capsys, monkeypatch, argv, line):
+    monkeypatch.setattr(benchmark, "time_env", lambda *a, **k: pytest.fail("the benchmark ran"))
+    with pytest.raises(SystemExit) as exc:
+        benchmark.main(argv)
+    assert exc.value.code == 2
+    assert capsys.readouterr().err.splitlines()[-1] == f"python -m swarm_env.benchmark: error: {line}"

@@ -23,6 +23,17 @@ def test_both_worker_settings_are_measured_and_printed(capsys):
     assert "in-proc" in table.splitlines()[1] and table.splitlines()[2].split()[0] == "2"
 
 
-def test_bad_cpus_are_named(capsys):
-    assert benchmark.main(["--cpus", "one"]) == 2
-    assert "--cpus" in capsys.readouterr().err
+@pytest.mark.parametrize(("argv", "line"), [
+    (["--cpus", "one"], "argument --cpus: got 'one'; allowed: comma-separated integers >= 1"),
+    (["--cpus", "1,0"], "argument --cpus: got '1,0'; allowed: comma-separated integers >= 1"),
+    (["--num-envs", "0"], "argument --num-envs: got '0'; allowed: an integer >= 1"),
+    (["--sample-steps", "0"], "argument --sample-steps: got '0'; allowed: an integer >= 1"),
+    (["--learn-timesteps", "-5"], "argument --learn-timesteps: got '-5'; allowed: an integer >= 1"),
+    (["--torch-threads", "0"], "argument --torch-threads: got '0'; allowed: an integer >= 1"),
+])
+def test_bad_inputs_are_one_line_usage_errors(capsys, monkeypatch, argv, line):
+    monkeypatch.setattr(benchmark, "measure", lambda *a, **k: pytest.fail("the benchmark ran"))
+    with pytest.raises(SystemExit) as exc:
+        benchmark.main(argv)
+    assert exc.value.code == 2
+    assert capsys.readouterr().err.splitlines()[-1] == f"python -m experiments.rl.benchmark: error: {line}"

@@ -93,14 +93,19 @@ def test_resume_continues_the_timestep_count_from_the_newest_checkpoint(tmp_path
 def test_the_cli_names_bad_options(tmp_path, capsys):
     assert train_cli.main(["--algo", "PPX", "--out", str(tmp_path / "x"), "--quiet"]) == 2
     assert "algo: got 'PPX'" in capsys.readouterr().err
-    with pytest.raises(SystemExit, match="--eval-seeds"):
-        train_cli.main(["--eval-seeds", "a,b", "--out", str(tmp_path / "y")])
-    with pytest.raises(SystemExit, match="--env-options"):
-        train_cli.main(["--env-options", "[1]", "--out", str(tmp_path / "w")])
+    # every refusal is one line and exit status 2 (a SystemExit with the message used to exit 1)
+    assert train_cli.main(["--eval-seeds", "a,b", "--out", str(tmp_path / "y")]) == 2
+    assert "error: --eval-seeds: got 'a,b'" in capsys.readouterr().err
+    assert train_cli.main(["--env-options", "[1]", "--out", str(tmp_path / "w")]) == 2
+    assert "error: --env-options: got '[1]'; allowed: a JSON object" in capsys.readouterr().err
+    # smaller than the baselines evaluated in the same env need: refused before training, not after it
+    assert train_cli.main(["--message-size", "3", "--out", str(tmp_path / "m"), "--quiet"]) == 2
+    assert capsys.readouterr().err.strip().startswith("error: --message-size: got 3; allowed: an integer >= ")
+    assert not (tmp_path / "m").exists()
     assert train_cli.main(["--env-options", '{"reward_split": "nope"}', "--out", str(tmp_path / "v"), "--quiet"]) == 2
     assert "reward_split" in capsys.readouterr().err
-    with pytest.raises(SystemExit, match="--resume"):
-        train_cli.main(["--resume", "--out", str(tmp_path / "none")])
+    assert train_cli.main(["--resume", "--out", str(tmp_path / "none")]) == 2
+    assert "error: --resume: no " in capsys.readouterr().err
     assert train_cli.main(["--timesteps", "0", "--out", str(tmp_path / "z"), "--quiet"]) == 2
     for flag, value in (("--seed", "-1"), ("--eval-seeds", "1,-2")):
         out = tmp_path / f"seed{flag}"
