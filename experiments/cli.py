@@ -52,11 +52,11 @@ def _parser(studies: Iterable[str] | None = None) -> argparse.ArgumentParser:
 
 
 def _add_study_arguments(p: argparse.ArgumentParser, name: str) -> None:
-    from experiments.engines import ENGINES, default_workers
+    """The study's options from `experiments.studies.options` (light: ``<study> --help`` imports no study)."""
+    from experiments.studies.options import ADD_ARGUMENTS, DESCRIPTIONS, ENGINES, default_workers
 
-    study = STUDIES[name]
-    p.description = (study.__doc__ or "").strip().splitlines()[0]
-    study.add_arguments(p)
+    p.description = DESCRIPTIONS[name]
+    ADD_ARGUMENTS[name](p)
     p.add_argument("--out", default=None, help=f"output folder (default results/{name})")
     p.add_argument("--workers", type=int, default=None,
                    help=f"parallel processes or Ray tasks (default: cores = {default_workers()})")

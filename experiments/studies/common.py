@@ -1,4 +1,4 @@
-"""Arguments every study shares, resolved against each study's own defaults."""
+"""Arguments every study shares, resolved against each study's own defaults (their definitions: `options`)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,6 @@ from typing import Any
 
 from experiments.episode import DIRECTIVE_SCHEMES
 from experiments.spec import (
-    DEFAULT_MIN_SINR_DB,
     UsageError,
     check_choice,
     check_layers,
@@ -19,47 +18,8 @@ from experiments.spec import (
     file_digest,
 )
 from experiments.stats import bootstrap_method_line
+from experiments.studies.options import Defaults
 from swarm_env.environment.config import PHYSICS
-
-
-@dataclass(frozen=True)
-class Defaults:
-    """A study's protocol: quick (the default) and ``--full`` (the paper's)."""
-
-    scenarios: tuple[str, ...]
-    controllers: tuple[str, ...]
-    seeds: int
-    periods: int
-    full_seeds: int
-    full_periods: int
-
-
-def add_sweep_arguments(parser: argparse.ArgumentParser, defaults: Defaults) -> None:
-    parser.add_argument("--scenarios", nargs="+", default=None,
-                        help=f"scenario names (default: {' '.join(defaults.scenarios)})")
-    parser.add_argument("--controllers", nargs="+", default=None,
-                        help=f"schemes (default: {' '.join(defaults.controllers)})")
-    parser.add_argument("--seeds", type=int, default=None,
-                        help=f"seeds per configuration (default {defaults.seeds}; --full: {defaults.full_seeds})")
-    parser.add_argument("--first-seed", type=int, default=0, help="seeds run first-seed .. first-seed+seeds-1")
-    parser.add_argument("--periods", type=int, default=None,
-                        help=f"control periods per run, 1 s each (default {defaults.periods}; "
-                             f"--full: {defaults.full_periods})")
-    parser.add_argument("--window", type=int, default=None,
-                        help="final periods the metrics average over (default: a third of the periods)")
-    parser.add_argument("--full", action="store_true", help="the paper's protocol (more seeds, longer runs)")
-    parser.add_argument("--physics", default="kinematic",
-                        help=f"flight backend: {', '.join(PHYSICS)} (default kinematic)")
-    parser.add_argument("--model", default=None, help="trained model for the 'rl' scheme (a path)")
-    parser.add_argument("--layers", nargs="+", default=None,
-                        help="layers SwarmControl's directive optimizes (default: motion physical network "
-                             "transport where nodes may fly, else physical network transport)")
-
-
-def add_min_sinr_argument(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--min-sinr-db", type=float, default=DEFAULT_MIN_SINR_DB,
-                        help=f"SINR floor γ that min_power keeps on active links (dB, default {DEFAULT_MIN_SINR_DB:g}: "
-                             "where GMSK links deliver most packets)")
 
 
 @dataclass(frozen=True)

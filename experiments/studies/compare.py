@@ -17,11 +17,9 @@ from experiments.paper import PAPER_AVERAGE_GAIN_PERCENT, PAPER_BASELINES, PAPER
 from experiments.report import estimate, fmt, group_summaries, markdown_table, mean_steps, pct
 from experiments.spec import RunSpec, UsageError, check_objectives
 from experiments.stats import FAILED_MARK, NEVER_SETTLES_MARK, gain_percent
+from experiments.studies import options
 from experiments.studies.common import (
-    Defaults,
     Sweep,
-    add_min_sinr_argument,
-    add_sweep_arguments,
     common_fields,
     protocol_lines,
     resolve,
@@ -29,18 +27,13 @@ from experiments.studies.common import (
 
 NAME = "compare"
 TITLE = "Scheme comparison (paper Figs. 7 and 12)"
-DEFAULTS = Defaults(scenarios=("s1", "s2", "s3", "s4", "s5", "s6"),
-                    controllers=("swarmcontrol", "best_response", "jotp", "no_control"),
-                    seeds=3, periods=60, full_seeds=10, full_periods=180)
+DEFAULTS = options.DEFAULTS[NAME]
 SC = "swarmcontrol"
 FLIGHT_SCENARIOS = ("s5", "s6")  # the abstract's 159 % is the mean of their gains (MATH.md §5: an inference)
 KBPS = 1e3
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    add_sweep_arguments(parser, DEFAULTS)
-    parser.add_argument("--objective", default="max_log_rate", help="max_log_rate, min_power or max_sum_rate")
-    add_min_sinr_argument(parser)
+add_arguments = options.add_compare_arguments  # defined there so that --help imports nothing heavy
 
 
 def check_objective_schemes(objective: str, controllers: tuple[str, ...]) -> None:

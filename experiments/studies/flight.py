@@ -16,12 +16,9 @@ import numpy as np
 
 from experiments import plots
 from experiments.spec import RunSpec, check_objectives
-from experiments.studies import compare
+from experiments.studies import compare, options
 from experiments.studies.common import (
-    Defaults,
     Sweep,
-    add_min_sinr_argument,
-    add_sweep_arguments,
     common_fields,
     protocol_lines,
     resolve,
@@ -29,14 +26,10 @@ from experiments.studies.common import (
 
 NAME = "flight"
 TITLE = "Chamber flights with trajectories (paper Figs. 10–12)"
-DEFAULTS = Defaults(scenarios=("s5", "s6"), controllers=("swarmcontrol", "best_response", "jotp", "no_control"),
-                    seeds=3, periods=120, full_seeds=10, full_periods=120)
+DEFAULTS = options.DEFAULTS[NAME]
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    add_sweep_arguments(parser, DEFAULTS)
-    parser.add_argument("--objective", default="max_log_rate", help="max_log_rate, min_power or max_sum_rate")
-    add_min_sinr_argument(parser)
+add_arguments = options.add_flight_arguments  # defined there so that --help imports nothing heavy
 
 
 def build_specs(args: argparse.Namespace) -> tuple[Sweep, list[RunSpec]]:

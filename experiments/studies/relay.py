@@ -20,11 +20,9 @@ from experiments.paper import PAPER_RELAY
 from experiments.report import estimate, fmt, group_summaries, markdown_table, mean_steps, pct
 from experiments.spec import RunSpec, check_objectives
 from experiments.stats import gain_percent, mean_ci
+from experiments.studies import options
 from experiments.studies.common import (
-    Defaults,
     Sweep,
-    add_min_sinr_argument,
-    add_sweep_arguments,
     common_fields,
     protocol_lines,
     resolve,
@@ -33,16 +31,11 @@ from experiments.studies.compare import check_objective_schemes
 
 NAME = "relay"
 TITLE = "Mixed ground/aerial relay network (paper Fig. 9)"
-DEFAULTS = Defaults(scenarios=("s4",), controllers=("swarmcontrol",), seeds=3, periods=120, full_seeds=10,
-                    full_periods=240)
+DEFAULTS = options.DEFAULTS[NAME]
 KBPS = 1e3
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    add_sweep_arguments(parser, DEFAULTS)
-    parser.add_argument("--objectives", nargs="+", default=["max_log_rate", "min_power"],
-                        help="objectives compared (the first is the reference of the gains)")
-    add_min_sinr_argument(parser)
+add_arguments = options.add_relay_arguments  # defined there so that --help imports nothing heavy
 
 
 def build_specs(args: argparse.Namespace) -> tuple[Sweep, list[RunSpec]]:

@@ -18,22 +18,17 @@ import numpy as np
 from experiments import plots
 from experiments.report import estimate, group_summaries, markdown_table
 from experiments.spec import RunSpec, UsageError
-from experiments.studies.common import Defaults, Sweep, add_sweep_arguments, common_fields, protocol_lines, resolve
+from experiments.studies import options
+from experiments.studies.common import Sweep, common_fields, protocol_lines, resolve
 
 NAME = "scale"
 TITLE = "Scaling: throughput and controller time versus swarm size"
-DEFAULT_SIZES = (8, 16, 32, 64, 128, 256, 500)
-DEFAULTS = Defaults(scenarios=(), controllers=("swarmcontrol", "best_response", "jotp", "no_control"),
-                    seeds=1, periods=20, full_seeds=3, full_periods=60)
+DEFAULT_SIZES = options.SCALE_SIZES
+DEFAULTS = options.DEFAULTS[NAME]
 KBPS = 1e3
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    add_sweep_arguments(parser, DEFAULTS)
-    parser.add_argument("--sizes", nargs="+", type=int, default=list(DEFAULT_SIZES),
-                        help=f"swarm sizes in drones (default {' '.join(map(str, DEFAULT_SIZES))})")
-    parser.add_argument("--max-seconds", type=float, default=300.0,
-                        help="wall-time budget of one run (s); larger sizes of a scheme that hit it are skipped")
+add_arguments = options.add_scale_arguments  # defined there so that --help imports nothing heavy
 
 
 def build_specs(args: argparse.Namespace) -> tuple[Sweep, list[RunSpec]]:

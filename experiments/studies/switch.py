@@ -22,11 +22,9 @@ from experiments.paper import PAPER_RECONFIGURATION_S, PAPER_SESSION_STOP_S, PAP
 from experiments.report import fmt, markdown_table
 from experiments.spec import RunSpec, UsageError, check_objectives, resolve_scenario
 from experiments.stats import mean_ci
+from experiments.studies import options
 from experiments.studies.common import (
-    Defaults,
     Sweep,
-    add_min_sinr_argument,
-    add_sweep_arguments,
     common_fields,
     protocol_lines,
     resolve,
@@ -35,22 +33,11 @@ from experiments.studies.compare import check_objective_schemes
 
 NAME = "switch"
 TITLE = "Objective switching and session stop (paper Fig. 8)"
-DEFAULTS = Defaults(scenarios=("s1",), controllers=("swarmcontrol",), seeds=1, periods=120, full_seeds=1,
-                    full_periods=360)
+DEFAULTS = options.DEFAULTS[NAME]
 KBPS = 1e3
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    add_sweep_arguments(parser, DEFAULTS)
-    parser.add_argument("--objectives", nargs=2, default=["max_log_rate", "min_power"],
-                        help="the two objectives compared (and switched between, first → second)")
-    parser.add_argument("--stop-session", type=int, default=0, help="index of the session stopped (0 = session 1)")
-    parser.add_argument("--stop-s", type=float, default=None,
-                        help=f"when it stops (s; default half the run, --full: {PAPER_SESSION_STOP_S:.0f})")
-    parser.add_argument("--switch-s", type=float, default=None,
-                        help="when the live run switches objective (s; default half the run)")
-    parser.add_argument("--no-live-switch", action="store_true", help="skip the live objective-switch run")
-    add_min_sinr_argument(parser)
+add_arguments = options.add_switch_arguments  # defined there so that --help imports nothing heavy
 
 
 def _times(args: argparse.Namespace, sweep: Sweep) -> tuple[float, float]:

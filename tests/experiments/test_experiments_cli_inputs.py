@@ -46,15 +46,31 @@ def test_help_imports_nothing_heavy(entry, argv):
     assert result == {"code": 0, "loaded": []}
 
 
-def test_a_subcommand_help_imports_only_what_its_options_need():
-    result = _probe(["compare", "--help"], "from experiments.cli import main; sys.exit(main())")
-    assert result["code"] == 0 and "torch" not in result["loaded"] and "pybullet" not in result["loaded"]
+@pytest.mark.parametrize(("argv", "code"), [
+    *(([name, "--help"], 0) for name in (*TITLES, "train")),
+    (["compare", "--seeds", "three"], 2),  # a bad flag is refused as fast
+])
+def test_a_subcommand_help_imports_nothing_heavy(argv, code):
+    """The options live in experiments.studies.options; the study modules (plots, report, spec: cvxpy,
+    matplotlib, numpy, scipy) are imported only by the command that runs a study (~2.5 s -> ~0.1 s)."""
+    result = _probe(argv, "from experiments.cli import main; sys.exit(main())")
+    assert result == {"code": code, "loaded": []}
 
 
-def test_study_titles_match_their_modules():
-    assert list(STUDIES) == list(TITLES)
+def test_study_titles_options_and_restated_constants_match_their_modules():
+    from experiments import engines, spec
+    from experiments.studies import options
+    from swarm_env.environment import config
+
+    assert list(STUDIES) == list(TITLES) == list(options.DEFAULTS) == list(options.ADD_ARGUMENTS)
     for name, title in TITLES.items():
-        assert title == STUDIES[name].TITLE and name == STUDIES[name].NAME
+        study = STUDIES[name]
+        assert title == study.TITLE and name == study.NAME
+        assert options.DESCRIPTIONS[name] == study.__doc__.strip().splitlines()[0]
+        assert study.DEFAULTS is options.DEFAULTS[name] and study.add_arguments is options.ADD_ARGUMENTS[name]
+    assert (options.PHYSICS, options.ENGINES) == (config.PHYSICS, engines.ENGINES)
+    assert options.DEFAULT_MIN_SINR_DB == spec.DEFAULT_MIN_SINR_DB
+    assert options.default_workers() == engines.default_workers()
 
 
 def _usage_error(capsys, argv: list[str], tmp_path) -> str:
