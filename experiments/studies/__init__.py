@@ -3,7 +3,9 @@
 
 `STUDIES` imports a study's module on first use, so ``swarmcontrol --help`` lists the studies from
 `TITLES` without importing numpy, matplotlib, cvxpy or the controllers (each study module's
-``TITLE`` equals its entry here; a test checks it).
+``TITLE`` equals its entry here; a test checks it). A study's options (``DEFAULTS``,
+``add_arguments``) are defined in the light `options` module, so ``swarmcontrol <study> --help``
+imports no study either.
 """
 
 from __future__ import annotations
