@@ -13,6 +13,7 @@ import numpy as np
 
 import controllers
 import swarm_env
+from swarm_env.arguments import integer  # a bad value: one usage line, exit 2
 
 
 def policies_for(controller: str, env: object) -> dict:
@@ -36,8 +37,8 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("controllers", nargs="*", default=["swarmcontrol", "best_response"])
     parser.add_argument("--scenario", default="s1")
-    parser.add_argument("--periods", type=int, default=30)
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--periods", type=integer(1), default=30)
+    parser.add_argument("--seed", type=integer(0), default=0)
     args = parser.parse_args(argv)
 
     results = {c: mean_throughput_bps(args.scenario, c, args.periods, args.seed) for c in args.controllers}

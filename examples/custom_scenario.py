@@ -14,6 +14,7 @@ from pathlib import Path
 
 import controllers
 import swarm_env
+from swarm_env.arguments import integer  # a bad value: one usage line, exit 2
 from swarm_env.scenario import Scenario
 
 ROOFTOP_YAML = """
@@ -40,8 +41,8 @@ def policies_for(controller: str, env: object) -> dict:
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--periods", type=int, default=30)
-    parser.add_argument("--controller", default="best_response")
+    parser.add_argument("--periods", type=integer(1), default=30)
+    parser.add_argument("--controller", default="best_response", choices=controllers.policy_names())
     args = parser.parse_args(argv)
 
     with tempfile.TemporaryDirectory() as tmp:

@@ -14,13 +14,14 @@ import argparse
 import numpy as np
 
 import swarm_env
+from swarm_env.arguments import integer  # a bad value: one usage line, exit 2
 from swarm_env.wrappers import FlatParallelEnv
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default="s3")
-    parser.add_argument("--periods", type=int, default=10)
+    parser.add_argument("--periods", type=integer(1), default=10)
     args = parser.parse_args(argv)
 
     env = FlatParallelEnv(swarm_env.parallel_env(args.scenario, physics="kinematic", max_periods=args.periods))

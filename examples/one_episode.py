@@ -9,6 +9,7 @@ import argparse
 
 import controllers
 import swarm_env
+from swarm_env.arguments import integer  # a bad value: one usage line, exit 2
 
 
 def policies_for(controller: str, env: object) -> dict:
@@ -20,8 +21,8 @@ def policies_for(controller: str, env: object) -> dict:
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default="s3")
-    parser.add_argument("--controller", default="swarmcontrol", help="swarmcontrol, best_response, jotp, no_control")
-    parser.add_argument("--periods", type=int, default=30, help="control periods of 1 s")
+    parser.add_argument("--controller", default="swarmcontrol", choices=controllers.policy_names())
+    parser.add_argument("--periods", type=integer(1), default=30, help="control periods of 1 s")
     args = parser.parse_args(argv)
 
     # SwarmControl and JOTP exchange prices in the neighbor messages: 34 floats are enough on s3

@@ -64,3 +64,20 @@ def test_flat_rl_wrapper(tmp_path, periods):
     text = run_example("flat_rl_wrapper.py", "--periods", periods, tmp_path=tmp_path)
     assert re.search(r"^8 agents; observation Box\(-1\.0, 1\.0, \(\d+,\), float32\)", text)
     assert f"random flat actions for {periods} periods" in text
+
+
+@pytest.mark.parametrize(("name", "args", "line"), [
+    ("one_episode.py", ["--periods", "0"], "argument --periods: got '0'; allowed: an integer >= 1"),
+    ("one_episode.py", ["--controller", "bogus"], "argument --controller: invalid choice: 'bogus'"),
+    ("compare_controllers.py", ["--seed", "-1"], "argument --seed: got '-1'; allowed: an integer >= 0"),
+    ("custom_scenario.py", ["--periods", "-1"], "argument --periods: got '-1'; allowed: an integer >= 1"),
+    ("flat_rl_wrapper.py", ["--periods", "0"], "argument --periods: got '0'; allowed: an integer >= 1"),
+])
+def test_bad_options_end_in_one_usage_line(capsys, monkeypatch, name, args, line):
+    import runpy
+
+    monkeypatch.setattr(sys, "argv", [name, *args])
+    with pytest.raises(SystemExit) as exc:
+        runpy.run_path(str(EXAMPLES / name), run_name="__main__")
+    assert exc.value.code == 2
+    assert capsys.readouterr().err.splitlines()[-1].startswith(f"{name}: error: {line}")
