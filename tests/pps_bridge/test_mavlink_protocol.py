@@ -160,7 +160,8 @@ def test_a_stream_runs_at_the_interval_set_on_the_emulators_clock(monkeypatch):
     """The stream schedule against a simulated clock (1 ms ticks): 10 Hz by default, 50 Hz once
     SET_MESSAGE_INTERVAL asks for 20 000 µs, off for -1 (no dependence on how fast the machine is)."""
     clock = {"s": 1000.0}
-    monkeypatch.setattr(emulator_module, "time", SimpleNamespace(monotonic=lambda: clock["s"], sleep=time.sleep))
+    monkeypatch.setattr(emulator_module, "time", SimpleNamespace(monotonic=lambda: clock["s"], sleep=time.sleep,
+                                                                 time=time.time))
     link = _SentLink()
     emu = emulator_module.VehicleEmulator(emulator_module.EmulatorConfig(), link)
 
