@@ -9,7 +9,9 @@ Every setpoint passes the `SetpointGuard` (geofence, speed limit) before it is s
 
 Commands (COMMAND_LONG) wait for their COMMAND_ACK and are re-sent with ``confirmation`` + 1 after
 ``ack_timeout_s``, up to ``retries`` times; a refusal raises `CommandRejectedError` with the result,
-no answer raises `CommandTimeoutError`. The autopilot's personality comes from its HEARTBEAT.
+no answer raises `CommandTimeoutError`. These are for setting up (takeoff, streams); in flight the
+supervisor uses `request_mode`, which sends once and never waits (the heartbeat says when it took).
+The autopilot's personality comes from its HEARTBEAT.
 
 ``lockstep_step`` drives a lockstep vehicle's clock (our emulator's ``--lockstep``, see
 `pps_bridge.emulator`): the current setpoint, then the step command; it returns the telemetry stamped
@@ -288,9 +290,34 @@ class MavlinkMotionDriver:
         interval = -1.0 if rate_hz <= 0 else 1e6 / rate_hz
         self.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, float(message_id), interval)
 
-    def takeoff(self, altitude_m: float, timeout_s: float = 30.0) -> None:
+    def request_mode(self, name: str) -> None:
+        """DO_SET_MODE sent once, not waited for (its ack lands in ``last_ack``)."""
+        self._need_personality()
+        p = [*set_mode_params(self.personality, name), 0.0, 0.0, 0.0, 0.0]
+        self.link.send(M.MAVLink_command_long_message(self.target_system or 1, self.target_component,
+                                                      M.MAV_CMD_DO_SET_MODE, 0, *p))
+
+    def last_ack(self, command: int) -> int | None:
+        """The result of the last COMMAND_ACK for ``command`` not yet taken by a waiting command."""
+        with self._cond:
+            got = self._acks.get(command)
+        return None if got is None else got[0]
+
+    def in_air(self) -> bool:
+        """Armed and flying, as the vehicle reports it (EXTENDED_SYS_STATE, else height above home)."""
+        if not self.armed:
+            return False
+        if self.landed_state in (M.MAV_LANDED_STATE_IN_AIR, M.MAV_LANDED_STATE_TAKEOFF, M.MAV_LANDED_STATE_LANDING):
+            return True
+        if self.landed_state == M.MAV_LANDED_STATE_ON_GROUND:
+            return False
+        tel = self.telemetry
+        return tel is not None and float(tel.position_m[2] - self.frame.home_world_m[2]) > 0.3
+
+    def takeoff(self, altitude_m: float, timeout_s: float = 30.0, stop: Callable[[], bool] | None = None) -> None:
         """Arm and climb to ``altitude_m`` above home, then hand over to external control
-        (PX4: AUTO_TAKEOFF then OFFBOARD with the stream already running; ArduPilot: GUIDED)."""
+        (PX4: AUTO_TAKEOFF then OFFBOARD with the stream already running; ArduPilot: GUIDED).
+        ``stop()`` True ends the wait for the climb (a signal): `BridgeError`."""
         self._need_personality()
         if self.personality == "ardupilot":
             self.set_mode("GUIDED")
@@ -307,6 +334,8 @@ class MavlinkMotionDriver:
                 break
             if time.monotonic() > deadline:
                 raise CommandTimeoutError(f"takeoff: not at {altitude_m} m after {timeout_s} s (at {height})")
+            if stop is not None and stop():
+                raise BridgeError("takeoff: stopped (a signal) before the climb ended")
             time.sleep(0.02)
         self.start_external_control()
 
@@ -348,6 +377,14 @@ class MavlinkMotionDriver:
 
     def stop_streaming(self) -> None:
         self._streaming = False
+
+    def resume_streaming(self) -> None:
+        """Stream again, from the position the vehicle holds now (before asking for external control)."""
+        tel = self.telemetry
+        if tel is not None:
+            with self._setpoint_lock:
+                self._setpoint = ("position", self.guard.position(tel.position_m))
+        self._streaming = True
 
     def _send_setpoint(self) -> None:
         """Send the current setpoint. Under the setpoint lock (re-entrant): the stream thread can

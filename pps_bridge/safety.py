@@ -3,8 +3,9 @@
 * `SetpointGuard`: every setpoint is checked against the geofence (a world-frame box) and the
   speed limit before the motion driver sends it: positions are clipped into the fence, velocities
   are capped in norm and any component pushing out of the fence at its wall is zeroed.
-* `Watchdog`: which failsafe applies now: lost vehicle heartbeat, lost peers or a stale solution →
-  hold position; still unresolved after ``land_after_s`` → land.
+* `Watchdog`: which failsafe applies now: lost vehicle heartbeat, stale telemetry, lost peers or a
+  stale solution → hold position; still unresolved after ``land_after_s`` → land (trouble that
+  clears for less than ``clear_after_s`` before coming back counts from its first start).
 """
 
 from __future__ import annotations
@@ -63,28 +64,47 @@ class SetpointGuard:
 
 @dataclass
 class Watchdog:
-    """Decide ok / hold / land from the ages of the vehicle heartbeat, peers and the solution."""
+    """Decide ok / hold / land from the ages of the vehicle heartbeat, its telemetry, the peers and the
+    solution. A land timer survives short recoveries (< ``clear_after_s``), so a flapping cause
+    (a stalling medium, a link that comes and goes) escalates to a landing instead of flapping forever."""
 
     heartbeat_timeout_s: float = 3.0
     peer_timeout_s: float = 5.0
     solution_timeout_s: float = 3.0
     land_after_s: float = 10.0
     require_peers: bool = True
+    telemetry_timeout_s: float = 1.0
+    clear_after_s: float = 10.0
     _trouble_since_s: float | None = field(default=None, repr=False)
+    _ok_since_s: float | None = field(default=None, repr=False)
     reason: str = ""
 
-    def check(self, now_s: float, heartbeat_age_s: float, peer_age_s: float, solution_age_s: float) -> str:
+    def __post_init__(self) -> None:
+        for name in ("heartbeat_timeout_s", "peer_timeout_s", "solution_timeout_s", "land_after_s",
+                     "telemetry_timeout_s", "clear_after_s"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise bridge_error(f"watchdog {name}", value, "a finite number of seconds >= 0")
+
+    def check(self, now_s: float, heartbeat_age_s: float, peer_age_s: float, solution_age_s: float,
+              telemetry_age_s: float = 0.0) -> str:
         reasons = []
         if heartbeat_age_s > self.heartbeat_timeout_s:
             reasons.append("vehicle heartbeat lost")
+        elif telemetry_age_s > self.telemetry_timeout_s:
+            reasons.append("telemetry stale")
         if self.require_peers and peer_age_s > self.peer_timeout_s:
             reasons.append("peers lost")
         if solution_age_s > self.solution_timeout_s:
             reasons.append("solution stale")
         if not reasons:
-            self._trouble_since_s = None
+            if self._ok_since_s is None:
+                self._ok_since_s = now_s
+            if self._trouble_since_s is not None and now_s - self._ok_since_s >= self.clear_after_s:
+                self._trouble_since_s = None
             self.reason = ""
             return SAFE_OK
+        self._ok_since_s = None
         self.reason = ", ".join(reasons)
         if self._trouble_since_s is None:
             self._trouble_since_s = now_s

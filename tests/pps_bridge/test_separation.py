@@ -174,30 +174,31 @@ def test_node_streams_the_filtered_command_only_while_the_barrier_binds():
         import swarm_env
 
         scenario = swarm_env.scenarios.get("s5")
-        node.separation = SeparationFilter.for_scenario(scenario, 3)
+        motion = node.motion  # motion with separation, as the node drives it
+        motion.separation = SeparationFilter.for_scenario(scenario, 3)
         here = np.array([8.0, 6.5, 3.0])
-        node.driver = _Driver(SetpointGuard(LO + 0.5, HI - 0.5, 1.0), here)
-        node.period = 1
+        motion.driver = _Driver(SetpointGuard(LO + 0.5, HI - 0.5, 1.0), here)
+        motion.mission_period = 1
         target = np.array([6.0, 6.5, 3.0])  # toward R1 (index 2)
-        node.neighbor_state = {2: (np.array([6.7, 6.5, 3.0]), np.zeros(3), float("inf"))}
-        node._set_goal("position", target)
-        kind, v = node.driver.sent[-1]
+        node.neighbors.state = {2: (np.array([6.7, 6.5, 3.0]), np.zeros(3), float("inf"))}
+        motion.set_goal("position", target)
+        kind, v = motion.driver.sent[-1]
         free = np.array([nd.movable for nd in scenario.nodes])
         positions = np.array([here, [6.7, 6.5, 3.0]])
-        command = node.separation.position_command(here, target)
+        command = motion.separation.position_command(here, target)
         swarm = SafetyFilter(FlightConfig(bounds_min_m=LO, bounds_max_m=HI, hold=~free[[3, 2]],
                                           static=np.zeros(2, dtype=bool), **LIMITS)).filter_velocity(
             positions, np.array([command, np.zeros(3)]))
-        assert kind == "velocity" and node.separating
+        assert kind == "velocity" and motion.separating
         np.testing.assert_allclose(v, swarm[0], atol=1e-12)
         # the neighbor far away: the autopilot flies the position target itself again
-        node.neighbor_state = {2: (np.array([2.0, 2.0, 3.0]), np.zeros(3), float("inf"))}
-        assert node.separation_step(force=False, now=1e12) is False
-        kind, p = node.driver.sent[-1]
-        assert kind == "position" and not node.separating
+        node.neighbors.state = {2: (np.array([2.0, 2.0, 3.0]), np.zeros(3), float("inf"))}
+        assert motion.separation_step(force=False, now=1e12) is False
+        kind, p = motion.driver.sent[-1]
+        assert kind == "position" and not motion.separating
         np.testing.assert_allclose(p, target)
     finally:
-        node.driver = None
+        node.motion.driver = None
         node.close()
 
 
