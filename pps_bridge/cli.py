@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
+import math
 import os
 import signal
 import subprocess
@@ -14,9 +16,13 @@ import time
 from typing import Any
 
 from pps_bridge.emulator import DEFAULT_BASE_PORT, EmulatorConfig, VehicleEmulator
-from pps_bridge.errors import BridgeError
+from pps_bridge.errors import BridgeError, bridge_error
 from pps_bridge.modes import PERSONALITIES
-from pps_bridge.swarm import KEY_ENV, PERSONALITY_MIXES, SwarmLaunch, personality_of, run_swarm
+from pps_bridge.oplog import LOG_LEVELS, configure_logging, log_event
+from pps_bridge.swarm import KEY_ENV, PERSONALITY_MIXES, SwarmLaunch, SwarmStopped, personality_of, run_swarm
+
+STATUS_EVERY_S = 1.0  # a running node rewrites its status file this often (atomically)
+log = logging.getLogger("pps_bridge.cli")
 
 
 def _host_port(text: str) -> tuple[str, int]:
@@ -36,8 +42,12 @@ def _peer_list(text: str) -> list[tuple[str, int]]:
 
 def _swarm_key(path: str | None) -> bytes:
     if path:
-        with open(path, "rb") as f:
-            key = f.read().strip()
+        try:
+            with open(path, "rb") as f:
+                key = f.read().strip()
+        except OSError as err:
+            why = err.strerror or type(err).__name__
+            raise bridge_error("--swarm-key-file", path, f"a readable file with the swarm key ({why})") from None
         try:
             return bytes.fromhex(key.decode())
         except ValueError:
@@ -51,12 +61,42 @@ def _swarm_key(path: str | None) -> bytes:
         raise BridgeError(f"{KEY_ENV}: not hex; allowed: 64 hex digits (32 bytes)") from None
 
 
-def _stop_on_signals() -> threading.Event:
-    stop = threading.Event()
+class _StopEvent(threading.Event):
+    """Set by SIGTERM or SIGINT; ``signal_name`` says which."""
+
+    signal_name = ""
+
+
+def _stop_on_signals() -> _StopEvent:
+    stop = _StopEvent()
+
+    def handler(signum: int, _frame: Any) -> None:
+        stop.signal_name = signal.Signals(signum).name
+        stop.set()
+
     if threading.current_thread() is threading.main_thread():  # signals can only be caught there
         for sig in (signal.SIGTERM, signal.SIGINT):
-            signal.signal(sig, lambda *_: stop.set())
+            signal.signal(sig, handler)
     return stop
+
+
+def _add_log_flags(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--log-level", default="info", choices=LOG_LEVELS, help="operator log level (key=value lines)")
+    p.add_argument("--log-file", default=None, help="append the log lines here (default: stderr)")
+
+
+def _port_error(prog: str, flag: str, value: int, span: int = 1) -> str | None:
+    """One line naming ``flag`` when ports ``value .. value + span - 1`` are not all valid UDP ports."""
+    if isinstance(value, int) and value >= 1 and value + span - 1 <= 65535:
+        return None
+    top = 65535 - span + 1
+    return f"{prog}: {flag}: got {value!r}; allowed: an integer in [1, {top}]" + (
+        f" (it and the next {span - 1} ports are used)" if span > 1 else "")
+
+
+def _fail(line: str) -> int:
+    print(line, file=sys.stderr)
+    return 2
 
 
 # --- swarmcontrol-node ----------------------------------------------------------------------------
@@ -86,7 +126,10 @@ def node_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--stream-hz", type=float, default=10.0, help="setpoint stream rate (> 2 Hz)")
     p.add_argument("--on-exit", default="land", choices=("land", "hold"))
-    p.add_argument("--heartbeat-timeout", type=float, default=3.0)
+    p.add_argument("--heartbeat-timeout", type=float, default=3.0,
+                   help="seconds without the autopilot's HEARTBEAT before the failsafe hold")
+    p.add_argument("--telemetry-timeout", type=float, default=1.0,
+                   help="seconds without LOCAL_POSITION_NED (heartbeats arriving) before the failsafe hold")
     p.add_argument("--peer-timeout", type=float, default=5.0)
     p.add_argument("--solution-timeout", type=float, default=5.0)
     p.add_argument("--land-after", type=float, default=10.0, help="seconds of failsafe hold before landing")
@@ -108,15 +151,23 @@ def node_parser() -> argparse.ArgumentParser:
     p.add_argument("--lockstep", action="store_true",
                    help="fly each period step by step against a lockstep emulator (swarmcontrol-emulate --lockstep)")
     p.add_argument("--max-wall-s", type=float, default=3600.0)
-    p.add_argument("--status-file", help="write the node's counters here (JSON) at exit")
+    p.add_argument("--status-file", help="the node's state and counters (JSON), rewritten atomically every second "
+                                          "while it runs and at exit")
+    _add_log_flags(p)
     return p
 
 
 def node_main(argv: list[str] | None = None) -> int:
     args = node_parser().parse_args(argv)
+    bad = _port_error("swarmcontrol-node", "--peer-base-port", args.peer_base_port, args.num_peers or 1) or \
+        _port_error("swarmcontrol-node", "--medium", args.medium[1])
+    if bad:
+        return _fail(bad)
     try:
+        configure_logging(f"node{args.agent}", args.log_level, args.log_file)
         return _run_node(args)
-    except ValueError as err:  # BridgeError, swarm_env's errors, bad --policy-options JSON
+    except (ValueError, OSError) as err:  # BridgeError, swarm_env's errors, bad --policy-options JSON, log file
+        log_event(log, logging.ERROR, "node_failed", error=str(err))
         print(f"swarmcontrol-node: {err}", file=sys.stderr)
         return 2
 
@@ -142,26 +193,46 @@ def _run_node(args: argparse.Namespace) -> int:
         fence_margin_m=args.fence_margin, separation_filter=args.separation_filter,
         latency_compensation=args.latency_compensation,
         origin_m=tuple(args.origin), time_scale=args.time_scale, lockstep=args.lockstep,
-        home_offset_m=None if args.home_offset is None else tuple(args.home_offset))
+        home_offset_m=None if args.home_offset is None else tuple(args.home_offset),
+        telemetry_timeout_s=args.telemetry_timeout)
     node, start_m = build_node(options)
     stop = _stop_on_signals()
     t0 = time.monotonic()
     ready_s = None
+    last_status = -math.inf
+
+    def write_status(running: bool) -> None:
+        if args.status_file:
+            node.act_times()
+            write_json_atomic(args.status_file, {**node.status(ready_s), "running": running,
+                                                 "signal": stop.signal_name or None})
+
     try:
         try:
             ready_s = fly_to_start(node, start_m, stop)
-        except BridgeError:  # e.g. --lockstep against an autopilot without it: land, then say why
+        except BridgeError as err:  # e.g. --lockstep against an autopilot without it: land, then say why
+            node.exit_reason = f"signal {stop.signal_name}" if stop.is_set() else f"setup failed: {err}"
             node.shutdown()
+            if stop.is_set():
+                return 0
             raise
-        while not stop.is_set() and not node.radio.ended and time.monotonic() - t0 < args.max_wall_s:
+        log_event(log, logging.INFO, "node_ready", agent=args.agent, ready_s=round(ready_s, 2),
+                  takeover=node.takeover or None)
+        while not stop.is_set() and not node.finished and time.monotonic() - t0 < args.max_wall_s:
             node.poll_once()
+            if time.monotonic() - last_status >= STATUS_EVERY_S:
+                write_status(True)
+                last_status = time.monotonic()
+        if stop.is_set():
+            node.exit_reason = f"signal {stop.signal_name}"
+        node.exit_reason = node.exit_reason or "--max-wall-s"
+        log_event(log, logging.INFO, "node_stopping", reason=node.exit_reason, state=node.safety_state)
         node.shutdown()
     finally:
-        if args.status_file:
-            node.act_times()
-            write_json_atomic(args.status_file, node.status(ready_s))
+        write_status(False)
         node.close()
-    return 0
+    log_event(log, logging.INFO, "node_exit", reason=node.exit_reason, periods=node.stats.periods)
+    return 1 if node.supervisor.finished() else 0
 
 
 # --- swarmcontrol-emulate -------------------------------------------------------------------------
@@ -182,14 +253,21 @@ def emulate_parser() -> argparse.ArgumentParser:
                    help="the companion's step commands drive the vehicle clock (PX4 SITL lockstep, companion as clock)")
     p.add_argument("--mute-heartbeat-after", type=float, default=None,
                    help="fault injection: stop sending HEARTBEAT after this many seconds airborne")
+    _add_log_flags(p)
     return p
 
 
 def emulate_main(argv: list[str] | None = None) -> int:
     args = emulate_parser().parse_args(argv)
     if args.count < 1:
-        print("swarmcontrol-emulate: --count: allowed: an integer >= 1", file=sys.stderr)
-        return 2
+        return _fail(f"swarmcontrol-emulate: --count: got {args.count}; allowed: an integer >= 1")
+    if not 0 <= args.index <= 255 - args.count:  # MAVLink system ids 1..255 are index + 1
+        return _fail(f"swarmcontrol-emulate: --index: got {args.index}; allowed: an integer in [0, {255 - args.count}] "
+                     f"(system id = index + 1, at most 255)")
+    bad = _port_error("swarmcontrol-emulate", "--base-port", args.base_port + args.index, args.count)
+    if bad:
+        return _fail(bad.replace(f"got {args.base_port + args.index}", f"got {args.base_port}"))
+    configure_logging(f"vehicle{args.index}", args.log_level, args.log_file)
     if args.count > 1:
         children = []
         try:
@@ -227,10 +305,14 @@ def emulate_main(argv: list[str] | None = None) -> int:
     if args.mute_heartbeat_after is not None:
         _mute_heartbeat(emulator, args.mute_heartbeat_after)
     stop = _stop_on_signals()
+    log_event(log, logging.INFO, "vehicle_up", personality=personality, sends_to=f"{args.host}:"
+              f"{args.base_port + args.index}", listens_on=emulator.link.local_address[1])
     try:
         emulator.run(duration_s=args.duration, stop=stop.is_set)
     finally:
         emulator.close()
+    log_event(log, logging.INFO, "vehicle_down", signal=stop.signal_name or None, mode=emulator.mode,
+              landed=emulator.landed)
     return 0
 
 
@@ -266,14 +348,22 @@ def medium_main(argv: list[str] | None = None) -> int:
                    help="wall seconds a period waits for the nodes' settings and samples")
     p.add_argument("--no-pace", action="store_true",
                    help="close a period as soon as every node reported (lockstep swarms), not after period/speed")
+    _add_log_flags(p)
     args = p.parse_args(argv)
+    bad = _port_error("medium", "--port", args.port)
+    if bad:
+        return _fail(bad)
+    configure_logging("medium", args.log_level, args.log_file)
+    stop = _stop_on_signals()
     medium = RadioMedium(MediumConfig(args.scenario, args.seed, args.periods, args.speed, ("127.0.0.1", args.port),
                                       join_timeout_s=args.join_timeout, results_path=args.results,
                                       settings_timeout_s=args.settings_timeout, paced=not args.no_pace,
                                       env_options={"message_size": args.message_size}))
     try:
-        medium.serve()
+        medium.serve(stop=stop.is_set)
     finally:
+        if stop.is_set():
+            log_event(log, logging.WARNING, "medium_stopped", signal=stop.signal_name, period=medium.period)
         medium.close()
     return 0
 
@@ -293,9 +383,18 @@ def demo_main(argv: list[str] | None = None) -> int:
     p.add_argument("--compare", action="store_true", help="also run the pure simulation and compare")
     p.add_argument("--lockstep", action="store_true",
                    help="vehicle clocks driven by the nodes, periods flown step by step (the simulation's flight)")
+    p.add_argument("--out", default=None,
+                   help="output folder: the medium's results, each node's status and one log per process "
+                        "(default: a new temporary folder)")
+    p.add_argument("--log-level", default="info", choices=LOG_LEVELS, help="every process's log level")
     args = p.parse_args(argv)
+    bad = _demo_input_error(args)
+    if bad:
+        return _fail(f"swarmcontrol-demo: {bad}")
+    configure_logging("demo", args.log_level)
     launch = SwarmLaunch(args.scenario, args.controller, args.periods, args.seed, args.speed, args.personality,
-                         args.base_port, peer_loss=args.peer_loss, lockstep=args.lockstep)
+                         args.base_port, peer_loss=args.peer_loss, lockstep=args.lockstep, workdir=args.out,
+                         log_level=args.log_level)
 
     def show(rec: dict[str, Any]) -> None:
         print(f"period {rec['period'] + 1:4d}  t={rec['time_s']:6.1f} s  network throughput "
@@ -305,7 +404,21 @@ def demo_main(argv: list[str] | None = None) -> int:
           flush=True)
     from pps_bridge.compare import tail_mean
 
-    result = run_swarm(launch, on_period=show)
+    previous = {sig: signal.getsignal(sig) for sig in (signal.SIGTERM, signal.SIGINT)}
+
+    def stopped(signum: int, _frame: Any) -> None:
+        raise SwarmStopped(signal.Signals(signum).name)
+
+    for sig in previous:
+        signal.signal(sig, stopped)
+    try:
+        result = run_swarm(launch, on_period=show)
+    except SwarmStopped as err:
+        print(f"swarmcontrol-demo: stopped by {err}; every child stopped (logs in {launch.workdir})", file=sys.stderr)
+        return 128 + int(signal.Signals[str(err)])
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     bridge = tail_mean([p["network_throughput_bps"] for p in result["periods"]])
     print(f"bridge: network throughput ends at {bridge / 1e3:.1f} kbit/s (mean of the last 5 periods; "
           f"logs in {result['workdir']})")
@@ -316,6 +429,27 @@ def demo_main(argv: list[str] | None = None) -> int:
                                         message_loss=args.peer_loss))
         print(f"pure simulation: ends at {sim / 1e3:.1f} kbit/s ({100 * (bridge - sim) / max(sim, 1e-9):+.1f} %)")
     return 0
+
+
+def _demo_input_error(args: argparse.Namespace) -> str | None:
+    """The first bad demo flag, as one line naming it and what it may be (checked before anything starts)."""
+    import swarm_env
+
+    names = tuple(swarm_env.scenarios.names())
+    if args.scenario not in names:
+        return f"--scenario: got {args.scenario!r}; allowed: {', '.join(names)}"
+    if args.periods < 1:
+        return f"--periods: got {args.periods}; allowed: an integer >= 1"
+    if not (math.isfinite(args.speed) and args.speed > 0):
+        return f"--speed: got {args.speed}; allowed: a finite number > 0"
+    if not (math.isfinite(args.peer_loss) and 0.0 <= args.peer_loss < 1.0):
+        return f"--peer-loss: got {args.peer_loss}; allowed: a fraction in [0, 1)"
+    if args.base_port is not None:
+        span = 201 + swarm_env.scenarios.get(args.scenario).num_nodes
+        bad = _port_error("", "--base-port", args.base_port, span)
+        if bad:
+            return bad.lstrip(": ")
+    return None
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import errno
+import logging
 import threading
 import time
 from dataclasses import dataclass, field
@@ -16,6 +18,7 @@ from pps_bridge.frames import VehicleFrame
 from pps_bridge.mavlink_link import parse_connection
 from pps_bridge.motion_driver import MavlinkMotionDriver
 from pps_bridge.node import DEFAULT_PEER_DEADLINE, PpsNode
+from pps_bridge.oplog import log_event
 from pps_bridge.peer import PeerCodec, PeerEndpoint
 from pps_bridge.radio import SimulatedRadio
 from pps_bridge.register import RegisterPlane
@@ -26,6 +29,7 @@ START_TOLERANCE_M = 0.01  # the mission starts with the vehicle this close to it
 START_SPEED_MPS = 0.02  # ... and this slow
 LOCKSTEP_START_TOLERANCE_M = 2e-6  # in lockstep the bridge flies the simulation's own trajectory: start there
 LOCKSTEP_START_SPEED_MPS = 1e-5
+log = logging.getLogger("pps_bridge.launch")
 
 
 @dataclass
@@ -53,6 +57,7 @@ class NodeOptions:
     stream_hz: float = 10.0
     on_exit: str = "land"
     heartbeat_timeout_s: float = 3.0
+    telemetry_timeout_s: float = 1.0  # LOCAL_POSITION_NED older than this (heartbeats arriving): hold
     peer_timeout_s: float = 5.0
     solution_timeout_s: float = 5.0
     land_after_s: float = 10.0
@@ -88,6 +93,8 @@ def build_node(o: NodeOptions) -> tuple[PpsNode, np.ndarray]:
                                             **o.policy_options)
     index = spec.index
     n = o.num_peers or spec.num_nodes
+    if n != spec.num_nodes:
+        raise bridge_error("peers", f"{n} nodes", f"{spec.num_nodes}, one per node of scenario {o.scenario!r}")
     register = RegisterPlane()
     start_m = np.asarray(scenario.initial_positions_m()[index], dtype=float)
     lo = np.asarray(scenario.bounds.min_m, dtype=float) + o.fence_margin_m
@@ -96,7 +103,8 @@ def build_node(o: NodeOptions) -> tuple[PpsNode, np.ndarray]:
     guard = SetpointGuard(lo, hi, scenario.flight.max_speed_mps)
     driver = None
     if o.connection != "none":
-        link = parse_connection(o.connection, source_system=index + 1, source_component=191)
+        link = _bound("connection", o.connection, lambda: parse_connection(o.connection, source_system=index + 1,
+                                                                             source_component=191))
         origin = np.asarray(o.origin_m, dtype=float)
         offset = (np.array([start_m[0], start_m[1], 0.0]) - origin if o.home_offset_m is None
                   else np.asarray(o.home_offset_m, dtype=float))
@@ -111,11 +119,11 @@ def build_node(o: NodeOptions) -> tuple[PpsNode, np.ndarray]:
     else:
         addresses = [(o.peer_host, o.peer_base_port + j) for j in range(n)]
         bind = addresses[index]
-    peers = PeerEndpoint(PeerCodec(o.swarm_key, index, n), bind, addresses,
-                         loss_prob=o.peer_loss, seed=o.seed * 1000 + index)
+    peers = _bound("peers", f"{bind[0]}:{bind[1]}", lambda: PeerEndpoint(
+        PeerCodec(o.swarm_key, index, n), bind, addresses, loss_prob=o.peer_loss, seed=o.seed * 1000 + index))
     radio = SimulatedRadio(index, o.medium, spec.p_min_dbm, spec.p_max_dbm)
     watchdog = Watchdog(o.heartbeat_timeout_s, o.peer_timeout_s, o.solution_timeout_s, o.land_after_s,
-                        require_peers=o.require_peers and n > 1)
+                        require_peers=o.require_peers and n > 1, telemetry_timeout_s=o.telemetry_timeout_s)
     separation = None
     if o.separation_filter and driver is not None and scenario.flight.min_separation_m > 0:
         separation = SeparationFilter.for_scenario(scenario, index)
@@ -133,6 +141,17 @@ def build_node(o: NodeOptions) -> tuple[PpsNode, np.ndarray]:
     return node, start_m
 
 
+def _bound(name: str, where: str, make: Any) -> Any:
+    """``make()``, with a UDP port that cannot be bound named as the flag that chose it."""
+    try:
+        return make()
+    except OSError as err:
+        why = "in use (another process listens there)" if err.errno == errno.EADDRINUSE else err.strerror
+        raise bridge_error(name, where, f"a free local UDP port (this one: {why})") from None
+    except OverflowError:
+        raise bridge_error(name, where, "ports in [1, 65535]") from None
+
+
 def physics_hz(message_size: int) -> float:
     """The physics step rate of the simulation the nodes share (the lockstep step)."""
     from swarm_env.environment.config import EnvConfig
@@ -143,8 +162,9 @@ def physics_hz(message_size: int) -> float:
 def fly_to_start(node: PpsNode, start_m: np.ndarray, stop: threading.Event | None = None,
                  timeout_s: float = 30.0) -> float:
     """Connect, take off and fly to the scenario's start position; returns the seconds it took.
-    In lockstep the vehicle then hands its clock to the node (a step of 0 s), so nothing moves
-    until the first period is flown."""
+    A vehicle already flying (armed and in the air: a companion restarted in flight) is taken over
+    where it is, without a takeoff. In lockstep the vehicle then hands its clock to the node (a step
+    of 0 s), so nothing moves until the first period is flown."""
     t0 = time.monotonic()
     driver = node.driver
     if driver is None:
@@ -153,7 +173,14 @@ def fly_to_start(node: PpsNode, start_m: np.ndarray, stop: threading.Event | Non
     rate = getattr(node, "telemetry_hz", 0.0)
     if rate > 0:
         driver.request_message_interval(mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED, rate)
-    driver.takeoff(float(start_m[2]))
+    if _flying(driver, stop):
+        log_event(log, logging.WARNING, "takeover_in_flight", mode=driver.mode,
+                  position_m=np.round(driver.telemetry.position_m, 3).tolist() if driver.telemetry else None)
+        driver.set_position_target(driver.telemetry.position_m)  # hold where it is, then take control
+        driver.start_external_control()
+        node.takeover = True
+        return time.monotonic() - t0
+    driver.takeoff(float(start_m[2]), stop=None if stop is None else stop.is_set)
     driver.set_position_target(start_m)
     deadline = time.monotonic() + timeout_s
 
@@ -171,3 +198,13 @@ def fly_to_start(node: PpsNode, start_m: np.ndarray, stop: threading.Event | Non
     if lockstep:
         driver.lockstep_step(0.0)
     return time.monotonic() - t0
+
+
+def _flying(driver: MavlinkMotionDriver, stop: threading.Event | None, wait_s: float = 1.5) -> bool:
+    """Armed and in the air, once telemetry and the landed state have had time to arrive."""
+    deadline = time.monotonic() + wait_s
+    while time.monotonic() < deadline and not (stop and stop.is_set()):
+        if driver.telemetry is not None and driver.landed_state != mavlink2.MAV_LANDED_STATE_UNDEFINED:
+            break
+        time.sleep(0.02)
+    return driver.in_air()

@@ -13,23 +13,25 @@ Pacing: period k closes when every node's settings for k have arrived and, from 
 settings say it samples rounds (``"samples": true``), its position at the end of period k (a
 ``pos`` report tagged with the period: the vehicle's position one control period of flight time
 after it applied its decision) — or after ``settings_timeout_s``: the missing nodes keep their
-last settings and positions — and (``paced``) at least ``control_period_s / speed`` of wall time
-has elapsed since it opened. The world steps at the sampled positions, so the measurements of period k + 1
-are those of the positions each node itself observes at the end of period k. Untagged position
-reports (the stream before the mission) count only for nodes that do not sample rounds. After the
-last period no measurement goes out, only "end" (no node decides or flies a period that never
-closes). The per-period network throughput is written atomically to ``results_path`` as JSON.
+last settings and positions, and are *dropped*: later periods no longer wait for them (a dead node
+costs one timeout, not one per period) until they send the settings of a current period again —
+and (``paced``) at least ``control_period_s / speed`` of wall time has elapsed since it opened.
+The world steps at the sampled positions, so the measurements of period k + 1 are those of the
+positions each node itself observes at the end of period k. Untagged position reports (the stream
+before the mission) count only for nodes that do not sample rounds. After the last period no
+measurement goes out, only "end" (no node decides or flies a period that never closes). The
+per-period network throughput is written atomically to ``results_path`` as JSON.
 """
 
 from __future__ import annotations
 
 import contextlib
 import json
+import logging
 import math
-import os
 import socket
-import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -37,6 +39,7 @@ import numpy as np
 
 from pps_bridge import wire
 from pps_bridge.errors import bridge_error
+from pps_bridge.oplog import log_event
 from swarm_env.environment.actions import MOTION_HOVER, check_value, gather_commands, stacked_box_bounds
 from swarm_env.environment.config import EnvConfig
 from swarm_env.environment.observations import build_views
@@ -47,6 +50,7 @@ from swarm_env.scenario import Scenario
 from swarm_env.scenarios import get as get_scenario
 
 RADIO_KEYS = ("L1_physical", "L3_network", "L4_transport")
+log = logging.getLogger("pps_bridge.medium")
 
 
 class ReportedFlight:
@@ -133,6 +137,7 @@ class RadioMedium:
         self.samples_rounds = np.zeros(self.n, dtype=bool)
         self.sample_period = np.full(self.n, -1)
         self.period = -1
+        self.dropped = np.zeros(self.n, dtype=bool)  # missed a period's deadline: not waited for
         self.history: list[dict[str, Any]] = []
         self.bad_datagrams = 0
         self.created_wall_s = self.started_wall_s = time.monotonic()
@@ -181,6 +186,9 @@ class RadioMedium:
         elif kind == "set" and isinstance(msg.get("period"), int):
             self.settings[node] = msg
             self.settings_period[node] = max(self.settings_period[node], msg["period"])
+            if self.dropped[node] and msg["period"] >= self.period:
+                self.dropped[node] = False
+                log_event(log, logging.INFO, "node_rejoined", node=self.agents[node], period=self.period)
             if msg.get("samples") is True:
                 self.samples_rounds[node] = True
 
@@ -256,6 +264,7 @@ class RadioMedium:
             "tx_power_dbm": self.world.tx_power_dbm.tolist(),
             "wall_s": time.monotonic() - self.started_wall_s,
             "late_nodes": [self.agents[i] for i in range(self.n) if not self._closed_by(i)],
+            "dropped_nodes": [self.agents[i] for i in np.flatnonzero(self.dropped)],
         }
         self.history.append(record)
         self.period += 1
@@ -270,19 +279,33 @@ class RadioMedium:
                     and (not self.samples_rounds[i] or self.sample_period[i] >= self.period))
 
     def waiting(self) -> bool:
-        return not all(self._closed_by(i) for i in range(self.n))
+        return not all(self._closed_by(i) or self.dropped[i] for i in range(self.n))
 
-    def serve(self) -> list[dict[str, Any]]:
-        """Wait for every node, run ``periods`` control periods, tell the nodes it is over, save results."""
+    def drop_late(self) -> list[int]:
+        """The nodes that missed the current period's deadline: dropped (the next periods do not wait)."""
+        late = [i for i in range(self.n) if not self._closed_by(i) and not self.dropped[i]]
+        for i in late:
+            self.dropped[i] = True
+            log_event(log, logging.WARNING, "node_dropped", node=self.agents[i], period=self.period,
+                      after_s=self.config.settings_timeout_s)
+        return late
+
+    def serve(self, stop: Callable[[], bool] | None = None) -> list[dict[str, Any]]:
+        """Wait for every node, run ``periods`` control periods, tell the nodes it is over, save results.
+        ``stop()`` True (a signal) ends the mission early: the nodes are told, the results saved."""
         c = self.config
         self.wait_for_nodes()
         self.start()
         wall_period = self.scenario.control_period_s / c.speed
         for k in range(c.periods):
+            if stop is not None and stop():
+                break
             opened = time.monotonic()
             deadline = opened + c.settings_timeout_s
             while self.waiting() and time.monotonic() < deadline:
                 self._receive(0.01)
+            if self.waiting():
+                self.drop_late()
             while c.paced and time.monotonic() < opened + wall_period:
                 self._receive(max(0.0, opened + wall_period - time.monotonic()))
             self._receive(0.0)
@@ -291,8 +314,10 @@ class RadioMedium:
                 self.save(c.results_path)
         for _ in range(3):
             self._broadcast("end")
+        log_event(log, logging.INFO, "mission_done", periods=len(self.history),
+                  dropped=",".join(self.agents[i] for i in np.flatnonzero(self.dropped)) or None)
         if c.results_path:
-            self.save(c.results_path, done=True)
+            self.save(c.results_path, done=len(self.history) == c.periods)
         return self.history
 
     def save(self, path: str, done: bool = False) -> None:
@@ -306,14 +331,8 @@ class RadioMedium:
 
 
 def write_json_atomic(path: str, data: Any) -> None:
-    """Write JSON to a temporary file in the same folder, then rename it over ``path``."""
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=".json")
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(data, f)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    """Write JSON atomically (`swarm_env.files`: a temporary file beside ``path``, then a rename), so a
+    reader polling the file while the process runs never sees half of it."""
+    from swarm_env.files import atomic_write_text
+
+    atomic_write_text(path, json.dumps(data))

@@ -126,6 +126,7 @@ class PpsNode:
         self.sample_due_s = math.inf
         self.sample_period = -1
         self.exit_reason = ""
+        self.takeover = False  # the vehicle was already flying when this node started (a restart)
 
     @property
     def time_scale(self) -> float:
@@ -392,7 +393,8 @@ class PpsNode:
         return {
             "agent": self.spec.agent, "periods": self.stats.periods, "ready_s": ready_s,
             "state": self.supervisor.state, "reason": self.supervisor.reason, "exit_reason": self.exit_reason,
-            "vehicle_lost": self.supervisor.vehicle_lost, "mode_requests": self.stats.mode_requests,
+            "vehicle_lost": self.supervisor.vehicle_lost, "takeover": self.takeover,
+            "mode_requests": self.stats.mode_requests,
             "decision_failures": self.decision.failures, "failsafe_events": self.stats.failsafe_events,
             "act_time_s": list(self.decision.act_time_s),
             "telemetry_age_at_setpoint_s": self.stats.telemetry_age_at_setpoint_s,

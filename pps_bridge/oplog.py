@@ -46,6 +46,14 @@ class KeyValueFormatter(logging.Formatter):
         return " ".join(parts)
 
 
+class _StderrHandler(logging.StreamHandler):
+    """Writes to whatever ``sys.stderr`` is when a line is logged (tests swap it)."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.stream = sys.stderr
+        super().emit(record)
+
+
 def configure_logging(process: str, level: str = "info", path: str | None = None) -> logging.Logger:
     """Send the ``pps_bridge`` loggers' lines (``level`` and above) to ``path`` (appended) or stderr."""
     if level not in LOG_LEVELS:
@@ -56,12 +64,11 @@ def configure_logging(process: str, level: str = "info", path: str | None = None
     for h in [h for h in root.handlers if getattr(h, _HANDLER_FLAG, False)]:
         root.removeHandler(h)
         h.close()
-    handler: logging.Handler = logging.FileHandler(path) if path else logging.StreamHandler(sys.stderr)
+    handler: logging.Handler = logging.FileHandler(path) if path else _StderrHandler()
     setattr(handler, _HANDLER_FLAG, True)
     handler.setFormatter(KeyValueFormatter(process))
     root.addHandler(handler)
     root.setLevel(level.upper())
-    root.propagate = False
     return root
 
 

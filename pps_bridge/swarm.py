@@ -3,13 +3,18 @@
 `run_swarm` is what ``swarmcontrol-demo`` and the end-to-end tests use. Every process gets its ports
 from one ``base_port`` (vehicles at base + i, PX4 SITL's convention when base is 14540; peers at
 base + 100 + i; the medium at base + 200), the swarm key through the environment (never argv),
-and is killed in ``finally`` whatever happens. Results come from the medium's JSON file.
+runs this checkout's code (``sys.executable -m pps_bridge``), logs to its own file in the workdir
+(``medium.log``, ``vehicle<i>.log``, ``node<i>.log``; the launcher's own lines in ``demo.log``) and is
+stopped in ``finally`` whatever happens: SIGTERM first (a node lands its vehicle and writes its
+status), SIGKILL for any child still running ``STOP_GRACE_S`` later. Results come from the medium's
+JSON file.
 """
 
 from __future__ import annotations
 
 import contextlib
 import json
+import logging
 import os
 import random
 import secrets
@@ -23,9 +28,16 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from pps_bridge.errors import bridge_error
+from pps_bridge.oplog import KeyValueFormatter, log_event
 
 KEY_ENV = "SWARMCONTROL_SWARM_KEY"
 PERSONALITY_MIXES = ("px4", "ardupilot", "mixed")
+STOP_GRACE_S = 8.0  # children get this long after SIGTERM (a node lands and writes its status) before SIGKILL
+log = logging.getLogger("pps_bridge.swarm")
+
+
+class SwarmStopped(Exception):  # noqa: N818 - a stop, not an error
+    """The launcher was told to stop (SIGTERM / SIGINT; the message is the signal's name)."""
 
 
 def free_base_port(span: int = 220, tries: int = 50, seed: int | None = None) -> int:
@@ -67,6 +79,7 @@ class SwarmLaunch:
     # lockstep: the emulators' clocks driven by their nodes, each period flown step by step (the
     # simulation's trajectory); else real time, the emulated flight ``speed`` times faster than wall time
     lockstep: bool = False
+    log_level: str = "info"  # every child's --log-level
 
     def __post_init__(self) -> None:
         if self.personality not in PERSONALITY_MIXES:
@@ -99,16 +112,24 @@ def run_swarm(launch: SwarmLaunch, on_period: Callable[[dict[str, Any]], None] |
     lock_medium = ["--no-pace", "--settings-timeout", str(LOCKSTEP_SETTINGS_TIMEOUT_S)] if launch.lockstep else []
     base = launch.base_port or free_base_port()
     medium_port = base + 200
-    workdir = launch.workdir or tempfile.mkdtemp(prefix="pps-swarm-")
+    workdir = launch.workdir = launch.workdir or tempfile.mkdtemp(prefix="pps-swarm-")
+    os.makedirs(workdir, exist_ok=True)
     results = os.path.join(workdir, "medium.json")
     env = {**os.environ, KEY_ENV: secrets.token_hex(32), "PYTHONUNBUFFERED": "1"}
     procs: list[subprocess.Popen] = []
+    names: list[str] = []
     logs = []
+    own_log = logging.FileHandler(os.path.join(workdir, "demo.log"))
+    own_log.setFormatter(KeyValueFormatter("demo"))
+    logging.getLogger("pps_bridge").addHandler(own_log)
+    level = ["--log-level", launch.log_level]
 
     def spawn(name: str, cmd: list[str]) -> None:
-        log = open(os.path.join(workdir, f"{name}.log"), "w")  # noqa: SIM115 - closed in finally
-        logs.append(log)
-        procs.append(subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env))
+        out = open(os.path.join(workdir, f"{name}.log"), "w")  # noqa: SIM115 - closed in finally
+        logs.append(out)
+        procs.append(subprocess.Popen([*cmd, *level], stdout=out, stderr=subprocess.STDOUT, env=env))
+        names.append(name)
+        log_event(log, logging.INFO, "child_started", child=name, pid=procs[-1].pid)
 
     try:
         spawn("medium", _python("medium", "--scenario", launch.scenario, "--seed", str(launch.seed),
@@ -171,14 +192,29 @@ def run_swarm(launch: SwarmLaunch, on_period: Callable[[dict[str, Any]], None] |
         data["workdir"] = workdir
         return data
     finally:
-        for p in procs:
-            if p.poll() is None:
-                p.kill()
-        for p in procs:
+        stop_children(procs, names)
+        for out in logs:
+            out.close()
+        logging.getLogger("pps_bridge").removeHandler(own_log)
+        own_log.close()
+
+
+def stop_children(procs: list[subprocess.Popen], names: list[str], grace_s: float = STOP_GRACE_S) -> None:
+    """SIGTERM every child still running, then SIGKILL those still running ``grace_s`` later."""
+    running = [(p, n) for p, n in zip(procs, names, strict=True) if p.poll() is None]
+    for p, _ in running:
+        with contextlib.suppress(ProcessLookupError):
+            p.terminate()
+    deadline = time.monotonic() + grace_s
+    for p, name in running:
+        try:
+            p.wait(timeout=max(0.1, deadline - time.monotonic()))
+            log_event(log, logging.INFO, "child_stopped", child=name, rc=p.returncode)
+        except subprocess.TimeoutExpired:
+            p.kill()
             with contextlib.suppress(subprocess.TimeoutExpired):
                 p.wait(timeout=5)
-        for log in logs:
-            log.close()
+            log_event(log, logging.WARNING, "child_killed", child=name, after_s=grace_s)
 
 
 def run_swarm_threads(launch: SwarmLaunch) -> dict[str, Any]:
@@ -210,7 +246,7 @@ def run_swarm_threads(launch: SwarmLaunch) -> dict[str, Any]:
     def fly(node, start_m) -> None:
         try:
             fly_to_start(node, start_m, stop)
-            while not stop.is_set() and not node.radio.ended:
+            while not stop.is_set() and not node.finished:
                 node.poll_once(0.005)
             node.shutdown()
         except BaseException as err:  # reported by the caller
