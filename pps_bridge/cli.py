@@ -167,7 +167,8 @@ def node_main(argv: list[str] | None = None) -> int:
         configure_logging(f"node{args.agent}", args.log_level, args.log_file)
         return _run_node(args)
     except (ValueError, OSError) as err:  # BridgeError, swarm_env's errors, bad --policy-options JSON, log file
-        log_event(log, logging.ERROR, "node_failed", error=str(err))
+        if args.log_file:  # (on stderr the line below says it)
+            log_event(log, logging.ERROR, "node_failed", error=str(err))
         print(f"swarmcontrol-node: {err}", file=sys.stderr)
         return 2
 
