@@ -48,6 +48,7 @@ from pps_bridge.radio import RadioMeasurement, SimulatedRadio
 from pps_bridge.register import RegisterPlane
 from pps_bridge.safety import SAFE_OK, LatencyCompensation, SeparationFilter, Watchdog
 from pps_bridge.supervisor import SAFE_PILOT, Supervisor
+from pps_bridge.transport import NetworkTransport
 
 ON_EXIT = ("land", "hold")
 ROUND_LOG = 1000  # the last rounds' records kept in the status
@@ -55,28 +56,6 @@ DEFAULT_PEER_DEADLINE = 0.25  # the decision waits at most this fraction of the 
 SHUTDOWN_WAIT_S = 3.0  # at exit, wall seconds the node waits for the vehicle to show the landing (or hold)
 log = logging.getLogger("pps_bridge.node")
 __all__ = ["DEFAULT_PEER_DEADLINE", "ON_EXIT", "NetworkTransport", "NodeStats", "PpsNode"]
-
-
-class NetworkTransport:
-    """The node's forwarding table (next hop per session) and sending rates, applied to the radio's
-    data plane (the medium's fluid data plane for the simulated radio)."""
-
-    def __init__(self, num_nodes: int, num_sessions: int) -> None:
-        self.num_nodes = num_nodes
-        self.next_hop = np.full(num_sessions, num_nodes, dtype=np.int64)
-        self.set_rate = np.zeros(num_sessions, dtype=np.int8)
-        self.source_rate_bps = np.zeros(num_sessions)
-
-    def update(self, next_hop: Any, set_rate: Any, source_rate_bps: Any) -> None:
-        hop = np.asarray(next_hop, dtype=np.int64)
-        if hop.shape != self.next_hop.shape or ((hop < 0) | (hop > self.num_nodes)).any():
-            raise bridge_error("next_hop", hop.tolist(), f"{len(self.next_hop)} node indices in [0, {self.num_nodes}]")
-        self.next_hop = hop
-        self.set_rate = np.asarray(set_rate, dtype=np.int8)
-        self.source_rate_bps = np.asarray(source_rate_bps, dtype=float)
-
-    def apply(self, radio: SimulatedRadio, period: int, samples: bool = False) -> None:
-        radio.send_settings(period, self.next_hop, self.set_rate, self.source_rate_bps, samples=samples)
 
 
 class PpsNode:

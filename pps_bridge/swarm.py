@@ -5,8 +5,10 @@ from one ``base_port`` (vehicles at base + i, PX4 SITL's convention when base is
 base + 100 + i; the medium at base + 200), the swarm key through the environment (never argv),
 runs this checkout's code (``sys.executable -m pps_bridge``), logs to its own file in the workdir
 (``medium.log``, ``vehicle<i>.log``, ``node<i>.log``; the launcher's own lines in ``demo.log``) and is
-stopped in ``finally`` whatever happens: SIGTERM first (a node lands its vehicle and writes its
-status), SIGKILL for any child still running ``STOP_GRACE_S`` later. Results come from the medium's
+stopped in ``finally`` whatever happens, nodes first (SIGTERM: a node lands its vehicle and writes
+its status), then the vehicles and the medium, SIGKILL for any child still running ``STOP_GRACE_S``
+after its SIGTERM. Children run in their own session, so a Ctrl-C at the terminal reaches only the
+launcher, which stops them in that order. Results come from the medium's
 JSON file.
 """
 
@@ -121,13 +123,19 @@ def run_swarm(launch: SwarmLaunch, on_period: Callable[[dict[str, Any]], None] |
     logs = []
     own_log = logging.FileHandler(os.path.join(workdir, "demo.log"))
     own_log.setFormatter(KeyValueFormatter("demo"))
-    logging.getLogger("pps_bridge").addHandler(own_log)
+    own_log.setLevel(launch.log_level.upper())
+    package_log = logging.getLogger("pps_bridge")
+    package_log.addHandler(own_log)
+    old_level = package_log.level
+    if package_log.getEffectiveLevel() > own_log.level:
+        package_log.setLevel(own_log.level)
     level = ["--log-level", launch.log_level]
 
     def spawn(name: str, cmd: list[str]) -> None:
         out = open(os.path.join(workdir, f"{name}.log"), "w")  # noqa: SIM115 - closed in finally
         logs.append(out)
-        procs.append(subprocess.Popen([*cmd, *level], stdout=out, stderr=subprocess.STDOUT, env=env))
+        procs.append(subprocess.Popen([*cmd, *level], stdout=out, stderr=subprocess.STDOUT, env=env,
+                                      start_new_session=True))
         names.append(name)
         log_event(log, logging.INFO, "child_started", child=name, pid=procs[-1].pid)
 
@@ -192,10 +200,14 @@ def run_swarm(launch: SwarmLaunch, on_period: Callable[[dict[str, Any]], None] |
         data["workdir"] = workdir
         return data
     finally:
-        stop_children(procs, names)
+        nodes = [k for k, name in enumerate(names) if name.startswith("node")]
+        stop_children([procs[k] for k in nodes], [names[k] for k in nodes])  # they land their vehicles first
+        stop_children([p for k, p in enumerate(procs) if k not in nodes], [n for k, n in enumerate(names)
+                                                                          if k not in nodes])
         for out in logs:
             out.close()
-        logging.getLogger("pps_bridge").removeHandler(own_log)
+        package_log.removeHandler(own_log)
+        package_log.setLevel(old_level)
         own_log.close()
 
 
