@@ -41,6 +41,11 @@ class NodeOptions:
     controller: str = "swarmcontrol"
     policy_options: dict[str, Any] = field(default_factory=dict)
     connection: str = "udpin:127.0.0.1:14540"
+    # udpin: the autopilot's address, the only one the link talks to; None: the first HEARTBEAT of
+    # system index + 1, component 1 pins it (`pps_bridge.mavlink_link`, "Pinning")
+    autopilot_address: tuple[str, int] | None = None
+    # MAVLink 2 signing key (32 bytes): every frame signed, unsigned or badly signed ones dropped
+    signing_key: bytes | None = None
     swarm_key: bytes = b""
     peer_base_port: int = 14640
     peer_host: str = "127.0.0.1"
@@ -103,8 +108,10 @@ def build_node(o: NodeOptions) -> tuple[PpsNode, np.ndarray]:
     guard = SetpointGuard(lo, hi, scenario.flight.max_speed_mps)
     driver = None
     if o.connection != "none":
-        link = _bound("connection", o.connection, lambda: parse_connection(o.connection, source_system=index + 1,
-                                                                             source_component=191))
+        link = _bound("connection", o.connection, lambda: parse_connection(
+            o.connection, o.autopilot_address, source_system=index + 1, source_component=191, pin=True,
+            expect_system=index + 1, expect_component=mavlink2.MAV_COMP_ID_AUTOPILOT1, signing_key=o.signing_key,
+            require_signing=o.signing_key is not None))
         origin = np.asarray(o.origin_m, dtype=float)
         offset = (np.array([start_m[0], start_m[1], 0.0]) - origin if o.home_offset_m is None
                   else np.asarray(o.home_offset_m, dtype=float))

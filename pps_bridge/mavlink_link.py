@@ -8,8 +8,17 @@ connections, so each `MavlinkUdpLink` builds its own ``pymavlink.dialects.v20.ar
 Addressing follows pymavlink's ``udpin``/``udpout``: with ``remote`` set, packets go there
 (``udpout``); without it the link answers whoever last sent to it (``udpin``).
 
+Pinning (``pin=True``, what a companion uses): answering the last sender lets any datagram on the
+port redirect the setpoint stream (1-byte junk at ~180 Hz sent a vehicle to LOITER). A pinned link
+talks to one peer only: the configured ``remote``, or else the address of the first HEARTBEAT from
+the expected system and component (``expect_system`` / ``expect_component``). Datagrams from any other
+address are dropped unparsed (``foreign_datagrams``) and frames from other ids are dropped
+(``foreign_frames``). A learnt (not configured) peer silent for ``repin_after_s`` may be replaced by
+the next address that sends such a HEARTBEAT (a restarted autopilot on a new port).
+
 Signing (optional): pass a 32-byte ``signing_key``; outgoing packets are signed and, with
-``require_signing``, unsigned incoming packets are dropped (the MAVLink 2 signing protocol).
+``require_signing``, unsigned incoming packets are dropped (the MAVLink 2 signing protocol:
+timestamps in 10 µs units since 2015-01-01, one stream per system, component and link id).
 """
 
 from __future__ import annotations
@@ -33,7 +42,9 @@ class MavlinkUdpLink:
 
     def __init__(self, local: tuple[str, int] = ("127.0.0.1", 0), remote: tuple[str, int] | None = None, *,
                  source_system: int = 255, source_component: int = 190, signing_key: bytes | None = None,
-                 require_signing: bool = False, link_id: int = 0) -> None:
+                 require_signing: bool = False, link_id: int = 0, pin: bool = False,
+                 expect_system: int | None = None, expect_component: int | None = None,
+                 repin_after_s: float = 5.0) -> None:
         for name, v in (("source_system", source_system), ("source_component", source_component)):
             if not (isinstance(v, int) and 0 < v < 256):
                 raise bridge_error(name, v, "an integer in [1, 255]")
@@ -47,6 +58,15 @@ class MavlinkUdpLink:
         self.mav.robust_parsing = True
         self.bad_packets = 0
         self.received = 0
+        self.pin = bool(pin)
+        self.expect_system, self.expect_component = expect_system, expect_component
+        self.repin_after_s = float(repin_after_s)
+        self.pinned_address: tuple[str, int] | None = remote if pin else None
+        self._pin_fixed = pin and remote is not None  # a configured peer is never replaced
+        self._last_pinned_s = time.monotonic()
+        self.foreign_datagrams = 0  # from an address other than the pinned peer (dropped unparsed)
+        self.foreign_frames = 0  # valid frames from an unexpected system or component (dropped)
+        self.pins = 0  # times a peer was learnt (1 normally; more after a restarted autopilot)
         if signing_key is not None:
             if not isinstance(signing_key, (bytes, bytearray)) or len(signing_key) != 32:
                 raise bridge_error("signing_key", "<hidden>", "exactly 32 bytes")
@@ -88,21 +108,59 @@ class MavlinkUdpLink:
                 break
             except OSError:
                 break
-            if self.remote is None or self._learns:
+            candidate = False
+            if self.pin:
+                if addr != self.pinned_address:
+                    if self.pinned_address is not None and (
+                            self._pin_fixed or time.monotonic() - self._last_pinned_s < self.repin_after_s):
+                        self.foreign_datagrams += 1  # not our autopilot: never parsed, never answered
+                        continue
+                    candidate = True  # no peer yet (or it went silent): may pin on a valid HEARTBEAT
+            elif self.remote is None or self._learns:
                 self.remote = addr
-            try:
-                msgs = self.mav.parse_buffer(data) or []
-            except Exception:  # pymavlink raises MAVError and struct errors on some junk
-                self.bad_packets += 1
-                msgs = []
-            self._reset_parser()  # a datagram holds whole frames: a partial one must not eat the next datagram
-            for m in msgs:
-                if m.get_type() == "BAD_DATA":
-                    self.bad_packets += 1
-                else:
-                    self.received += 1
-                    out.append(m)
+            msgs = self._parse(data)
+            if self.pin:
+                msgs = self._expected(msgs)
+                if candidate:
+                    if not any(m.get_type() == "HEARTBEAT" for m in msgs):
+                        self.foreign_datagrams += 1
+                        continue
+                    self.pinned_address = self.remote = addr
+                    self.pins += 1
+                if msgs:
+                    self._last_pinned_s = time.monotonic()
+            self.received += len(msgs)
+            out += msgs
         return out
+
+    def _parse(self, data: bytes) -> list[Any]:
+        """The datagram's valid frames (bad ones counted); the parser starts afresh after it."""
+        try:
+            msgs = self.mav.parse_buffer(data) or []
+        except Exception:  # pymavlink raises MAVError (bad signature, unsigned) and struct errors on junk
+            self.bad_packets += 1
+            msgs = []
+        self._reset_parser()  # a datagram holds whole frames: a partial one must not eat the next datagram
+        good = []
+        for m in msgs:
+            if m.get_type() == "BAD_DATA":
+                self.bad_packets += 1
+            else:
+                good.append(m)
+        return good
+
+    def _expected(self, msgs: list[Any]) -> list[Any]:
+        """Only the frames of the expected system and component (the others counted)."""
+        keep = [m for m in msgs if (self.expect_system is None or m.get_srcSystem() == self.expect_system)
+                and (self.expect_component is None or m.get_srcComponent() == self.expect_component)]
+        self.foreign_frames += len(msgs) - len(keep)
+        return keep
+
+    @property
+    def signing_rejected(self) -> int:
+        """Incoming frames refused by signing: a bad signature, or unsigned where signing is required."""
+        sg = self.mav.signing
+        return int(sg.badsig_count + sg.reject_count) if sg.secret_key is not None else 0
 
     _learns = False
 
@@ -133,14 +191,17 @@ def udpout(address: tuple[str, int], **kwargs: Any) -> MavlinkUdpLink:
                           **kwargs)
 
 
-def parse_connection(text: str, **kwargs: Any) -> MavlinkUdpLink:
-    """``udpin:HOST:PORT`` or ``udpout:HOST:PORT`` (pymavlink's connection-string forms for UDP)."""
+def parse_connection(text: str, autopilot: tuple[str, int] | None = None, **kwargs: Any) -> MavlinkUdpLink:
+    """``udpin:HOST:PORT`` or ``udpout:HOST:PORT`` (pymavlink's connection-string forms for UDP);
+    ``autopilot``: for ``udpin``, the one address to talk to (a pinned link takes nothing else)."""
     try:
         kind, host, port = text.split(":")
         address = (host, int(port))
     except ValueError:
         raise bridge_error("connection", text, "'udpin:HOST:PORT' or 'udpout:HOST:PORT'") from None
     if kind == "udpin":
+        if autopilot is not None:
+            return MavlinkUdpLink(local=address, remote=autopilot, **kwargs)
         return udpin(address, **kwargs)
     if kind == "udpout":
         return udpout(address, **kwargs)

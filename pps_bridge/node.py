@@ -390,6 +390,9 @@ class PpsNode:
                 "clock_jumps": d.lockstep_clock_jumps if d else 0},
             "setpoints_sent": d.setpoints_sent if d else 0, "mavlink_received": d.messages_received if d else 0,
             "mavlink_bad_packets": d.link.bad_packets if d else 0, "final_mode": d.mode if d else "",
+            "mavlink_foreign": None if d is None else {"datagrams": d.link.foreign_datagrams,
+                                                       "frames": d.link.foreign_frames, "pins": d.link.pins,
+                                                       "signing_rejected": d.link.signing_rejected},
         }
 
     def close(self) -> None:

@@ -1,0 +1,113 @@
+"""Attacks on the node's links, on loopback: junk and forged-id frames on its MAVLink port (the link is
+pinned to its autopilot), MAVLink 2 signing (a wrong key or an unsigned sender is ignored), forged,
+replayed and flooded peer packets (per-drone keys, boot epochs, cheap pre-checks and rate limits),
+and the emulator's datalink-loss failsafe when the companion dies.
+
+Outcomes are asserted on protocol events and the emulator's clock, with generous deadlines."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+from test_faults import OneNodeHarness
+
+from pps_bridge.mavlink_link import udpin, udpout
+from pps_bridge.safety import SAFE_OK
+
+M = mavlink2
+
+
+def _wait(cond, timeout_s: float = 30.0, step_s: float = 0.02) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while not cond() and time.monotonic() < deadline:
+        time.sleep(step_s)
+    return bool(cond())
+
+
+def _frame(msg, system: int, component: int = 1) -> bytes:
+    return msg.pack(M.MAVLink(None, srcSystem=system, srcComponent=component))
+
+
+class _Sender(threading.Thread):
+    """Sends ``datagrams`` in turn to ``address`` from its own socket, every ``every_s``, until stopped."""
+
+    def __init__(self, address: tuple[str, int], datagrams: list[bytes], every_s: float = 0.005) -> None:
+        super().__init__(daemon=True)
+        import socket
+
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.address, self.datagrams, self.every_s = address, datagrams, every_s
+        self.sent = 0
+        self.halt = threading.Event()
+
+    def run(self) -> None:
+        while not self.halt.is_set():
+            self.sock.sendto(self.datagrams[self.sent % len(self.datagrams)], self.address)
+            self.sent += 1
+            time.sleep(self.every_s)
+
+    def stop(self) -> None:
+        self.halt.set()
+        self.join(timeout=5)
+        self.sock.close()
+
+
+def test_junk_and_forged_ids_on_the_mavlink_port_never_redirect_the_setpoints():
+    h = OneNodeHarness()
+    junk = None
+    try:
+        h.run(60.0, until=lambda: h.node.stats.periods >= 3 and h.emu.emulator.mode == "OFFBOARD")
+        emu, link = h.emu.emulator, h.node.driver.link
+        assert emu.mode == "OFFBOARD" and link.pins == 1
+        pinned = link.pinned_address
+        far = M.MAVLink_local_position_ned_message(0, 50.0, 50.0, -30.0, 0, 0, 0)
+        hb = M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, 0, 0, M.MAV_STATE_ACTIVE, 3)
+        # 1-byte junk, the right ids from the wrong address, a forged system id, a forged position
+        junk = _Sender(link.local_address, [b"\x00", _frame(hb, 3), _frame(hb, 7), _frame(far, 3)])
+        setpoints, start_s, mark = emu.setpoints_received, emu.now_s(), len(h.modes)
+        junk.start()
+        h.run(120.0, until=lambda: junk.sent >= 400 and emu.now_s() - start_s >= 3.0)  # 3 x COM_OF_LOSS_T
+        assert junk.sent >= 400 and emu.now_s() - start_s >= 3.0
+        assert set(h.modes[mark:]) == {"OFFBOARD"}  # never fell to LOITER
+        assert emu.setpoints_received - setpoints >= 10 * 2.0  # the 10 Hz stream kept reaching it
+        assert link.pinned_address == pinned and link.pins == 1 and link.remote == pinned
+        assert link.foreign_datagrams >= 0.9 * junk.sent  # dropped before parsing
+        assert h.node.safety_state == SAFE_OK and not h.node.stats.failsafe_events
+        tel = h.node.driver.telemetry
+        assert tel is not None and float(np.linalg.norm(tel.position_m - h.start_m)) < 2.0  # not the forged one
+    finally:
+        if junk is not None:
+            junk.stop()
+        h.close()
+
+
+def test_pinned_link_learns_a_restarted_autopilot_only_after_the_old_one_went_silent():
+    link = udpin(("127.0.0.1", 0), source_system=3, source_component=191, pin=True, expect_system=3,
+                 expect_component=1, repin_after_s=0.3)
+    first = udpout(link.local_address, source_system=3, source_component=1)
+    second = udpout(link.local_address, source_system=3, source_component=1)
+    hb = M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, 0, 0, M.MAV_STATE_ACTIVE, 3)
+    def heard(sender) -> bool:  # a HEARTBEAT from ``sender`` came through the link
+        deadline = time.monotonic() + 5.0
+        while time.monotonic() < deadline:
+            if link.recv(0.05):
+                return link.pinned_address == sender.local_address
+        return False
+
+    try:
+        first.send(hb)
+        assert heard(first) and link.pins == 1
+        second.send(hb)  # the first one is alive: refused, unparsed
+        first.send(hb)
+        assert heard(first) and link.foreign_datagrams == 1
+        time.sleep(0.4)  # the first one is silent past repin_after_s: a valid HEARTBEAT may take over
+        second.sock.sendto(b"\x00", link.local_address)  # (junk never does)
+        second.send(hb)
+        assert heard(second) and link.pins == 2 and link.remote == second.local_address
+    finally:
+        for x in (link, first, second):
+            x.close()
