@@ -256,6 +256,12 @@ def emulate_parser() -> argparse.ArgumentParser:
                    help="flight model step rate (the kinematic simulation's: 20)")
     p.add_argument("--lockstep", action="store_true",
                    help="the companion's step commands drive the vehicle clock (PX4 SITL lockstep, companion as clock)")
+    p.add_argument("--datalink-loss", default="off", choices=("off", "hold", "rtl", "land"),
+                   help="action when no GCS/companion HEARTBEAT came for --datalink-loss-timeout while flying "
+                        "(PX4 NAV_DLL_ACT, ArduCopter FS_GCS_ENABLE; hold: PX4 only; off by default, as on both)")
+    p.add_argument("--datalink-loss-timeout", type=float, default=None,
+                   help="seconds (PX4 COM_DL_LOSS_T: whole, 5-300, default 10; ArduCopter FS_GCS_TIMEOUT: 2-120, "
+                        "default 5)")
     p.add_argument("--mute-heartbeat-after", type=float, default=None,
                    help="fault injection: stop sending HEARTBEAT after this many seconds airborne")
     _add_log_flags(p)
@@ -284,6 +290,13 @@ def _emulate_args_error(args: argparse.Namespace) -> str | None:
         socket.getaddrinfo(args.host, None, socket.AF_INET, socket.SOCK_DGRAM)
     except (OSError, UnicodeError):
         return f"--host: got {args.host!r}; allowed: an IPv4 address or a resolvable host name"
+    for personality in {personality_of(args.personality, i) for i in range(args.index, last + 1)}:
+        try:
+            EmulatorConfig(personality=personality, datalink_loss_action=args.datalink_loss,
+                           datalink_loss_timeout_s=args.datalink_loss_timeout)
+        except BridgeError as err:
+            flag = "--datalink-loss-timeout" if "timeout" in str(err) else "--datalink-loss"
+            return f"{flag}: {personality}: {str(err).split(': ', 1)[-1]}"
     return None
 
 
@@ -302,6 +315,9 @@ def emulate_main(argv: list[str] | None = None) -> int:
                        "--host", args.host, "--speed", str(args.speed), "--physics-hz", str(args.physics_hz)]
                 if args.lockstep:
                     cmd.append("--lockstep")
+                cmd += ["--datalink-loss", args.datalink_loss]
+                if args.datalink_loss_timeout is not None:
+                    cmd += ["--datalink-loss-timeout", str(args.datalink_loss_timeout)]
                 if args.duration is not None:
                     cmd += ["--duration", str(args.duration)]
                 children.append(subprocess.Popen(cmd))
@@ -322,7 +338,9 @@ def emulate_main(argv: list[str] | None = None) -> int:
         return 2
     try:
         config = EmulatorConfig(index=args.index, personality=personality, speed=args.speed,
-                                physics_hz=args.physics_hz, lockstep=args.lockstep)
+                                physics_hz=args.physics_hz, lockstep=args.lockstep,
+                                datalink_loss_action=args.datalink_loss,
+                                datalink_loss_timeout_s=args.datalink_loss_timeout)
     except BridgeError as err:
         print(f"swarmcontrol-emulate: {err}", file=sys.stderr)
         return 2

@@ -34,6 +34,11 @@ mission protocol, navigation, geofence, sticks, telemetry). In short:
   FENCE_ACTION) on the position predicted 1 s ahead.
 * Pilot input: RC_CHANNELS_OVERRIDE and MANUAL_CONTROL fly the manual/position modes; on PX4 sticks
   moved past COM_RC_STICK_OV take an auto mode over into POSCTL (COM_RC_OVERRIDE), as a pilot would.
+* Datalink loss (PX4 ``NAV_DLL_ACT`` after ``COM_DL_LOSS_T``, ArduCopter ``FS_GCS_ENABLE`` after
+  ``FS_GCS_TIMEOUT``; off by default, as on both autopilots): once a GCS or companion HEARTBEAT has
+  been heard, none for the timeout (wall seconds, the heartbeat's own clock) while flying → hold, RTL
+  or land, announced by STATUSTEXT; the mode stands when the link comes back. ArduCopter disarms
+  on the ground instead.
 * Parameters (PARAM_REQUEST_LIST/READ/SET) with their ranges: a set outside one is refused and
   answered with the value kept (`pps_bridge.emulation.params`).
 
@@ -54,6 +59,7 @@ only waits keeps it frozen). Without ``lockstep`` the command is UNSUPPORTED, as
 
 from __future__ import annotations
 
+import logging
 import math
 import threading
 import time
@@ -69,10 +75,19 @@ from pps_bridge.emulation.fence import Fence, fence_from_items
 from pps_bridge.emulation.geo import EARTH_RADIUS_M, GeoOrigin
 from pps_bridge.emulation.mission import POSITION_COMMANDS, MissionItem, MissionProtocol
 from pps_bridge.emulation.navigation import MissionRunner, ReturnToLaunch
-from pps_bridge.emulation.params import ParameterTable, ardupilot_specs, px4_specs
+from pps_bridge.emulation.params import (
+    ARDUPILOT_GCS_ACTIONS,
+    DATALINK_TIMEOUT_RANGE_S,
+    DEFAULT_DATALINK_TIMEOUT_S,
+    PX4_DLL_ACTIONS,
+    ParameterTable,
+    ardupilot_specs,
+    px4_specs,
+)
 from pps_bridge.emulation.telemetry import AttitudeEstimate, gps_raw_int, sensor_bits
 from pps_bridge.errors import bridge_error
 from pps_bridge.frames import enu_to_ned, ned_to_enu
+from pps_bridge.oplog import log_event
 from pps_bridge.mavlink_link import MavlinkUdpLink, udpout
 from pps_bridge.modes import (
     ARDUCOPTER_MODES,
@@ -87,6 +102,7 @@ from pps_bridge.modes import (
 from swarm_env.flight import FlightConfig, FlightSetpoints, make_flight_backend
 
 M = mavlink2
+log = logging.getLogger("pps_bridge.emulator")
 DEFAULT_BASE_PORT = 14540
 DEFAULT_STREAMS_HZ = {
     M.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
@@ -107,6 +123,7 @@ STICK_MODES = {"px4": ("POSCTL", "ALTCTL", "MANUAL", "STABILIZED", "ACRO"),
                "ardupilot": ("STABILIZE", "ALT_HOLD", "LOITER", "POSHOLD", "ACRO")}
 PX4_AUTO_MODES = ("LOITER", "MISSION", "RTL", "TAKEOFF", "LAND", "READY")
 MISSION_MODE = {"px4": "MISSION", "ardupilot": "AUTO"}
+HOLD_MODES = {"px4": "LOITER", "ardupilot": "LOITER"}
 GUIDED_VELOCITY_TIMEOUT_S = 3.0
 PX4_OFFBOARD_LOSS_S = 1.0
 PX4_STREAM_MIN_HZ = 2.0
@@ -161,6 +178,10 @@ class EmulatorConfig:
     physics_hz: float = 50.0  # the flight model's step (the kinematic simulation's is 20 Hz)
     lockstep: bool = False  # the companion's step commands drive the clock (see the module docstring)
     lockstep_release_s: float = 3.0  # wall seconds without any companion message before the clock runs free
+    # datalink loss (NAV_DLL_ACT / FS_GCS_ENABLE): "off", "hold" (PX4 only), "rtl" or "land", after
+    # ``datalink_loss_timeout_s`` (COM_DL_LOSS_T / FS_GCS_TIMEOUT; None: the autopilot's default, 10 / 5 s)
+    datalink_loss_action: str = "off"
+    datalink_loss_timeout_s: float | None = None
 
     def __post_init__(self) -> None:
         check_personality(self.personality)
@@ -185,6 +206,18 @@ class EmulatorConfig:
             raise bridge_error("lockstep", self.lockstep, (True, False))
         if not (isinstance(self.lockstep_release_s, (int, float)) and self.lockstep_release_s > 0):
             raise bridge_error("lockstep_release_s", self.lockstep_release_s, "a number > 0 (wall seconds)")
+        actions = PX4_DLL_ACTIONS if self.personality == "px4" else ARDUPILOT_GCS_ACTIONS
+        if self.datalink_loss_action not in actions:
+            raise bridge_error("datalink_loss_action", self.datalink_loss_action, tuple(actions))
+        low, high = DATALINK_TIMEOUT_RANGE_S[self.personality]
+        if self.datalink_loss_timeout_s is None:
+            self.datalink_loss_timeout_s = DEFAULT_DATALINK_TIMEOUT_S[self.personality]
+        integer = self.personality == "px4"  # COM_DL_LOSS_T is an int32
+        if not _number(self.datalink_loss_timeout_s, low, high) or (
+                integer and self.datalink_loss_timeout_s != round(self.datalink_loss_timeout_s)):
+            raise bridge_error("datalink_loss_timeout_s", self.datalink_loss_timeout_s,
+                               f"{'a whole number' if integer else 'a number'} in [{low:g}, {high:g}] (s, "
+                               f"{'COM_DL_LOSS_T' if integer else 'FS_GCS_TIMEOUT'})")
 
 
 class VehicleEmulator:
@@ -253,14 +286,18 @@ class VehicleEmulator:
         rtl_alt = min(rtl_alt, c.ceiling_m)
         # the autopilot's own names for the settings it emulates (ground software reads and sets them),
         # plus SIM_* settings and read-outs of the emulator (SIM_SP_COUNT: setpoints received)
+        datalink = {"datalink_loss_s": float(c.datalink_loss_timeout_s), "datalink_action": c.datalink_loss_action}
         if c.personality == "px4":
             specs = px4_specs(offboard_loss_s=c.offboard_loss_timeout_s, max_speed_mps=c.max_speed_mps,
                               disarm_after_s=AUTO_DISARM_AFTER_LANDING_S, ceiling_m=c.ceiling_m,
-                              rtl_altitude_m=rtl_alt, speed=c.speed)
+                              rtl_altitude_m=rtl_alt, speed=c.speed, **datalink)
         else:
             specs = ardupilot_specs(guided_timeout_s=c.guided_velocity_timeout_s, max_speed_mps=c.max_speed_mps,
                                     disarm_after_s=AUTO_DISARM_AFTER_LANDING_S, ceiling_m=c.ceiling_m,
-                                    rtl_altitude_m=rtl_alt, speed=c.speed)
+                                    rtl_altitude_m=rtl_alt, speed=c.speed, **datalink)
+        self.link_heartbeat_s: float | None = None  # the last GCS / companion HEARTBEAT (wall); None: never
+        self.datalink_lost = False
+        self.datalink_failsafes = 0
         self.params = ParameterTable(specs)
         self.setpoints_received = 0
         self.mission = MissionProtocol(self.link.send, ceiling_m=c.ceiling_m, on_change=self._plan_changed,
@@ -371,6 +408,7 @@ class VehicleEmulator:
     _yaw_rate_now = 0.0
 
     def _mode_rules(self) -> None:
+        self._datalink_rules()
         now = self.now_s()
         if self.personality == "px4" and self.mode == "OFFBOARD" and not self.landed:
             last = self.setpoint_times[-1] if self.setpoint_times else -math.inf
@@ -393,6 +431,51 @@ class VehicleEmulator:
             self.statustext("Disarmed after landing")
             if self.mode == "LAND":
                 self.mode = "LOITER" if self.personality == "px4" else "LAND"
+
+    def datalink_action(self) -> str:
+        """The configured datalink-loss action by name ("off", "hold", "rtl", "land")."""
+        if self.personality == "px4":
+            code, actions = self.params["NAV_DLL_ACT"], PX4_DLL_ACTIONS
+        else:
+            code, actions = self.params["FS_GCS_ENABLE"], ARDUPILOT_GCS_ACTIONS
+        return next((name for name, value in actions.items() if value == code), "off")
+
+    def datalink_timeout_s(self) -> float:
+        return self.params["COM_DL_LOSS_T" if self.personality == "px4" else "FS_GCS_TIMEOUT"]
+
+    def _datalink_rules(self) -> None:
+        """PX4's datalink-loss / ArduCopter's GCS failsafe: armed with a link heard once and silent for
+        the timeout (wall time: the heartbeat's clock) → the configured action, once per loss."""
+        action = self.datalink_action()
+        if action == "off" or self.link_heartbeat_s is None or self.datalink_lost or not self.armed:
+            return
+        silent_s = time.monotonic() - self.link_heartbeat_s
+        if silent_s <= self.datalink_timeout_s():
+            return
+        self.datalink_lost = True
+        self.datalink_failsafes += 1
+        mode = {"hold": HOLD_MODES[self.personality], "rtl": "RTL", "land": "LAND"}[action]
+        name = "Data link lost" if self.personality == "px4" else "GCS Failsafe"
+        log_event(log, logging.WARNING, "datalink_lost", silent_s=round(silent_s, 2), action=action, mode=self.mode,
+                  landed=self.landed)
+        if self.landed:
+            if self.personality == "ardupilot":  # on the ground ArduCopter disarms instead
+                self.statustext(f"{name}: disarming", M.MAV_SEVERITY_CRITICAL)
+                self.arm(False, False)
+            return
+        self.statustext(f"{name}: {mode}", M.MAV_SEVERITY_CRITICAL)
+        if self.mode != mode and not (mode == "RTL" and self.mode == "LAND"):
+            self.request_mode(mode)
+
+    def _heard_link(self, msg) -> None:
+        """A GCS's or companion's HEARTBEAT: the datalink is alive (regained after a loss)."""
+        if msg.type not in (M.MAV_TYPE_GCS, M.MAV_TYPE_ONBOARD_CONTROLLER):
+            return
+        self.link_heartbeat_s = time.monotonic()
+        if self.datalink_lost:
+            self.datalink_lost = False  # the failsafe's mode stands: the pilot or the companion changes it
+            self.statustext("Data link regained")
+            log_event(log, logging.INFO, "datalink_regained", mode=self.mode)
 
     def _hold_here(self, mode: str) -> None:
         self._set_mode(mode, "hold")
@@ -784,7 +867,9 @@ class VehicleEmulator:
         if getattr(msg, "target_system", 0) not in (0, self.system_id):
             return  # for another vehicle
         try:
-            if kind == "COMMAND_LONG":
+            if kind == "HEARTBEAT":
+                self._heard_link(msg)
+            elif kind == "COMMAND_LONG":
                 self.handle_command(msg.command, [msg.param1, msg.param2, msg.param3, msg.param4, msg.param5,
                                                   msg.param6, msg.param7], msg)
             elif kind == "COMMAND_INT":

@@ -82,6 +82,9 @@ class SwarmLaunch:
     # simulation's trajectory); else real time, the emulated flight ``speed`` times faster than wall time
     lockstep: bool = False
     log_level: str = "info"  # every child's --log-level
+    # the vehicles' datalink-loss failsafe (``swarmcontrol-emulate --datalink-loss``): a vehicle whose
+    # companion died lands after COM_DL_LOSS_T / FS_GCS_TIMEOUT instead of hovering until its battery ends
+    datalink_loss: str = "land"
 
     def __post_init__(self) -> None:
         if self.personality not in PERSONALITY_MIXES:
@@ -151,6 +154,7 @@ def run_swarm(launch: SwarmLaunch, on_period: Callable[[dict[str, Any]], None] |
                                          "--personality", personality_of(launch.personality, i),
                                          "--base-port", str(base), "--speed", str(launch.speed),
                                          "--physics-hz", str(hz), *(["--lockstep"] if launch.lockstep else []),
+                                         "--datalink-loss", launch.datalink_loss,
                                          *launch.extra_emulator_args.get(i, [])))
         node_procs = []
         for i, node in enumerate(scenario.nodes):
@@ -277,7 +281,8 @@ def run_swarm_threads(launch: SwarmLaunch) -> dict[str, Any]:
             nodes.append(node)
             if node.driver is not None:
                 config = EmulatorConfig(index=i, personality=personality_of(launch.personality, i),
-                                        speed=launch.speed, physics_hz=hz, lockstep=launch.lockstep)
+                                        speed=launch.speed, physics_hz=hz, lockstep=launch.lockstep,
+                                        datalink_loss_action=launch.datalink_loss)
                 emulators.append(EmulatorThread(config, node.driver.link.local_address[1]).start())
             threads.append(threading.Thread(target=fly, args=(node, start_m), daemon=True))
         for t in threads:

@@ -82,11 +82,23 @@ class ParameterTable:
         self.values[name] = float(value)
 
 
+# the datalink-loss actions by name, as each autopilot's parameter encodes them
+PX4_DLL_ACTIONS = {"off": 0.0, "hold": 1.0, "rtl": 2.0, "land": 3.0}  # NAV_DLL_ACT
+ARDUPILOT_GCS_ACTIONS = {"off": 0.0, "rtl": 1.0, "land": 5.0}  # FS_GCS_ENABLE (1: always RTL, 5: always land)
+DATALINK_TIMEOUT_RANGE_S = {"px4": (5.0, 300.0), "ardupilot": (2.0, 120.0)}  # COM_DL_LOSS_T, FS_GCS_TIMEOUT
+DEFAULT_DATALINK_TIMEOUT_S = {"px4": 10.0, "ardupilot": 5.0}
+
+
 def px4_specs(*, offboard_loss_s: float, max_speed_mps: float, disarm_after_s: float, ceiling_m: float,
-              rtl_altitude_m: float, speed: float) -> dict[str, ParamSpec]:
+              rtl_altitude_m: float, speed: float, datalink_loss_s: float = 10.0,
+              datalink_action: str = "off") -> dict[str, ParamSpec]:
     """PX4's names and ranges (PX4 parameter reference) for what the emulator does."""
+    low, high = DATALINK_TIMEOUT_RANGE_S["px4"]
     return {
         "COM_OF_LOSS_T": ParamSpec(offboard_loss_s, 0.0, 60.0, units="s"),
+        "COM_DL_LOSS_T": ParamSpec(datalink_loss_s, low, high, integer=True, units="s"),
+        "NAV_DLL_ACT": ParamSpec(PX4_DLL_ACTIONS[datalink_action], choices=tuple(PX4_DLL_ACTIONS.values()),
+                                 integer=True),  # disabled, hold, return, land
         "MIS_TAKEOFF_ALT": ParamSpec(2.5, 0.0, ceiling_m, units="m"),
         "MPC_XY_VEL_MAX": ParamSpec(max_speed_mps, 0.0, 20.0, units="m/s"),
         "MPC_XY_CRUISE": ParamSpec(max_speed_mps, 0.0, 20.0, units="m/s"),
@@ -101,10 +113,15 @@ def px4_specs(*, offboard_loss_s: float, max_speed_mps: float, disarm_after_s: f
 
 
 def ardupilot_specs(*, guided_timeout_s: float, max_speed_mps: float, disarm_after_s: float, ceiling_m: float,
-                    rtl_altitude_m: float, speed: float) -> dict[str, ParamSpec]:
+                    rtl_altitude_m: float, speed: float, datalink_loss_s: float = 5.0,
+                    datalink_action: str = "off") -> dict[str, ParamSpec]:
     """ArduCopter's names and ranges (Copter parameter list) for what the emulator does."""
+    low, high = DATALINK_TIMEOUT_RANGE_S["ardupilot"]
     return {
         "GUID_TIMEOUT": ParamSpec(guided_timeout_s, 0.1, 5.0, units="s"),
+        "FS_GCS_ENABLE": ParamSpec(ARDUPILOT_GCS_ACTIONS[datalink_action],
+                                   choices=tuple(ARDUPILOT_GCS_ACTIONS.values()), integer=True),  # off, RTL, land
+        "FS_GCS_TIMEOUT": ParamSpec(datalink_loss_s, low, high, units="s"),
         "PILOT_TKOFF_ALT": ParamSpec(0.0, 0.0, 1000.0, units="cm"),
         "WPNAV_SPEED": ParamSpec(100.0 * max_speed_mps, 10.0, 2000.0, units="cm/s"),
         "WPNAV_RADIUS": ParamSpec(200.0, 5.0, 1000.0, units="cm"),

@@ -79,6 +79,10 @@ def test_a_partial_frame_leaves_the_next_commands_answered(bench_factory):
     ("px4", "GF_ACTION", (4.0, 2.5, 9.0), 3.0),
     ("ardupilot", "GUID_TIMEOUT", (0.0, -1.0, 60.0), 1.0),
     ("ardupilot", "RTL_ALT", (100.0, 1e7), 500.0),
+    ("px4", "COM_DL_LOSS_T", (4.0, 301.0, 7.5, NAN), 6.0),
+    ("px4", "NAV_DLL_ACT", (4.0, -1.0, 1.5), 3.0),
+    ("ardupilot", "FS_GCS_TIMEOUT", (1.0, 121.0, math.inf), 3.0),
+    ("ardupilot", "FS_GCS_ENABLE", (2.0, 3.0, 6.0), 5.0),
 ])
 def test_parameter_sets_out_of_range_are_refused_with_the_kept_value(bench_factory, personality, name, bad, good):
     b = bench_factory(personality)

@@ -293,9 +293,11 @@ def test_sigterm_to_a_node_process_lands_and_writes_its_status(tmp_path):
 @pytest.mark.slow
 def test_a_node_killed_in_a_swarm_is_dropped_and_the_rest_fly_on(tmp_path):
     """17 processes: node R2 (index 3) is SIGKILLed at period 5; the medium drops it after one
-    timeout, every other node flies all 20 periods and lands; R2's vehicle falls back to its
-    autopilot's Hold (PX4 offboard loss) and stays airborne (nothing lands it: no companion)."""
-    launch = SwarmLaunch("s5", "best_response", 20, personality="px4", workdir=str(tmp_path), timeout_s=400.0)
+    timeout, every other node flies all 40 periods and lands; R2's vehicle falls back to its
+    autopilot's Hold (PX4 offboard loss), then its datalink-loss failsafe (the launcher's
+    ``--datalink-loss land``, here COM_DL_LOSS_T = 5 s) lands it: no companion is needed for that."""
+    launch = SwarmLaunch("s5", "best_response", 40, personality="px4", workdir=str(tmp_path), timeout_s=400.0,
+                         extra_emulator_args={3: ["--datalink-loss-timeout", "5"]})
     killed = {}
 
     def on_period(rec) -> None:
@@ -305,14 +307,15 @@ def test_a_node_killed_in_a_swarm_is_dropped_and_the_rest_fly_on(tmp_path):
             killed["at"] = rec["period"]
 
     result = run_swarm(launch, on_period=on_period)
-    assert killed and len(result["periods"]) == 20
+    assert killed and len(result["periods"]) == 40
     dropped = [rec["dropped_nodes"] for rec in result["periods"]]
     assert ["R2"] in dropped and dropped[-1] == ["R2"]
     for i, status in result["nodes"].items():
         if int(i) != 3:
-            assert status["periods"] >= 20 and status["final_mode"] == "LAND", (i, status["failsafe_events"])
+            assert status["periods"] >= 40 and status["final_mode"] == "LAND", (i, status["failsafe_events"])
     vehicle = (tmp_path / "vehicle3.log").read_text()
-    assert "event=vehicle_down" in vehicle and "landed=False" in vehicle
+    assert "event=datalink_lost" in vehicle and "action=land" in vehicle
+    assert "event=vehicle_down" in vehicle and "landed=True" in vehicle
 
 
 @pytest.mark.slow

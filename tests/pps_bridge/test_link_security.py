@@ -14,6 +14,7 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from test_faults import OneNodeHarness
 
+from pps_bridge.emulator import EmulatorConfig, EmulatorThread
 from pps_bridge.mavlink_link import udpin, udpout
 from pps_bridge.safety import SAFE_OK
 
@@ -111,3 +112,59 @@ def test_pinned_link_learns_a_restarted_autopilot_only_after_the_old_one_went_si
     finally:
         for x in (link, first, second):
             x.close()
+
+
+# --- the emulator's datalink-loss failsafe ------------------------------------------------------------
+def test_companion_killed_in_flight_the_vehicle_lands_after_com_dl_loss_t():
+    """A node's companion dies without landing (as SIGKILL leaves it): PX4 leaves OFFBOARD for Hold after
+    COM_OF_LOSS_T, then NAV_DLL_ACT = land after COM_DL_LOSS_T without a companion HEARTBEAT."""
+    from test_faults import KEY
+
+    from pps_bridge.launch import NodeOptions, build_node, fly_to_start
+    from pps_bridge.medium import MediumConfig, RadioMedium
+    from pps_bridge.swarm import free_base_port
+
+    medium = RadioMedium(MediumConfig("s5", env_options={"message_size": 64}))
+    port, base = free_base_port(span=1), free_base_port(span=120)
+    node, start_m = build_node(NodeOptions(scenario="s5", agent=2, controller="best_response",
+                                           connection=f"udpin:127.0.0.1:{port}", swarm_key=KEY, peer_base_port=base,
+                                           medium=medium.address, require_peers=False))
+    emu = EmulatorThread(EmulatorConfig(index=2, personality="px4", speed=4.0, datalink_loss_action="land",
+                                        datalink_loss_timeout_s=5.0), port).start()
+    e = emu.emulator
+    try:
+        fly_to_start(node, start_m)
+        assert e.mode == "OFFBOARD" and not e.landed and e.link_heartbeat_s is not None
+        node.close()  # the companion is gone: no landing, no heartbeat, no setpoint
+        assert _wait(lambda: e.mode == "LAND", 60.0)
+        land_at = e.now_s()
+        last_heartbeat = e.link_heartbeat_s - e.boot_wall_s  # (vehicle clock = wall clock here)
+        assert 5.0 <= land_at - last_heartbeat < 5.0 + 2.0
+        assert e.datalink_failsafes == 1 and any("Data link lost: LAND" in t for _, t in e.statustexts)
+        assert _wait(lambda: e.landed and not e.armed, 60.0)
+        assert any("Offboard lost" in t for _, t in e.statustexts)  # COM_OF_LOSS_T came first (to Hold)
+    finally:
+        emu.stop()
+        medium.close()
+
+
+def test_ardupilot_gcs_failsafe_returns_home_and_lands_and_the_mode_stands_when_the_link_returns(bench_factory):
+    b = bench_factory("ardupilot", rtl_altitude_m=3.0)
+    b.takeoff(2.0)
+    lat, lon, _ = b.emu.geo.to_global(np.array([2.0, -2.0, 0.0]))
+    assert b.command(M.MAV_CMD_DO_REPOSITION, -1, 1, 0, float("nan"), lat, lon, 2.0,
+                     frame=M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT) == M.MAV_RESULT_ACCEPTED
+    assert b.until(lambda: np.linalg.norm(b.emu.position_m - [2.0, -2.0, 2.0]) < 0.1, vehicle_s=30)
+    for name, value in (("FS_GCS_TIMEOUT", 2.0), ("FS_GCS_ENABLE", 1.0)):  # GCS failsafe on: RTL after 2 s
+        b.send(M.MAVLink_param_set_message(1, 1, name.encode(), value, M.MAV_PARAM_TYPE_REAL32))
+    gcs_hb = M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3)
+    b.send(gcs_hb)  # the GCS is heard once, then goes silent
+    assert b.until(lambda: b.emu.link_heartbeat_s is not None and b.emu.params["FS_GCS_ENABLE"] == 1.0,
+                   vehicle_s=1e9, wall_s=10)
+    assert b.until(lambda: b.emu.mode == "RTL", vehicle_s=1e9, wall_s=30)
+    silent_s = time.monotonic() - b.emu.link_heartbeat_s
+    assert silent_s >= 2.0 and any("GCS Failsafe: RTL" in t for _, t in b.emu.statustexts)
+    b.send(gcs_hb)  # the link is back: the vehicle stays in RTL (the failsafe's mode stands)
+    assert b.until(lambda: b.emu.landed, vehicle_s=60)
+    np.testing.assert_allclose(b.emu.position_m, [0.0, 0.0, 0.0], atol=0.35)  # home, on the ground
+    assert b.emu.mode == "RTL" and not b.emu.datalink_lost and b.emu.datalink_failsafes == 1
