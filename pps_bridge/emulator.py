@@ -87,7 +87,6 @@ from pps_bridge.emulation.params import (
 from pps_bridge.emulation.telemetry import AttitudeEstimate, gps_raw_int, sensor_bits
 from pps_bridge.errors import bridge_error
 from pps_bridge.frames import enu_to_ned, ned_to_enu
-from pps_bridge.oplog import log_event
 from pps_bridge.mavlink_link import MavlinkUdpLink, udpout
 from pps_bridge.modes import (
     ARDUCOPTER_MODES,
@@ -99,6 +98,7 @@ from pps_bridge.modes import (
     mode_name,
     px4_custom_mode,
 )
+from pps_bridge.oplog import log_event
 from swarm_env.flight import FlightConfig, FlightSetpoints, make_flight_backend
 
 M = mavlink2

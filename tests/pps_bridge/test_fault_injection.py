@@ -5,7 +5,7 @@ In-process (default suite): a GCS taking the vehicle over with SET_MODE from its
 connection, LOCAL_POSITION_NED switched off by that GCS (heartbeats still arriving), the vehicle
 killed, the medium stopped then gone (and a medium that stalls on and off), a dead node dropped by the
 medium, a companion restarted in flight, SIGTERM to a node process. Slow (``-m slow``): a node killed
-in a 17-process swarm, SIGTERM to ``swarmcontrol-demo``.
+in a 17-process swarm (its vehicle lands on its datalink-loss failsafe), SIGTERM to ``swarmcontrol-demo``.
 
 The emulator's clock (``now_s()``, vehicle seconds since boot) measures how long a reaction took;
 every wait is for an event, with a generous deadline.
