@@ -21,7 +21,15 @@ from pps_bridge.errors import BridgeError, bridge_error
 from pps_bridge.mavlink_link import MavlinkUdpLink
 from pps_bridge.modes import PERSONALITIES
 from pps_bridge.oplog import LOG_LEVELS, configure_logging, log_event
-from pps_bridge.swarm import KEY_ENV, PERSONALITY_MIXES, SwarmLaunch, SwarmStopped, personality_of, run_swarm
+from pps_bridge.swarm import (
+    KEY_ENV,
+    PERSONALITY_MIXES,
+    SIGNING_KEY_ENV,
+    SwarmLaunch,
+    SwarmStopped,
+    personality_of,
+    run_swarm,
+)
 
 STATUS_EVERY_S = 1.0  # a running node rewrites its status file this often (atomically)
 log = logging.getLogger("pps_bridge.cli")
@@ -61,6 +69,41 @@ def _swarm_key(path: str | None) -> bytes:
         return bytes.fromhex(text)
     except ValueError:
         raise BridgeError(f"{KEY_ENV}: not hex; allowed: 64 hex digits (32 bytes)") from None
+
+
+def _signing_key(path: str | None) -> bytes | None:
+    """The MAVLink 2 signing key: ``--signing-key FILE`` (64 hex digits or 32 raw bytes), else hex in
+    the environment variable, else None (no signing). Never on the command line itself."""
+    flag = "--signing-key"
+    if path:
+        try:
+            with open(path, "rb") as f:
+                raw = f.read()
+        except OSError as err:
+            why = err.strerror or type(err).__name__
+            raise bridge_error(flag, path, f"a readable file with the signing key ({why})") from None
+        try:
+            key = bytes.fromhex(raw.decode().strip())
+        except (UnicodeDecodeError, ValueError):
+            key = raw
+    else:
+        text = os.environ.get(SIGNING_KEY_ENV)
+        if not text:
+            return None
+        flag = SIGNING_KEY_ENV
+        try:
+            key = bytes.fromhex(text)
+        except ValueError:
+            raise BridgeError(f"{SIGNING_KEY_ENV}: not hex; allowed: 64 hex digits (32 bytes)") from None
+    if len(key) != 32:
+        raise BridgeError(f"{flag}: a {len(key)}-byte key; allowed: 32 bytes (64 hex digits or 32 raw bytes)")
+    return key
+
+
+def _signing_flag(p: argparse.ArgumentParser, who: str) -> None:
+    p.add_argument("--signing-key", default=None, metavar="FILE",
+                   help=f"MAVLink 2 signing key file (64 hex digits or 32 bytes; else hex in ${SIGNING_KEY_ENV}): "
+                        f"{who} signs every frame and drops unsigned or badly signed ones")
 
 
 class _StopEvent(threading.Event):
@@ -111,6 +154,10 @@ def node_parser() -> argparse.ArgumentParser:
     p.add_argument("--connection", default="udpin:127.0.0.1:14540",
                    help="MAVLink connection: udpin:HOST:PORT / udpout:HOST:PORT, or 'none' for a ground node")
     p.add_argument("--swarm-key-file", help=f"file with the swarm key (else hex in ${KEY_ENV})")
+    p.add_argument("--autopilot", type=_host_port, default=None, metavar="HOST:PORT",
+                   help="udpin: the autopilot's address, the only one answered (default: the first HEARTBEAT "
+                        "of system index + 1, component 1 pins it)")
+    _signing_flag(p, "the node")
     p.add_argument("--peer-base-port", type=int, default=14640, help="node j listens for peers at this + j")
     p.add_argument("--peer-host", default="127.0.0.1")
     p.add_argument("--peers", default=None,
@@ -187,6 +234,7 @@ def _run_node(args: argparse.Namespace) -> int:
         scenario=args.scenario, agent=args.agent, controller=args.controller,
         policy_options=json.loads(args.policy_options), connection=args.connection,
         swarm_key=_swarm_key(args.swarm_key_file), peer_base_port=args.peer_base_port, peer_host=args.peer_host,
+        autopilot_address=args.autopilot, signing_key=_signing_key(args.signing_key),
         num_peers=len(args.peers.split(",")) if args.peers else args.num_peers, peer_loss=args.peer_loss,
         peer_deadline=args.peer_deadline,
         peer_addresses=_peer_list(args.peers) if args.peers else None,
@@ -262,6 +310,7 @@ def emulate_parser() -> argparse.ArgumentParser:
     p.add_argument("--datalink-loss-timeout", type=float, default=None,
                    help="seconds (PX4 COM_DL_LOSS_T: whole, 5-300, default 10; ArduCopter FS_GCS_TIMEOUT: 2-120, "
                         "default 5)")
+    _signing_flag(p, "the vehicle (signing required, as on an autopilot with signing on)")
     p.add_argument("--mute-heartbeat-after", type=float, default=None,
                    help="fault injection: stop sending HEARTBEAT after this many seconds airborne")
     _add_log_flags(p)
@@ -290,6 +339,10 @@ def _emulate_args_error(args: argparse.Namespace) -> str | None:
         socket.getaddrinfo(args.host, None, socket.AF_INET, socket.SOCK_DGRAM)
     except (OSError, UnicodeError):
         return f"--host: got {args.host!r}; allowed: an IPv4 address or a resolvable host name"
+    try:
+        _signing_key(args.signing_key)
+    except BridgeError as err:
+        return str(err)
     for personality in {personality_of(args.personality, i) for i in range(args.index, last + 1)}:
         try:
             EmulatorConfig(personality=personality, datalink_loss_action=args.datalink_loss,
@@ -316,6 +369,8 @@ def emulate_main(argv: list[str] | None = None) -> int:
                 if args.lockstep:
                     cmd.append("--lockstep")
                 cmd += ["--datalink-loss", args.datalink_loss]
+                if args.signing_key:
+                    cmd += ["--signing-key", args.signing_key]  # a path; the key itself never goes in argv
                 if args.datalink_loss_timeout is not None:
                     cmd += ["--datalink-loss-timeout", str(args.datalink_loss_timeout)]
                 if args.duration is not None:
@@ -346,8 +401,14 @@ def emulate_main(argv: list[str] | None = None) -> int:
         return 2
     target = (args.host, args.base_port + args.index)
     try:
+        signing_key = _signing_key(args.signing_key)
+    except BridgeError as err:
+        print(f"swarmcontrol-emulate: {err}", file=sys.stderr)
+        return 2
+    try:
         link = MavlinkUdpLink(("0.0.0.0" if args.host != "127.0.0.1" else "127.0.0.1", args.local_port), target,
-                              source_system=config.index + 1, source_component=1)
+                              source_system=config.index + 1, source_component=1, signing_key=signing_key,
+                              require_signing=signing_key is not None)
     except OSError as err:
         print(f"swarmcontrol-emulate: --local-port: {args.local_port} cannot be bound ({err.strerror}); allowed: "
               "a free UDP port, or 0 (any)", file=sys.stderr)
@@ -357,13 +418,14 @@ def emulate_main(argv: list[str] | None = None) -> int:
         _mute_heartbeat(emulator, args.mute_heartbeat_after)
     stop = _stop_on_signals()
     log_event(log, logging.INFO, "vehicle_up", personality=personality, sends_to=f"{args.host}:"
-              f"{args.base_port + args.index}", listens_on=emulator.link.local_address[1])
+              f"{args.base_port + args.index}", listens_on=emulator.link.local_address[1],
+              signing="required" if signing_key else "off", datalink_loss=emulator.datalink_action())
     try:
         emulator.run(duration_s=args.duration, stop=stop.is_set)
     finally:
         emulator.close()
     log_event(log, logging.INFO, "vehicle_down", signal=stop.signal_name or None, mode=emulator.mode,
-              landed=emulator.landed)
+              landed=emulator.landed, signing_rejected=emulator.link.signing_rejected or None)
     return 0
 
 
@@ -434,6 +496,9 @@ def demo_main(argv: list[str] | None = None) -> int:
     p.add_argument("--compare", action="store_true", help="also run the pure simulation and compare")
     p.add_argument("--lockstep", action="store_true",
                    help="vehicle clocks driven by the nodes, periods flown step by step (the simulation's flight)")
+    p.add_argument("--signing", action="store_true",
+                   help="MAVLink 2 signing between each node and its vehicle (a random key per drone, passed "
+                        f"in ${SIGNING_KEY_ENV})")
     p.add_argument("--out", default=None,
                    help="output folder: the medium's results, each node's status and one log per process "
                         "(default: a new temporary folder)")
@@ -445,7 +510,7 @@ def demo_main(argv: list[str] | None = None) -> int:
     configure_logging("demo", args.log_level)
     launch = SwarmLaunch(args.scenario, args.controller, args.periods, args.seed, args.speed, args.personality,
                          args.base_port, peer_loss=args.peer_loss, lockstep=args.lockstep, workdir=args.out,
-                         log_level=args.log_level)
+                         log_level=args.log_level, signing=args.signing)
 
     def show(rec: dict[str, Any]) -> None:
         print(f"period {rec['period'] + 1:4d}  t={rec['time_s']:6.1f} s  network throughput "

@@ -75,7 +75,8 @@ class MavlinkUdpLink:
             sg.link_id = link_id
             sg.sign_outgoing = True
             sg.timestamp = int((time.time() - MAVLINK_EPOCH_OFFSET_S) * 100_000)
-            sg.allow_unsigned_callback = None if require_signing else (lambda _mav, _msgid: True)
+            # required: every unsigned or badly signed frame refused (and counted in reject_count)
+            sg.allow_unsigned_callback = lambda _mav, _msgid: not require_signing
 
     @property
     def local_address(self) -> tuple[str, int]:
@@ -159,8 +160,7 @@ class MavlinkUdpLink:
     @property
     def signing_rejected(self) -> int:
         """Incoming frames refused by signing: a bad signature, or unsigned where signing is required."""
-        sg = self.mav.signing
-        return int(sg.badsig_count + sg.reject_count) if sg.secret_key is not None else 0
+        return int(self.mav.signing.reject_count)
 
     _learns = False
 

@@ -33,6 +33,7 @@ from pps_bridge.errors import bridge_error
 from pps_bridge.oplog import KeyValueFormatter, log_event
 
 KEY_ENV = "SWARMCONTROL_SWARM_KEY"
+SIGNING_KEY_ENV = "SWARMCONTROL_SIGNING_KEY"  # MAVLink 2 signing key (hex), node and vehicle
 PERSONALITY_MIXES = ("px4", "ardupilot", "mixed")
 STOP_GRACE_S = 8.0  # children get this long after SIGTERM (a node lands and writes its status) before SIGKILL
 log = logging.getLogger("pps_bridge.swarm")
@@ -85,6 +86,9 @@ class SwarmLaunch:
     # the vehicles' datalink-loss failsafe (``swarmcontrol-emulate --datalink-loss``): a vehicle whose
     # companion died lands after COM_DL_LOSS_T / FS_GCS_TIMEOUT instead of hovering until its battery ends
     datalink_loss: str = "land"
+    # MAVLink 2 signing between each node and its vehicle: a random key per drone, in each pair's
+    # environment (``SIGNING_KEY_ENV``), so no drone's key opens another's link
+    signing: bool = False
 
     def __post_init__(self) -> None:
         if self.personality not in PERSONALITY_MIXES:
@@ -134,10 +138,13 @@ def run_swarm(launch: SwarmLaunch, on_period: Callable[[dict[str, Any]], None] |
         package_log.setLevel(own_log.level)
     level = ["--log-level", launch.log_level]
 
-    def spawn(name: str, cmd: list[str]) -> None:
+    signing_keys = {i: secrets.token_hex(32) for i in range(n)} if launch.signing else {}
+
+    def spawn(name: str, cmd: list[str], drone: int | None = None) -> None:
         out = open(os.path.join(workdir, f"{name}.log"), "w")  # noqa: SIM115 - closed in finally
         logs.append(out)
-        procs.append(subprocess.Popen([*cmd, *level], stdout=out, stderr=subprocess.STDOUT, env=env,
+        child_env = {**env, SIGNING_KEY_ENV: signing_keys[drone]} if drone in signing_keys else env
+        procs.append(subprocess.Popen([*cmd, *level], stdout=out, stderr=subprocess.STDOUT, env=child_env,
                                       start_new_session=True))
         names.append(name)
         log_event(log, logging.INFO, "child_started", child=name, pid=procs[-1].pid)
@@ -155,7 +162,7 @@ def run_swarm(launch: SwarmLaunch, on_period: Callable[[dict[str, Any]], None] |
                                          "--base-port", str(base), "--speed", str(launch.speed),
                                          "--physics-hz", str(hz), *(["--lockstep"] if launch.lockstep else []),
                                          "--datalink-loss", launch.datalink_loss,
-                                         *launch.extra_emulator_args.get(i, [])))
+                                         *launch.extra_emulator_args.get(i, [])), drone=i)
         node_procs = []
         for i, node in enumerate(scenario.nodes):
             connection = "none" if node.static else f"udpin:127.0.0.1:{base + i}"
@@ -168,7 +175,7 @@ def run_swarm(launch: SwarmLaunch, on_period: Callable[[dict[str, Any]], None] |
                                       "--status-file", os.path.join(workdir, f"node{i}.json"),
                                       "--time-scale", str(launch.speed), *opts,
                                       *(["--lockstep"] if launch.lockstep else []),
-                                      *launch.extra_node_args))
+                                      *launch.extra_node_args), drone=i)
             node_procs.append(procs[-1])
         deadline = time.monotonic() + launch.timeout_s
         seen = 0

@@ -11,6 +11,7 @@ import threading
 import time
 
 import numpy as np
+import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from test_faults import OneNodeHarness
 
@@ -168,3 +169,87 @@ def test_ardupilot_gcs_failsafe_returns_home_and_lands_and_the_mode_stands_when_
     assert b.until(lambda: b.emu.landed, vehicle_s=60)
     np.testing.assert_allclose(b.emu.position_m, [0.0, 0.0, 0.0], atol=0.35)  # home, on the ground
     assert b.emu.mode == "RTL" and not b.emu.datalink_lost and b.emu.datalink_failsafes == 1
+
+
+# --- MAVLink 2 signing ----------------------------------------------------------------------------------
+SIGNING_KEY = bytes(range(100, 132))
+
+
+def test_signed_node_flies_and_a_wrong_key_or_unsigned_gcs_is_ignored():
+    from test_faults import KEY
+
+    from pps_bridge.launch import NodeOptions, build_node, fly_to_start
+    from pps_bridge.medium import MediumConfig, RadioMedium
+    from pps_bridge.modes import custom_mode_of
+    from pps_bridge.swarm import free_base_port
+
+    medium = RadioMedium(MediumConfig("s5", env_options={"message_size": 64}))
+    port, base = free_base_port(span=1), free_base_port(span=120)
+    node, start_m = build_node(NodeOptions(scenario="s5", agent=2, controller="best_response",
+                                           connection=f"udpin:127.0.0.1:{port}", swarm_key=KEY, peer_base_port=base,
+                                           medium=medium.address, require_peers=False, signing_key=SIGNING_KEY))
+    emu = EmulatorThread(EmulatorConfig(index=2, personality="px4", speed=4.0), port, signing_key=SIGNING_KEY,
+                         require_signing=True).start()
+    e = emu.emulator
+    vehicle = e.link.local_address
+    wrong = udpout(vehicle, source_system=255, source_component=190, signing_key=bytes(32))
+    unsigned = udpout(vehicle, source_system=254, source_component=190)
+    try:
+        fly_to_start(node, start_m)  # every frame both ways signed: takeoff, stream, OFFBOARD
+        assert e.mode == "OFFBOARD" and not e.landed and node.driver.link.signing_rejected == 0
+        setpoints, seen = e.setpoints_received, len(e.commands_seen)
+        for gcs in (wrong, unsigned):
+            posctl = custom_mode_of("px4", "POSCTL")
+            gcs.send(M.MAVLink_set_mode_message(3, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, posctl))
+            gcs.send(M.MAVLink_command_long_message(3, 1, M.MAV_CMD_NAV_LAND, 0, 0, 0, 0, 0, 0, 0, 0))
+        assert _wait(lambda: e.link.signing_rejected >= 4, 10.0)
+        assert _wait(lambda: e.setpoints_received >= setpoints + 10, 10.0)  # the signed stream still arrives
+        assert e.mode == "OFFBOARD" and not e.landing and len(e.commands_seen) == seen  # nothing obeyed or acked
+    finally:
+        for x in (wrong, unsigned):
+            x.close()
+        node.close()
+        emu.stop()
+        medium.close()
+
+
+def test_emulate_and_node_cli_take_a_signing_key_file(tmp_path, capsys, monkeypatch):
+    from pps_bridge.cli import emulate_main, node_main
+    from pps_bridge.frames import VehicleFrame
+    from pps_bridge.motion_driver import CommandTimeoutError, MavlinkMotionDriver
+    from pps_bridge.safety import SetpointGuard
+    from pps_bridge.swarm import free_base_port
+
+    key_file = tmp_path / "mavlink.key"
+    key_file.write_text(SIGNING_KEY.hex() + "\n")
+    base = free_base_port(span=2)
+    guard = SetpointGuard(np.array([-5.0, -5.0, 0.0]), np.array([5.0, 5.0, 5.0]), 1.0)
+    signed = MavlinkMotionDriver(udpin(("127.0.0.1", base), source_system=1, source_component=191,
+                                       signing_key=SIGNING_KEY), VehicleFrame(), guard).start()
+    code: list[int] = []
+    t = threading.Thread(target=lambda: code.append(emulate_main(
+        ["--base-port", str(base), "--signing-key", str(key_file), "--duration", "4"])))
+    t.start()
+    try:
+        signed.connect(5.0)
+        assert signed.command(M.MAV_CMD_REQUEST_MESSAGE, float(M.MAVLINK_MSG_ID_HOME_POSITION)) == 0  # ACCEPTED
+        unsigned = udpout(signed.link.remote, source_system=2, source_component=191)
+        driver = MavlinkMotionDriver(unsigned, VehicleFrame(), guard, ack_timeout_s=0.3, retries=1,
+                                     target_system=1)
+        with pytest.raises(CommandTimeoutError):  # the vehicle requires signing: no answer
+            driver.command(M.MAV_CMD_REQUEST_MESSAGE, float(M.MAVLINK_MSG_ID_HOME_POSITION))
+        unsigned.close()
+    finally:
+        t.join(timeout=15)
+        signed.close()
+    assert code == [0]
+    assert "signing=required" in capsys.readouterr().err  # (the vehicle's log line says it)
+    monkeypatch.setenv("SWARMCONTROL_SWARM_KEY", bytes(range(32)).hex())
+    short = tmp_path / "short.key"
+    short.write_bytes(b"0123456789")
+    for argv, main in ((["--signing-key", str(tmp_path / "none")], emulate_main),
+                       (["--signing-key", str(short)], emulate_main),
+                       (["--agent", "R1", "--connection", "none", "--signing-key", str(short)], node_main)):
+        assert main(argv) == 2
+        line = capsys.readouterr().err.strip()
+        assert "--signing-key" in line and "allowed:" in line and "\n" not in line, line
