@@ -23,6 +23,7 @@ from pps_bridge.modes import PERSONALITIES
 from pps_bridge.oplog import LOG_LEVELS, configure_logging, log_event
 from pps_bridge.swarm import (
     KEY_ENV,
+    PEER_KEYS_ENV,
     PERSONALITY_MIXES,
     SIGNING_KEY_ENV,
     SwarmLaunch,
@@ -69,6 +70,23 @@ def _swarm_key(path: str | None) -> bytes:
         return bytes.fromhex(text)
     except ValueError:
         raise BridgeError(f"{KEY_ENV}: not hex; allowed: 64 hex digits (32 bytes)") from None
+
+
+def _peer_keys(path: str | None) -> Any:
+    """This drone's own peer keys: ``--peer-key-file`` (JSON, `pps_bridge.peer.PeerKeys`), else the
+    JSON in the environment variable, else None (the swarm key is used)."""
+    from pps_bridge.peer import PeerKeys
+
+    if path:
+        try:
+            with open(path) as f:
+                text = f.read()
+        except (OSError, UnicodeDecodeError) as err:
+            why = getattr(err, "strerror", None) or type(err).__name__
+            raise bridge_error("--peer-key-file", path, f"a readable peer key file ({why})") from None
+        return PeerKeys.from_json(text, "--peer-key-file")
+    text = os.environ.get(PEER_KEYS_ENV)
+    return PeerKeys.from_json(text, PEER_KEYS_ENV) if text else None
 
 
 def _signing_key(path: str | None) -> bytes | None:
@@ -153,7 +171,11 @@ def node_parser() -> argparse.ArgumentParser:
     p.add_argument("--policy-options", default="{}", help="JSON options for the policy factory")
     p.add_argument("--connection", default="udpin:127.0.0.1:14540",
                    help="MAVLink connection: udpin:HOST:PORT / udpout:HOST:PORT, or 'none' for a ground node")
-    p.add_argument("--swarm-key-file", help=f"file with the swarm key (else hex in ${KEY_ENV})")
+    p.add_argument("--swarm-key-file", help=f"file with the swarm key (else hex in ${KEY_ENV}); with it this "
+                                            "drone could pose as any other: give it --peer-key-file instead")
+    p.add_argument("--peer-key-file", default=None, metavar="FILE",
+                   help=f"this drone's own peer keys (`python -m pps_bridge keys`; else JSON in ${PEER_KEYS_ENV}); "
+                        "then no swarm key is needed")
     p.add_argument("--autopilot", type=_host_port, default=None, metavar="HOST:PORT",
                    help="udpin: the autopilot's address, the only one answered (default: the first HEARTBEAT "
                         "of system index + 1, component 1 pins it)")
@@ -227,13 +249,15 @@ def _run_node(args: argparse.Namespace) -> int:
     from pps_bridge.medium import write_json_atomic
     from pps_bridge.radio import make_sdr_radio
 
+    peer_keys = None if args.swarm_key_file else _peer_keys(args.peer_key_file)
     if args.radio != "sim":
         make_sdr_radio(args.radio)  # raises a clear error without the bindings
         raise BridgeError("radio: real SDRs measure no per-neighbor SINR here; the node needs --radio sim")
     options = NodeOptions(
         scenario=args.scenario, agent=args.agent, controller=args.controller,
         policy_options=json.loads(args.policy_options), connection=args.connection,
-        swarm_key=_swarm_key(args.swarm_key_file), peer_base_port=args.peer_base_port, peer_host=args.peer_host,
+        swarm_key=b"" if peer_keys is not None else _swarm_key(args.swarm_key_file), peer_keys=peer_keys,
+        peer_base_port=args.peer_base_port, peer_host=args.peer_host,
         autopilot_address=args.autopilot, signing_key=_signing_key(args.signing_key),
         num_peers=len(args.peers.split(",")) if args.peers else args.num_peers, peer_loss=args.peer_loss,
         peer_deadline=args.peer_deadline,
@@ -568,9 +592,37 @@ def _demo_input_error(args: argparse.Namespace) -> str | None:
     return None
 
 
+# --- per-drone peer key files ----------------------------------------------------------------------------
+def keys_main(argv: list[str] | None = None) -> int:
+    """Write one peer key file per drone (``node<i>.keys``, mode 0600) from the swarm key: each holds
+    only what its drone needs, so no drone can pose as another."""
+    from pps_bridge.peer import derive_peer_keys
+
+    p = argparse.ArgumentParser(prog="python -m pps_bridge keys", description=keys_main.__doc__)
+    p.add_argument("--swarm-key-file", default=None, help=f"the swarm key (else hex in ${KEY_ENV})")
+    p.add_argument("--nodes", type=int, required=True, help="swarm size")
+    p.add_argument("--out", required=True, help="folder for node0.keys ... node<n-1>.keys")
+    args = p.parse_args(argv)
+    if not 1 <= args.nodes <= 65535:
+        return _fail(f"keys: --nodes: got {args.nodes}; allowed: an integer in [1, 65535]")
+    try:
+        key = _swarm_key(args.swarm_key_file)
+        os.makedirs(args.out, exist_ok=True)
+        for i in range(args.nodes):
+            path = os.path.join(args.out, f"node{i}.keys")
+            fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+            with os.fdopen(fd, "w") as f:
+                f.write(derive_peer_keys(key, i, args.nodes).to_json() + "\n")
+    except (ValueError, OSError) as err:
+        return _fail(f"keys: {err}")
+    print(f"keys: {args.nodes} peer key files in {args.out}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    commands = {"node": node_main, "emulate": emulate_main, "medium": medium_main, "demo": demo_main}
+    commands = {"node": node_main, "emulate": emulate_main, "medium": medium_main, "demo": demo_main,
+                "keys": keys_main}
     if not argv or argv[0] not in commands:
         print(f"usage: python -m pps_bridge {{{','.join(commands)}}} ...", file=sys.stderr)
         return 2

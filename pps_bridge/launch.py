@@ -19,7 +19,7 @@ from pps_bridge.mavlink_link import parse_connection
 from pps_bridge.motion_driver import MavlinkMotionDriver
 from pps_bridge.node import DEFAULT_PEER_DEADLINE, PpsNode
 from pps_bridge.oplog import log_event
-from pps_bridge.peer import PeerCodec, PeerEndpoint
+from pps_bridge.peer import PeerCodec, PeerEndpoint, PeerKeys
 from pps_bridge.radio import SimulatedRadio
 from pps_bridge.register import RegisterPlane
 from pps_bridge.safety import LatencyCompensation, SeparationFilter, SetpointGuard, Watchdog
@@ -47,6 +47,9 @@ class NodeOptions:
     # MAVLink 2 signing key (32 bytes): every frame signed, unsigned or badly signed ones dropped
     signing_key: bytes | None = None
     swarm_key: bytes = b""
+    # this drone's own peer keys (`pps_bridge.peer.PeerKeys`, a key file per drone): with them it cannot
+    # pose as another drone; None: every key derived from ``swarm_key`` (any holder can pose as any drone)
+    peer_keys: PeerKeys | None = None
     peer_base_port: int = 14640
     peer_host: str = "127.0.0.1"
     # where every node listens for peer messages, index j → (host, port); None: peer_host:peer_base_port + j
@@ -127,7 +130,8 @@ def build_node(o: NodeOptions) -> tuple[PpsNode, np.ndarray]:
         addresses = [(o.peer_host, o.peer_base_port + j) for j in range(n)]
         bind = addresses[index]
     peers = _bound("peers", f"{bind[0]}:{bind[1]}", lambda: PeerEndpoint(
-        PeerCodec(o.swarm_key, index, n), bind, addresses, loss_prob=o.peer_loss, seed=o.seed * 1000 + index))
+        PeerCodec(o.peer_keys or o.swarm_key, index, n), bind, addresses, loss_prob=o.peer_loss,
+        seed=o.seed * 1000 + index))
     radio = SimulatedRadio(index, o.medium, spec.p_min_dbm, spec.p_max_dbm)
     watchdog = Watchdog(o.heartbeat_timeout_s, o.peer_timeout_s, o.solution_timeout_s, o.land_after_s,
                         require_peers=o.require_peers and n > 1, telemetry_timeout_s=o.telemetry_timeout_s)

@@ -2,8 +2,10 @@
 
 `run_swarm` is what ``swarmcontrol-demo`` and the end-to-end tests use. Every process gets its ports
 from one ``base_port`` (vehicles at base + i, PX4 SITL's convention when base is 14540; peers at
-base + 100 + i; the medium at base + 200), the swarm key through the environment (never argv),
-runs this checkout's code (``sys.executable -m pps_bridge``), logs to its own file in the workdir
+base + 100 + i; the medium at base + 200), keys through the environment, never argv (the swarm key
+stays in the launcher: each node gets only its own peer keys, ``PEER_KEYS_ENV``, and with
+``signing`` each node/vehicle pair its own MAVLink signing key), runs this checkout's code
+(``sys.executable -m pps_bridge``), logs to its own file in the workdir
 (``medium.log``, ``vehicle<i>.log``, ``node<i>.log``; the launcher's own lines in ``demo.log``) and is
 stopped in ``finally`` whatever happens, nodes first (SIGTERM: a node lands its vehicle and writes
 its status), then the vehicles and the medium, SIGKILL for any child still running ``STOP_GRACE_S``
@@ -34,6 +36,7 @@ from pps_bridge.oplog import KeyValueFormatter, log_event
 
 KEY_ENV = "SWARMCONTROL_SWARM_KEY"
 SIGNING_KEY_ENV = "SWARMCONTROL_SIGNING_KEY"  # MAVLink 2 signing key (hex), node and vehicle
+PEER_KEYS_ENV = "SWARMCONTROL_PEER_KEYS"  # one drone's own peer keys (JSON, `pps_bridge.peer.PeerKeys`)
 PERSONALITY_MIXES = ("px4", "ardupilot", "mixed")
 STOP_GRACE_S = 8.0  # children get this long after SIGTERM (a node lands and writes its status) before SIGKILL
 log = logging.getLogger("pps_bridge.swarm")
@@ -124,7 +127,11 @@ def run_swarm(launch: SwarmLaunch, on_period: Callable[[dict[str, Any]], None] |
     workdir = launch.workdir = launch.workdir or tempfile.mkdtemp(prefix="pps-swarm-")
     os.makedirs(workdir, exist_ok=True)
     results = os.path.join(workdir, "medium.json")
-    env = {**os.environ, KEY_ENV: secrets.token_hex(32), "PYTHONUNBUFFERED": "1"}
+    from pps_bridge.peer import derive_peer_keys
+
+    swarm_key = secrets.token_bytes(32)  # stays in the launcher: each node gets only its own peer keys
+    env = {k: v for k, v in os.environ.items() if k not in (KEY_ENV, PEER_KEYS_ENV, SIGNING_KEY_ENV)}
+    env["PYTHONUNBUFFERED"] = "1"
     procs: list[subprocess.Popen] = []
     names: list[str] = []
     logs = []
@@ -140,10 +147,12 @@ def run_swarm(launch: SwarmLaunch, on_period: Callable[[dict[str, Any]], None] |
 
     signing_keys = {i: secrets.token_hex(32) for i in range(n)} if launch.signing else {}
 
-    def spawn(name: str, cmd: list[str], drone: int | None = None) -> None:
+    def spawn(name: str, cmd: list[str], drone: int | None = None, peer_keys: bool = False) -> None:
         out = open(os.path.join(workdir, f"{name}.log"), "w")  # noqa: SIM115 - closed in finally
         logs.append(out)
-        child_env = {**env, SIGNING_KEY_ENV: signing_keys[drone]} if drone in signing_keys else env
+        child_env = {**env, SIGNING_KEY_ENV: signing_keys[drone]} if drone in signing_keys else dict(env)
+        if peer_keys and drone is not None:
+            child_env[PEER_KEYS_ENV] = derive_peer_keys(swarm_key, drone, n).to_json()
         procs.append(subprocess.Popen([*cmd, *level], stdout=out, stderr=subprocess.STDOUT, env=child_env,
                                       start_new_session=True))
         names.append(name)
@@ -175,7 +184,7 @@ def run_swarm(launch: SwarmLaunch, on_period: Callable[[dict[str, Any]], None] |
                                       "--status-file", os.path.join(workdir, f"node{i}.json"),
                                       "--time-scale", str(launch.speed), *opts,
                                       *(["--lockstep"] if launch.lockstep else []),
-                                      *launch.extra_node_args), drone=i)
+                                      *launch.extra_node_args), drone=i, peer_keys=True)
             node_procs.append(procs[-1])
         deadline = time.monotonic() + launch.timeout_s
         seen = 0
@@ -252,6 +261,7 @@ def run_swarm_threads(launch: SwarmLaunch) -> dict[str, Any]:
     from pps_bridge.emulator import EmulatorConfig, EmulatorThread
     from pps_bridge.launch import NodeOptions, build_node, fly_to_start, physics_hz
     from pps_bridge.medium import MediumConfig, RadioMedium
+    from pps_bridge.peer import derive_peer_keys
 
     scenario = swarm_env.scenarios.get(launch.scenario)
     n = scenario.num_nodes
@@ -279,7 +289,8 @@ def run_swarm_threads(launch: SwarmLaunch) -> dict[str, Any]:
         for i, nd in enumerate(scenario.nodes):
             options = NodeOptions(scenario=launch.scenario, agent=i, controller=launch.controller,
                                   policy_options=dict(launch.policy_options),
-                                  connection="none" if nd.static else "udpin:127.0.0.1:0", swarm_key=key,
+                                  connection="none" if nd.static else "udpin:127.0.0.1:0",
+                                  peer_keys=derive_peer_keys(key, i, n),
                                   peer_base_port=base, num_peers=n, peer_loss=launch.peer_loss,
                                   medium=medium.address, message_size=launch.message_size, seed=launch.seed,
                                   lockstep=launch.lockstep)

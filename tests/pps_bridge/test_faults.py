@@ -122,8 +122,8 @@ def test_stale_solution_holds_and_forged_or_replayed_peers_are_dropped():
         forger = PeerCodec(b"x" * 32, 0, 8)
         addr = ("127.0.0.1", h.base + 2)
         sock = h.node.peers.sock
-        packet = good.encode(h.medium.period, np.zeros(64))
-        for data in (packet, packet, forger.encode(h.medium.period, np.zeros(64)), b"\x00" * 10):
+        packet = good.encode(h.medium.period, np.zeros(64), to=2)
+        for data in (packet, packet, forger.encode(h.medium.period, np.zeros(64), to=2), b"\x00" * 10):
             sock.sendto(data, addr)
         h.stepping.clear()  # the medium stops: no measurement, the solution goes stale
         h.run(60.0, until=lambda: h.node.peers.codec.counters.malformed >= 1 and h.emu.emulator.mode == "LOITER")

@@ -145,23 +145,23 @@ def test_forged_replayed_stale_malformed_unknown_are_dropped_and_counted():
     clock = [1000.0]
     rx = PeerCodec(KEY, 1, 3, max_skew_s=1.0, clock=lambda: clock[0])
     tx = PeerCodec(KEY, 0, 3, clock=lambda: clock[0])
-    good = tx.encode(1, np.ones(3))
+    good = tx.encode(1, np.ones(3), to=1)
     assert rx.decode(good) is not None
     assert rx.decode(good) is None and rx.counters.replayed == 1  # replay
-    forged_payload = bytearray(tx.encode(2, np.ones(3)))
-    forged_payload[30] ^= 0xFF
+    forged_payload = bytearray(tx.encode(2, np.ones(3), to=1))
+    forged_payload[50] ^= 0xFF
     assert rx.decode(bytes(forged_payload)) is None and rx.counters.forged == 1
-    wrong_key = PeerCodec(b"x" * 32, 0, 3, clock=lambda: clock[0]).encode(3, np.ones(3))
+    wrong_key = PeerCodec(b"x" * 32, 0, 3, clock=lambda: clock[0]).encode(3, np.ones(3), to=1)
     assert rx.decode(wrong_key) is None and rx.counters.forged == 2
-    old = tx.encode(4, np.ones(3))
+    old = tx.encode(4, np.ones(3), to=1)
     clock[0] += 5.0
     assert rx.decode(old) is None and rx.counters.stale == 1
     assert rx.decode(b"garbage") is None and rx.decode(b"\x00" * 80) is None and rx.counters.malformed == 2
     outsider = PeerCodec(KEY, 2, 3, clock=lambda: clock[0])
     outsider.node_index = 9  # claims an index outside the swarm
-    assert rx.decode(outsider.encode(1, np.ones(1))) is None and rx.counters.unknown == 1
+    assert rx.decode(outsider.encode(1, np.ones(1), to=1)) is None and rx.counters.unknown == 1
     # out-of-order inside the window is accepted once
-    p1, p2 = tx.encode(5, np.ones(1)), tx.encode(6, np.ones(1))
+    p1, p2 = tx.encode(5, np.ones(1), to=1), tx.encode(6, np.ones(1), to=1)
     assert rx.decode(p2) is not None and rx.decode(p1) is not None and rx.decode(p1) is None
     assert rx.counters.accepted == 3
 

@@ -253,3 +253,140 @@ def test_emulate_and_node_cli_take_a_signing_key_file(tmp_path, capsys, monkeypa
         assert main(argv) == 2
         line = capsys.readouterr().err.strip()
         assert "--signing-key" in line and "allowed:" in line and "\n" not in line, line
+
+
+# --- peer packets: per-drone keys, boot epochs, pre-checks, rate limits --------------------------------
+PEER_SWARM_KEY = bytes(range(200, 232))
+
+
+def test_a_drone_holding_its_own_keys_cannot_pose_as_another():
+    from pps_bridge.peer import PeerCodec, PeerKeys, derive_peer_keys
+
+    keys = [derive_peer_keys(PEER_SWARM_KEY, i, 4) for i in range(4)]
+    assert PeerKeys.from_json(keys[0].to_json()) == keys[0]
+    a, b, c = (PeerCodec(keys[i], i, 4) for i in range(3))
+    assert c.decode(a.encode(1, np.ones(3), to=2)).sender == 0 and c.decode(b.encode(1, np.ones(3), to=2)).sender == 1
+    # drone 0 (A) forges a packet from drone 1 (B) to drone 2 (C) with every key it holds: none is B's
+    a.node_index = 1
+    body = a.body(2, np.ones(3))
+    for key in [keys[0].receive_root, *keys[0].send.values()]:
+        import hashlib
+        import hmac
+
+        forged = body + hmac.new(key, body, hashlib.sha256).digest()
+        assert c.decode(forged) is None
+    assert c.counters.forged == 1 + len(keys[0].send) and c.counters.accepted == 2
+    # a packet A sealed for C is no good at D either (each pair has its own key)
+    d = PeerCodec(keys[3], 3, 4)
+    a.node_index = 0
+    assert d.decode(a.encode(3, np.ones(3), to=2)) is None and d.counters.forged == 1
+
+
+def test_a_restarted_sender_rejoins_and_one_huge_sequence_number_locks_nobody_out():
+    from pps_bridge.peer import PeerCodec, derive_peer_keys
+
+    rx = PeerCodec(derive_peer_keys(PEER_SWARM_KEY, 1, 2), 1, 2)
+    before = PeerCodec(derive_peer_keys(PEER_SWARM_KEY, 0, 2), 0, 2, epoch=1_000)
+    old = [before.encode(k, np.ones(2), to=1) for k in range(5)]
+    assert all(rx.decode(p) is not None for p in old)
+    before._seq = 10**7 - 1  # one valid packet with sequence 10^7 (a bug, or a key holder's doing)
+    assert rx.decode(before.encode(5, np.ones(2), to=1)) is None and rx.counters.implausible == 1
+    before._seq = 5
+    assert rx.decode(before.encode(6, np.ones(2), to=1)) is not None  # the sender's next packet still counts
+    after = PeerCodec(derive_peer_keys(PEER_SWARM_KEY, 0, 2), 0, 2, epoch=2_000)  # restarted: seq from 1 again
+    assert rx.decode(after.encode(7, np.ones(2), to=1)) is not None and rx.counters.restarts == 1
+    assert rx.decode(after.encode(8, np.ones(2), to=1)).seq == 2
+    assert rx.decode(old[0]) is None and rx.decode(before.encode(9, np.ones(2), to=1)) is None  # the old boot
+    assert rx.counters.replayed == 2 and rx.counters.accepted == 8
+
+
+def test_cheap_checks_come_before_the_hmac_and_one_source_is_rate_limited(monkeypatch):
+    import hmac as hmac_module
+
+    from pps_bridge import peer
+    from pps_bridge.peer import RATE_BURST, PeerCodec, derive_peer_keys
+
+    rx = PeerCodec(derive_peer_keys(PEER_SWARM_KEY, 1, 3), 1, 3)
+    tx = PeerCodec(derive_peer_keys(PEER_SWARM_KEY, 0, 3), 0, 3)
+    good = tx.encode(1, np.ones(4), to=1)
+    calls = [0]
+    real = hmac_module.new
+
+    def counting(*args, **kwargs):
+        calls[0] += 1
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(peer.hmac, "new", counting)
+    cheap = [b"", b"\x00", good[:40], b"XXXX" + good[4:], good[:4] + b"\x09" + good[5:], good + b"\x00" * 4,
+             good[:5] + (7).to_bytes(2, "big") + good[7:], good[:5] + (1).to_bytes(2, "big") + good[7:]]
+    for junk in cheap:
+        assert rx.decode(junk, ("10.0.0.9", 1)) is None
+    assert calls[0] == 0 and rx.counters.malformed == 6 and rx.counters.unknown == 2
+    forged = good[:-1] + bytes([good[-1] ^ 1])
+    flood = [rx.decode(forged, ("10.0.0.9", 1)) for _ in range(int(RATE_BURST) + 100)]
+    assert not any(flood) and rx.counters.rate_limited >= 90 and calls[0] <= RATE_BURST + 10
+    assert rx.decode(good, ("127.0.0.1", 5)) is not None  # another source (the real peer) is still heard
+
+
+def test_a_forged_peer_flood_never_stops_the_node_deciding_each_period():
+    """A keyless flood of well-formed forged packets (another process, as fast as it can) at the node's
+    peer port: the node decides every period the medium opens during it."""
+    import subprocess
+    import sys
+
+    flooder = """
+import socket, struct, sys, time
+port = int(sys.argv[1])
+socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(4)]
+header = struct.Struct("!4sBHQQdiH")
+k = 0
+while True:
+    k += 1
+    body = header.pack(b"SCPM", 2, k % 8 if k % 8 != 2 else 0, 1, k, time.time(), 0, 64) + bytes(256)
+    socks[k % 4].sendto(body + bytes(32), ("127.0.0.1", port))
+"""
+    h = OneNodeHarness()
+    proc = None
+    try:
+        h.run(60.0, until=lambda: h.node.stats.periods >= 3 and h.emu.emulator.mode == "OFFBOARD")
+        c = h.node.peers.codec.counters
+        proc = subprocess.Popen([sys.executable, "-c", flooder, str(h.base + 2)])
+        assert _wait(lambda: c.forged + c.rate_limited >= 2000, 30.0)  # the flood reaches the node
+        first = h.medium.period + 1
+        h.run(120.0, until=lambda: h.medium.period >= first + 8)
+        last = h.medium.period
+        assert c.forged + c.rate_limited >= 5000 and proc.poll() is None  # still flooding
+        h.run(60.0, until=lambda: h.node.decided_period >= last)
+        decided = {r["period"] for r in h.node.stats.rounds}
+        assert set(range(first, last + 1)) <= decided  # every period of the flood decided
+        assert h.node.safety_state == SAFE_OK and h.emu.emulator.mode == "OFFBOARD"
+        assert c.rate_limited > 0 and c.accepted == 0
+    finally:
+        if proc is not None:
+            proc.kill()
+            proc.wait(timeout=5)
+        h.close()
+
+
+def test_keys_command_writes_one_private_file_per_drone_and_the_node_reads_it(tmp_path, capsys, monkeypatch):
+    import os
+    import stat
+
+    from pps_bridge.cli import keys_main, node_main
+    from pps_bridge.peer import PeerKeys, derive_peer_keys
+
+    monkeypatch.setenv("SWARMCONTROL_SWARM_KEY", PEER_SWARM_KEY.hex())
+    assert keys_main(["--nodes", "3", "--out", str(tmp_path / "k")]) == 0
+    for i in range(3):
+        path = tmp_path / "k" / f"node{i}.keys"
+        assert stat.S_IMODE(os.stat(path).st_mode) == 0o600
+        assert PeerKeys.from_json(path.read_text()) == derive_peer_keys(PEER_SWARM_KEY, i, 3)
+    capsys.readouterr()
+    bad = tmp_path / "bad.keys"
+    bad.write_text('{"node": 0}')
+    monkeypatch.delenv("SWARMCONTROL_SWARM_KEY")
+    for path in (bad, tmp_path / "missing.keys"):
+        assert node_main(["--agent", "R1", "--connection", "none", "--peer-key-file", str(path)]) == 2
+        line = capsys.readouterr().err.strip()
+        assert "--peer-key-file" in line and "allowed:" in line and "\n" not in line, line
+    assert keys_main(["--nodes", "0", "--out", str(tmp_path)]) == 2

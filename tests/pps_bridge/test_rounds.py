@@ -67,7 +67,8 @@ def test_node_waits_for_the_last_rounds_peer_messages_until_its_deadline():
         expected = node.missing_peers()
         assert expected and 1 not in expected
         sender = min(expected)
-        packet = PeerCodec(key, sender, 8).encode(0, np.zeros(node.spec.message_size, dtype=np.float32))
+        packet = PeerCodec(key, sender, 8).encode(0, np.zeros(node.spec.message_size, dtype=np.float32),
+                                                  to=node.spec.index)
         node.peers.sock.sendto(packet, node.peers.bind_address)
         for _ in range(100):
             node.poll_peers()
@@ -80,7 +81,8 @@ def test_node_waits_for_the_last_rounds_peer_messages_until_its_deadline():
         assert node.inbox.valid[sender] and node.inbox.sent_period[sender] == 0
         # a round-0 message arriving now is late: counted, kept for the next round, never raised
         late = min(expected - {sender})
-        node.peers.sock.sendto(PeerCodec(key, late, 8).encode(0, np.ones(node.spec.message_size, np.float32)),
+        node.peers.sock.sendto(PeerCodec(key, late, 8).encode(0, np.ones(node.spec.message_size, np.float32),
+                                                         to=node.spec.index),
                                node.peers.bind_address)
         for _ in range(100):
             node.poll_peers()

@@ -134,15 +134,15 @@ def test_bad_input_names_the_field():
 def test_beacons_are_authenticated_and_kept_apart_from_the_messages():
     key = secrets.token_bytes(32)
     sender, receiver = PeerCodec(key, 3, 8), PeerCodec(key, 2, 8)
-    beacon = receiver.decode(sender.encode(5, np.arange(6, dtype=np.float32), kind="beacon"))
+    beacon = receiver.decode(sender.encode(5, np.arange(6, dtype=np.float32), kind="beacon", to=2))
     assert beacon is not None and beacon.kind == "beacon" and beacon.sender == 3
     np.testing.assert_array_equal(beacon.values, np.arange(6))
-    assert receiver.decode(sender.encode(5, np.zeros(4, dtype=np.float32))).kind == "message"
-    forged = bytearray(sender.encode(6, np.ones(6, dtype=np.float32), kind="beacon"))
+    assert receiver.decode(sender.encode(5, np.zeros(4, dtype=np.float32), to=2)).kind == "message"
+    forged = bytearray(sender.encode(6, np.ones(6, dtype=np.float32), kind="beacon", to=2))
     forged[-1] ^= 1
     assert receiver.decode(bytes(forged)) is None and receiver.counters.forged == 1
     with pytest.raises(BridgeError, match=r"^peer packet kind: got"):
-        sender.encode(0, np.zeros(6), kind="ping")
+        sender.encode(0, np.zeros(6), kind="ping", to=2)
 
 
 class _Driver:
