@@ -25,23 +25,21 @@ the airtimes, and this decomposition does not hold).
 from __future__ import annotations
 
 import itertools
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import linprog, minimize
 
 from swarm_env.environment.actions import MOTION_HOVER, Commands
 from swarm_env.environment.config import EnvConfig
 from swarm_env.environment.world import SwarmWorld
 from swarm_env.network.channels import assign_sub_bands, in_link_conflicts
+from swarm_env.network.rate_region import RATE_UNIT_BPS, best_rates
 from swarm_env.radio.gmsk import gmsk_goodput_bps
 from swarm_env.scenario import Scenario
 from swarm_env.scenarios.calibration import calibrate
 from swarm_env.units import dbm_to_w
 
-RATE_UNIT_BPS = 1_000.0  # Σ ln(r / 1 kbit/s), the unit the reports use
 DEFAULT_POWER_STEPS_DB = (0.0, 2.0, 4.0, 7.0, 10.0, 15.0, 20.0, 30.0)
 OBJECTIVES = ("log_rate", "sum_rate")
 
@@ -242,47 +240,3 @@ def _better(a: tuple[float, float], b: tuple[float, float]) -> bool:
     if a[0] > b[0] + 1e-9:
         return True
     return a[0] == b[0] and a[1] > b[1] + 1e-9
-
-
-def airtime_matrix(paths: Sequence[tuple[int, ...]], goodput: dict[tuple[int, int], float]) -> tuple[np.ndarray, bool]:
-    """(transmitters, sessions) airtime per bit/s: A[i, s] = 1 / g(i → next_s(i)); False when a route
-    link carries nothing."""
-    nodes = sorted({i for p in paths for i in p[:-1]})
-    row = {i: j for j, i in enumerate(nodes)}
-    a = np.zeros((len(nodes), len(paths)))
-    for s, p in enumerate(paths):
-        for i, k in itertools.pairwise(p):
-            g = goodput[(i, k)]
-            if g <= 1e-3:
-                return a, False
-            a[row[i], s] += 1.0 / g
-    return a, True
-
-
-def best_rates(paths: Sequence[tuple[int, ...]], goodput: dict[tuple[int, int], float], lo: np.ndarray,
-               hi: np.ndarray, objective: str) -> tuple[float, np.ndarray]:
-    """The exact best source rates for fixed goodputs: every radio's airtime A·r ≤ 1, lo ≤ r ≤ hi.
-
-    Returns (objective value, rates); −inf (log_rate) or 0 (sum_rate) with the floor rates when a
-    route link carries nothing or the floors do not fit.
-    """
-    a, alive = airtime_matrix(paths, goodput)
-    if not alive or np.any(a @ lo > 1.0 + 1e-12):
-        return (-math.inf if objective == "log_rate" else 0.0), lo.copy()
-    if objective == "sum_rate":
-        res = linprog(-np.ones(len(lo)), A_ub=a, b_ub=np.ones(a.shape[0]), bounds=list(zip(lo, hi, strict=True)),
-                      method="highs")
-        rates = np.clip(res.x, lo, hi)
-        return float(np.sum(rates)), rates
-    # max Σ ln r over y = ln r: concave objective, convex constraints A·e^y ≤ 1
-    y0 = np.log(lo)
-    cons = {"type": "ineq", "fun": lambda y: 1.0 - a @ np.exp(y), "jac": lambda y: -a * np.exp(y)[None, :]}
-    res = minimize(lambda y: -np.sum(y), y0, jac=lambda y: -np.ones_like(y), constraints=[cons],
-                   bounds=list(zip(np.log(lo), np.log(hi), strict=True)), method="SLSQP",
-                   options={"ftol": 1e-12, "maxiter": 200})
-    rates = np.clip(np.exp(res.x), lo, hi)
-    # shrink onto the feasible set if the solver stopped a hair outside it
-    load = float(np.max(a @ rates))
-    if load > 1.0:
-        rates = np.maximum(rates / load, lo)
-    return float(np.sum(np.log(rates / RATE_UNIT_BPS))), rates

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 import swarm_env
-from decomposition.reference.true_world import best_rates, true_world_reference
+from decomposition.reference.true_world import true_world_reference
+from swarm_env.network.rate_region import best_rates
 from swarm_env.radio.gmsk import gmsk_goodput_bps
 from swarm_env.radio.noise import noise_w
 from swarm_env.radio.params import ChannelParams
