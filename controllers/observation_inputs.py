@@ -10,9 +10,8 @@ NodeInputs field            taken from
 tx_power_w                  ``L1_physical.tx_power_dbm`` (own radio)
 p_min_w, p_max_w            the spec's power limits (tightened by the directive's p_min/p_max_dbm)
 position_m                  ``L0_motion.position_m``
-channel                     the FDM plan the env uses (``swarm_env.network.channels``): hop index of
-                            the first session whose path the node is on (``L3_network.hop_index``),
-                            mod K; channel 0 off every path
+channel                     ``L1_physical.sub_band``: the sub-band the env's channel plan gives the
+                            node (``swarm_env.network.channels``)
 noise_w                     ``L1_physical.noise_dbm``
 received_power_w[c]         N + Σ_j ζ(c_j, c)·G_j·p_j over the neighbors j heard this period, with
                             p_j and c_j from their messages and G_j from ``gain_db``
@@ -174,12 +173,11 @@ class ObservationCodec:
 
     # -- what the node knows ---------------------------------------------------------------------
     def channel_of(self, observation: Observation) -> int:
-        """The node's sub-channel under the env's FDM plan (hop index of its first path, mod K)."""
+        """The node's sub-band under the env's channel plan, as its radio reports it."""
         if self.num_channels == 1:
             return 0
-        hop_index = np.asarray(observation["L3_network"]["hop_index"], dtype=float)
-        on = np.flatnonzero(hop_index >= 0)
-        return round(float(hop_index[on[0]])) % self.num_channels if on.size else 0
+        band = float(np.asarray(observation["L1_physical"]["sub_band"], dtype=float).reshape(-1)[0])
+        return int(np.clip(round(band), 0, self.num_channels - 1))
 
     def next_hops(self, observation: Observation) -> dict[int, int]:
         """session -> next hop, for the active sessions whose path runs through this node (not its end)."""

@@ -13,7 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from swarm_env.network import fdm_channels, min_hop_routes, trace_path
+from swarm_env.network import min_hop_routes, trace_path
+from swarm_env.network.channels import scenario_sub_bands
 from swarm_env.radio.model import RadioModel
 from swarm_env.radio.noise import noise_w
 from swarm_env.radio.params import NEIGHBOR_SNR_DB
@@ -101,7 +102,7 @@ class LinkSet:
         routing = np.zeros((len(pairs), len(src)))
         for l_idx, s in uses:
             routing[l_idx, s] = 1.0
-        channel = fdm_channels(state.next_hop, src, dst, scenario.channel.num_channels)
+        channel = scenario_sub_bands(scenario, state.next_hop)
         zeta = channel_leakage_matrix(scenario.channel.num_channels, scenario.channel.adjacent_channel_leakage)
         transmitting = np.zeros(n, dtype=bool)
         transmitting[tx] = True

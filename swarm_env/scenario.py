@@ -110,6 +110,8 @@ class FlightLimits:
     max_speed_mps: float = 1.0
     max_accel_mps2: float = 2.0
     min_separation_m: float = 1.0
+    # σ (m) of the Gaussian error, per axis, of where each aircraft starts (placed by hand), per seed
+    start_jitter_m: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -379,6 +381,8 @@ def _validate_limits(fl: FlightLimits, net: NetworkParams) -> None:
             raise field_error(f"flight.{name}", v, "a finite number > 0")
     if not _finite(fl.min_separation_m) or fl.min_separation_m < 0:
         raise field_error("flight.min_separation_m", fl.min_separation_m, "a finite number >= 0")
+    if not _finite(fl.start_jitter_m) or fl.start_jitter_m < 0:
+        raise field_error("flight.start_jitter_m", fl.start_jitter_m, "a finite number of metres >= 0")
     for name in ("buffer_bits", "aimd_increase_bps", "initial_rate_bps"):
         v = getattr(net, name)
         if not _finite(v) or v <= 0:

@@ -32,6 +32,7 @@ class ViewInputs:
     in_range: np.ndarray  # (N,N) bool, [i, k]: k hears i
     next_hop: np.ndarray  # (S,N), -1 none
     hop_index: np.ndarray  # (S,N), -1 off path
+    sub_band: np.ndarray  # (N,) the channel plan's sub-band of each transmitter
     roles: tuple[str, ...]
     sources: np.ndarray  # (S,)
     destinations: np.ndarray  # (S,)
@@ -98,6 +99,7 @@ def build_views(v: ViewInputs, lay: Layout, bounds_low: np.ndarray, bounds_high:
     battery = v.battery_fraction.astype(f32)[:, None]
     hold = v.fixed.astype(f32)[:, None]
     tx_dbm = v.tx_power_dbm.astype(f32)[:, None]
+    band32 = np.asarray(v.sub_band).astype(f32)[:, None]
     intf_dbm = np.maximum(_db(v.received_interference_w) + 30.0, DB_FLOOR).astype(f32)[:, None]
     gain_db = _db(gain_in).astype(f32)
     sinr_in_db = np.clip(_db(sinr_in), sinr_lo, sinr_hi).astype(f32)
@@ -118,7 +120,8 @@ def build_views(v: ViewInputs, lay: Layout, bounds_low: np.ndarray, bounds_high:
         views.append({
             "L0_motion": {"position_m": pos32[i], "velocity_mps": vel32[i], "battery_fraction": battery[i],
                           "hold": hold[i]},
-            "L1_physical": {"tx_power_dbm": tx_dbm[i], "noise_dbm": noise_dbm.copy(), "interference_dbm": intf_dbm[i],
+            "L1_physical": {"tx_power_dbm": tx_dbm[i], "sub_band": band32[i], "noise_dbm": noise_dbm.copy(),
+                            "interference_dbm": intf_dbm[i],
                             "gain_db": gain_db[i], "sinr_in_db": sinr_in_db[i], "sinr_out_db": sinr_out_db[i]},
             "L3_network": {"neighbor_id": slots64[i], "neighbor_in_range": in_range8[i],
                            "neighbor_position_m": nb_pos32[i], "neighbor_distance_m": nb_dist32[i],

@@ -5,7 +5,8 @@ per message):
 
 * ``L0_motion``: ``position_m`` (3), ``velocity_mps`` (3), ``battery_fraction`` (1),
   ``hold`` (1: 1 when the node may not move — hold mode or a ground node).
-* ``L1_physical``: ``tx_power_dbm`` (1), ``noise_dbm`` (1: thermal + background),
+* ``L1_physical``: ``tx_power_dbm`` (1), ``sub_band`` (1: the channel plan's sub-band of the node's
+  radio), ``noise_dbm`` (1: thermal + background),
   ``interference_dbm`` (1: total power received from the other active transmitters),
   per neighbor slot ``gain_db`` (K: channel gain neighbor → me), ``sinr_in_db`` (K: SINR of the
   link neighbor → me), ``sinr_out_db`` (K: SINR of the link me → neighbor, as fed back by the
@@ -95,6 +96,7 @@ def observation_space(scenario: Scenario, config: EnvConfig, agent_index: int) -
         }),
         "L1_physical": spaces.Dict({
             "tx_power_dbm": _box(node.p_min_dbm, node.p_max_dbm, (1,)),
+            "sub_band": _box(0.0, float(scenario.channel.num_channels - 1), (1,)),
             "noise_dbm": _box(DB_FLOOR, 0.0, (1,)),
             "interference_dbm": _box(DB_FLOOR, 60.0, (1,)),
             "gain_db": _box(DB_FLOOR, 0.0, (k,)),

@@ -20,8 +20,8 @@ Who is on the air depends on the scenario's MAC (``channel.mac``, MATH.md §2):
   links that carry traffic the goodput is the expectation over which interferers are on the air
   (`swarm_env.radio.collisions`), made consistent with the data plane's airtimes by damped
   fixed-point passes, and each radio's attempts are capped by collision-driven backoff
-  (`swarm_env.network.mac`). A radio with a backlog keeps attempting at its cap even when its own link
-  delivers nothing, so it collides with the others instead of falling silent.
+  (`swarm_env.network.mac`). Known fault, kept until the registered scenarios move to the FDM world
+  (issue 17): a radio whose own link delivers nothing stops attempting instead of colliding.
 """
 
 from __future__ import annotations
@@ -43,7 +43,7 @@ from swarm_env.network import (
     next_source_rates,
     trace_path,
 )
-from swarm_env.network.channels import assign_sub_bands, fdm_channels
+from swarm_env.network.channels import scenario_sub_bands
 from swarm_env.network.mac import backoff_cap
 from swarm_env.radio.collisions import expected_link_goodput_bps
 from swarm_env.radio.gmsk import gmsk_goodput_bps
@@ -91,7 +91,6 @@ class SwarmWorld:
         self.radio = RadioModel(sc.channel, mins, maxs, loss)
         self.messages = MessageChannel(self.n, config.message_size, config.message_loss, config.message_delay_steps)
         self.fdm = sc.channel.mac == "fdm"
-        self._pinned_sub_bands = sc.pinned_sub_bands()
         self.aimd = AimdParams(
             increase_bps=sc.network.aimd_increase_bps, decrease_factor=sc.network.aimd_decrease_factor,
             min_rate_bps=tuple(self.min_rate_bps), max_rate_bps=tuple(self.max_rate_bps),
@@ -100,7 +99,7 @@ class SwarmWorld:
     # --- episode control ------------------------------------------------------------------
     def reset(self, seed: int | None) -> None:
         seq = np.random.SeedSequence(seed)
-        flight_seq, radio_seq, fading_seq, message_seq = seq.spawn(4)
+        flight_seq, radio_seq, fading_seq, message_seq, placement_seq, measure_seq = seq.spawn(6)
         self.step_count = 0
         self.time_s = 0.0
         self.failed = np.zeros(self.n, dtype=bool)
@@ -109,7 +108,9 @@ class SwarmWorld:
         self._paths_of: np.ndarray | None = None  # the next-hop table self._paths was traced from
         self._paths: tuple[tuple[int, ...] | None, ...] = ()
         self.fading_rng = np.random.default_rng(fading_seq)
-        state = self.flight.reset(self.scenario.initial_positions_m(), np.random.default_rng(flight_seq))
+        self.measure_rng = np.random.default_rng(measure_seq)
+        state = self.flight.reset(self._start_positions(np.random.default_rng(placement_seq)),
+                                  np.random.default_rng(flight_seq))
         self.radio.reset(self.n, np.random.default_rng(radio_seq))
         self.messages.reset(np.random.default_rng(message_seq))
         self.positions_m = state.positions_m.copy()
@@ -230,6 +231,27 @@ class SwarmWorld:
         self.on_air[index] = 0.0
         self.hover_target_m[index] = self.positions_m[index]
 
+    def _start_positions(self, rng: np.random.Generator) -> np.ndarray:
+        """The scenario's start positions with each aircraft's placement error (``flight.start_jitter_m``),
+        kept inside the bounds; ground nodes are surveyed, so they start exactly where stated."""
+        pos = self.scenario.initial_positions_m()
+        sigma = self.scenario.flight.start_jitter_m
+        if sigma > 0:
+            jitter = rng.normal(0.0, sigma, pos.shape)
+            jitter[self.static] = 0.0
+            lo = np.asarray(self.scenario.bounds.min_m, dtype=float)
+            hi = np.asarray(self.scenario.bounds.max_m, dtype=float)
+            pos = np.clip(pos + jitter, lo, hi)
+        return pos
+
+    def _measured(self, values: np.ndarray) -> np.ndarray:
+        """What a node's radio reports: the true values times a log-normal reading error
+        (``channel.measurement_noise_db``), drawn once per evaluation."""
+        sigma = self.scenario.channel.measurement_noise_db
+        if sigma <= 0:
+            return values
+        return np.asarray(values) * 10.0 ** (self.measure_rng.normal(0.0, sigma, np.shape(values)) / 10.0)
+
     def _active_sessions(self, time_s: float) -> np.ndarray:
         scheduled = np.array([s.active_at(time_s) for s in self.scenario.sessions], dtype=bool)
         return scheduled & ~self.failed[self.sources] & ~self.failed[self.destinations]
@@ -250,12 +272,7 @@ class SwarmWorld:
 
     def _channels(self) -> np.ndarray:
         self.hop_index = hop_indices(self.next_hop, self.sources, self.destinations)
-        if not self.fdm:
-            return fdm_channels(self.next_hop, self.sources, self.destinations, self.scenario.channel.num_channels)
-        return assign_sub_bands(
-            self.next_hop, self.sources, self.destinations, self.scenario.channel.num_channels,
-            pinned=self._pinned_sub_bands, requested=self.requested_sub_band,
-        )
+        return scenario_sub_bands(self.scenario, self.next_hop, self.requested_sub_band)
 
     def _evaluate_radio(self) -> None:
         self.channel = self._channels()
@@ -266,6 +283,10 @@ class SwarmWorld:
         active_power = self.tx_power_w * self.on_air
         self.received_interference_w = active_power @ self.radio_state.gain
         self.link_goodput_bps = self._link_goodput(self.on_air)
+        rs = self.radio_state
+        self.measured_gain = self._measured(rs.gain)
+        self.measured_sinr = self._measured(rs.sinr)
+        self.measured_interference_w = self._measured(self.received_interference_w)
 
     def _link_goodput(self, activity: np.ndarray) -> np.ndarray:
         """The goodput matrix the data plane uses: collision-averaged on the links of every route
@@ -329,8 +350,10 @@ class SwarmWorld:
         return ViewInputs(
             positions_m=self.positions_m, velocities_mps=self.velocities_mps,
             battery_fraction=self.battery_fraction(), fixed=self.fixed, tx_power_dbm=self.tx_power_dbm,
-            noise_w=rs.noise_w, received_interference_w=self.received_interference_w, gain=rs.gain,
-            sinr=rs.sinr, in_range=self.in_range, next_hop=self.next_hop, hop_index=self.hop_index,
+            noise_w=rs.noise_w, received_interference_w=self.measured_interference_w,
+            gain=self.measured_gain,
+            sinr=self.measured_sinr, sub_band=self.channel, in_range=self.in_range, next_hop=self.next_hop,
+            hop_index=self.hop_index,
             roles=self.roles, sources=self.sources, destinations=self.destinations,
             session_active=self.session_active, source_rate_bps=self.source_rate_bps,
             queues_bits=self.queues_bits, throughput_bps=self.throughput_bps,

@@ -6,7 +6,7 @@
 * ``transport``: AIMD source rates, with controller-set rates taking precedence where given.
 """
 
-from swarm_env.network.channels import fdm_channels
+from swarm_env.network.channels import assign_sub_bands, in_link_conflicts
 from swarm_env.network.flow import (
     AIRTIME_RULES,
     FlowStepResult,
@@ -46,11 +46,12 @@ __all__ = [
     "FlowStepResult",
     "advance_flow",
     "aimd_update",
+    "assign_sub_bands",
     "backoff_cap",
     "controller_rate_mask",
-    "fdm_channels",
     "fluid_delivered_rate_bps",
     "hop_indices",
+    "in_link_conflicts",
     "link_load_bps",
     "loss_signal",
     "min_hop_routes",

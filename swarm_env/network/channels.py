@@ -22,11 +22,15 @@ conflict-free by construction (K = 3 for two sessions). With fewer, the rule is 
 from __future__ import annotations
 
 from collections.abc import Mapping
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from swarm_env.network.routing import hop_indices
+
+if TYPE_CHECKING:
+    from swarm_env.scenario import Scenario
 
 
 def guaranteed_sub_bands(num_sessions: int) -> int:
@@ -126,7 +130,7 @@ def fdm_channels(next_hop: ArrayLike, sources: ArrayLike, destinations: ArrayLik
     """The earlier plan, hop index of the first session mod K, without conflict resolution.
 
     Degenerate (it can give two in-links of one receiver one sub-band, MATH.md §2); still what the
-    random-access world uses until the paper's scenarios are redesigned for the FDM world.
+    random-access world uses until the registered scenarios move to the FDM world (issue 17).
     """
     table = np.asarray(next_hop)
     n = table.shape[1]
@@ -140,3 +144,15 @@ def fdm_channels(next_hop: ArrayLike, sources: ArrayLike, destinations: ArrayLik
         channel[on] = hops[s][on] % num_channels
         assigned |= on
     return channel
+
+
+def scenario_sub_bands(scenario: Scenario, next_hop: ArrayLike, requested: ArrayLike | None = None) -> np.ndarray:
+    """The sub-bands the world gives every node of ``scenario`` on the routes ``next_hop``: the plan
+    of the module docstring in the FDM world, the earlier hop-index rule under random access. The
+    env, the controllers' models and the reference all call this, so they agree."""
+    sources, destinations = scenario.session_endpoints()
+    k = scenario.channel.num_channels
+    if scenario.channel.mac != "fdm":
+        return fdm_channels(next_hop, sources, destinations, k)
+    return assign_sub_bands(next_hop, sources, destinations, k, pinned=scenario.pinned_sub_bands(),
+                            requested=requested)

@@ -56,6 +56,8 @@ class ChannelParams:
     interferers: str = "active"
     # medium access: see MAC_MODELS
     mac: str = "random_access"
+    # σ (dB) of the Gaussian error on what a node measures (gains, SINR, interference readings)
+    measurement_noise_db: float = 0.0
 
     @property
     def raw_bit_rate_bps(self) -> float:
@@ -83,7 +85,7 @@ class ChannelParams:
             value = getattr(self, name)
             if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
                 raise field_error(f"{prefix}.{name}", value, "an integer >= 1")
-        for name in ("path_loss_exponent", "noise_figure_db", "shadowing_sigma_db"):
+        for name in ("path_loss_exponent", "noise_figure_db", "shadowing_sigma_db", "measurement_noise_db"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise field_error(f"{prefix}.{name}", value, "a finite number >= 0")

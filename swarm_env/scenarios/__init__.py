@@ -12,6 +12,7 @@ from swarm_env.scenarios.registry import describe, get, names, register, unregis
 
 # importing the modules registers the paper's scenarios and the generated swarms
 from swarm_env.scenarios import paper as _paper  # noqa: F401  isort: skip
+from swarm_env.scenarios import fdm_world as _fdm_world  # noqa: F401  isort: skip
 from swarm_env.scenarios.generated import swarm  # isort: skip
 
 __all__ = ["describe", "get", "names", "register", "swarm", "unregister"]

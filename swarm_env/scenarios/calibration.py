@@ -26,27 +26,30 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from swarm_env.network.channels import assign_sub_bands
-from swarm_env.radio.gmsk import sinr_for_packet_error_rate
+from swarm_env.network.rate_region import best_rates
+from swarm_env.radio.gmsk import gmsk_goodput_bps, sinr_for_packet_error_rate
 from swarm_env.radio.model import RadioModel
 from swarm_env.radio.noise import noise_w as effective_noise_w
+from swarm_env.radio.params import ChannelParams
 from swarm_env.radio.range import in_radio_range
 from swarm_env.scenario import Scenario
 from swarm_env.units import dbm_to_w
 
 DEFAULT_MAX_HOPS = 5
 DEFAULT_MAX_ROUTES = 12  # candidate routes kept per session (fewest hops first, then strongest link)
+POWER_CONTROL_GAIN = 0.2  # power control must raise the best geometric-mean rate by at least this
 INTERFERENCE_LIMITED_DB = 10.0  # "I ≫ N": the interference at p_max at least this far above noise
 ROUTE_COST_SPREAD_DB = 3.0  # two routes "differ in interference cost" by at least this much
 
 # what each registered scenario tests (MATH.md §5), as criteria names checked by check_criteria
 CRITERIA: dict[str, tuple[str, ...]] = {
-    "toy": ("multi_hop", "route_choice"),
-    "s1": ("multi_hop", "route_choice"),
-    "s2": ("multi_hop", "route_choice", "nlos_route"),
-    "s3": ("multi_hop", "power_control"),
-    "s4": ("multi_hop", "shared_relay"),
-    "s5": ("multi_hop", "motion"),
-    "s6": ("multi_hop", "motion"),
+    "toy_fdm": ("multi_hop", "route_choice"),
+    "s1_fdm": ("multi_hop", "route_choice"),
+    "s2_fdm": ("multi_hop", "route_choice", "nlos_route"),
+    "s3_fdm": ("multi_hop", "power_control"),
+    "s4_fdm": ("multi_hop", "shared_relay"),
+    "s5_fdm": ("multi_hop", "motion"),
+    "s6_fdm": ("multi_hop", "motion"),
 }
 
 
@@ -76,6 +79,10 @@ class RouteCombo:
     sets: tuple[CoChannelSet, ...]
     link_sinr_at_pmax_db: dict[tuple[int, int], float]  # every link of the combo, worst over its sets
     link_i_over_n_db: dict[tuple[int, int], float]
+    # Σ ln(r / 1 kbit/s) with each band's max-min (Foschini–Miljanic) powers, GMSK goodputs and the
+    # best rates one time-shared radio per node allows: a value this route pair certainly reaches
+    utility: float = -math.inf
+    utility_at_pmax: float = -math.inf  # the same with every transmitter at p_max
 
     @property
     def hops(self) -> int:
@@ -101,7 +108,7 @@ class Calibration:
     """Everything :func:`calibrate` measured on one scenario and seed."""
 
     scenario: Scenario
-    seed: int
+    seed: int | None  # None: the mean gains (no shadowing)
     positions_m: np.ndarray
     gain: np.ndarray
     noise_w: float
@@ -127,7 +134,8 @@ class Calibration:
     def table(self) -> str:
         """A Markdown report: candidate links, direct links and the co-channel sets of each combo."""
         sc = self.scenario
-        lines = [f"## Calibration of {sc.name} (seed {self.seed})", "",
+        drawn = "mean gains, no shadowing" if self.seed is None else f"seed {self.seed}'s shadowing"
+        lines = [f"## Calibration of {sc.name} ({drawn})", "",
                  f"noise + background {_db(self.noise_w * 1e3):.1f} dBm; decoding threshold (10 % PER) "
                  f"{self.threshold_db:.1f} dB, 50 % PER {self.useless_db:.1f} dB; K = {sc.channel.num_channels} "
                  f"sub-bands, MAC {sc.channel.mac}", "",
@@ -156,13 +164,14 @@ class Calibration:
 
 def calibrate(
     scenario: Scenario,
-    seed: int = 0,
+    seed: int | None = None,
     *,
     positions_m: np.ndarray | None = None,
     max_hops: int = DEFAULT_MAX_HOPS,
     max_routes: int = DEFAULT_MAX_ROUTES,
 ) -> Calibration:
-    """Calibrate ``scenario`` at its start positions (or ``positions_m``) with seed ``seed``'s shadowing."""
+    """Calibrate ``scenario`` at its start positions (or ``positions_m``): with seed ``seed``'s shadowing
+    draw, or the designed geometry's mean gains (no shadowing) for ``seed=None``."""
     sc = scenario
     pos = sc.initial_positions_m() if positions_m is None else np.asarray(positions_m, dtype=float)
     gain, nlos = _gains(sc, seed, pos)
@@ -188,10 +197,12 @@ def calibrate(
     )
 
 
-def _gains(sc: Scenario, seed: int, pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The env's deterministic gains for ``seed`` (same seed derivation as `SwarmWorld.reset`), and
-    the obstacle loss per pair."""
-    radio_seq = np.random.SeedSequence(seed).spawn(4)[1]
+def _gains(sc: Scenario, seed: int | None, pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The env's deterministic gains for ``seed`` (same seed derivation as `SwarmWorld.reset`; None:
+    no shadowing), and the obstacle loss per pair."""
+    if seed is None:
+        sc = sc.with_changes(channel=ChannelParams(**{**sc.channel.to_dict(), "shadowing_sigma_db": 0.0}))
+    radio_seq = np.random.SeedSequence(0 if seed is None else seed).spawn(4)[1]
     mins, maxs, loss = sc.obstacle_arrays()
     with RadioModel(sc.channel, mins, maxs, loss, num_threads=1) as radio:
         radio.reset(sc.num_nodes, np.random.default_rng(radio_seq))
@@ -261,8 +272,34 @@ def _combo(sc: Scenario, paths: tuple[tuple[int, ...], ...], gain: np.ndarray, p
             for link, sinr_db, ion_db in zip(choice, *_per_link(choice, gain, p_max, noise), strict=True):
                 sinr_of[link] = min(sinr_of.get(link, math.inf), sinr_db)
                 i_over_n[link] = max(i_over_n.get(link, -math.inf), ion_db)
+    utility = _utility(sc, paths, links, band, gain, p_min, p_max, noise, max_min=True)
+    at_pmax = _utility(sc, paths, links, band, gain, p_min, p_max, noise, max_min=False)
     return RouteCombo(paths=paths, sub_band=band, sets=tuple(sets), link_sinr_at_pmax_db=sinr_of,
-                      link_i_over_n_db=i_over_n)
+                      link_i_over_n_db=i_over_n, utility=utility, utility_at_pmax=at_pmax)
+
+
+def _utility(sc: Scenario, paths, links, band, gain, p_min, p_max, noise, *, max_min: bool) -> float:
+    """Σ ln(r/1 kbit/s) of the best rates for the goodputs at each band's max-min powers (or p_max)."""
+    first_link: dict[int, tuple[int, int]] = {}
+    for a, b in links:
+        first_link.setdefault(a, (a, b))
+    power = np.array(p_max, dtype=float)
+    for c in sorted({int(band[a]) for a in first_link}) if max_min else ():
+        chosen = [first_link[a] for a in first_link if int(band[a]) == c]
+        g, f = _coupling(chosen, gain)
+        tx = np.array([a for a, _ in chosen])
+        power[tx] = max_min_powers(g, f, noise, p_min[tx], p_max[tx])
+    goodput = {}
+    on = np.zeros(sc.num_nodes)
+    on[list(first_link)] = 1.0
+    for a, b in links:
+        co = (band == band[a]) & (on > 0)
+        co[[a, b]] = False
+        sinr = gain[a, b] * power[a] / (noise + float(gain[co, b] @ power[co]))
+        goodput[(a, b)] = float(gmsk_goodput_bps(np.array(sinr), sc.channel))
+    lo = np.array([x.min_rate_bps for x in sc.sessions])
+    hi = np.array([x.max_rate_bps for x in sc.sessions])
+    return best_rates(paths, goodput, lo, hi, "log_rate")[0]
 
 
 def _coupling(links: Sequence[tuple[int, int]], gain: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -303,6 +340,15 @@ def best_common_sinr_db(direct_gain: np.ndarray, cross_gain: np.ndarray, noise_w
     """
     g = np.asarray(direct_gain, dtype=float)
     f = np.asarray(cross_gain, dtype=float)
+    p = max_min_powers(g, f, noise_w, p_min_w, p_max_w, iterations)
+    return _db(float(np.min(g * p / (noise_w + f @ p))))
+
+
+def max_min_powers(direct_gain: np.ndarray, cross_gain: np.ndarray, noise_w: float, p_min_w: np.ndarray,
+                   p_max_w: np.ndarray, iterations: int = 500) -> np.ndarray:
+    """The powers of :func:`best_common_sinr_db`'s fixed point, clipped to the boxes."""
+    g = np.asarray(direct_gain, dtype=float)
+    f = np.asarray(cross_gain, dtype=float)
     lo, hi = np.asarray(p_min_w, dtype=float), np.asarray(p_max_w, dtype=float)
     p = hi.copy()
     for _ in range(iterations):
@@ -312,8 +358,7 @@ def best_common_sinr_db(direct_gain: np.ndarray, cross_gain: np.ndarray, noise_w
         p = nxt
         if done:
             break
-    p = np.clip(p, lo, hi)
-    return _db(float(np.min(g * p / (noise_w + f @ p))))
+    return np.clip(p, lo, hi)
 
 
 def co_channel_set(sub_band: int, links: Sequence[tuple[int, int]], gain: np.ndarray, p_max: np.ndarray,
@@ -405,19 +450,24 @@ def _nlos_route(cal: Calibration) -> Criterion:
 
 
 def _power_control(cal: Calibration) -> Criterion:
-    """On the fewest-hop routes every co-channel set has 1/ρ(F̂) above the threshold while all-p_max
-    leaves some link below it, and the interference at p_max is ≥ 10 dB over noise."""
-    combo = cal.min_hop_combo()
-    rho_ok = combo.best_common_sinr_db > cal.threshold_db
-    pmax_bad = combo.min_sinr_at_pmax_db < cal.threshold_db
-    i_n = max(combo.link_i_over_n_db.values())
-    ok = rho_ok and pmax_bad and i_n >= INTERFERENCE_LIMITED_DB
-    holds = sum(1 for c in cal.combos if c.best_common_sinr_db > cal.threshold_db > c.min_sinr_at_pmax_db)
+    """Power control pays on the best routes: the best route pair with each band's max-min powers
+    carries a geometric-mean rate at least POWER_CONTROL_GAIN above the best route pair at all-p_max
+    (one time-shared radio per node in both), and that pair is interference-limited (I/N at p_max ≥
+    INTERFERENCE_LIMITED_DB)."""
+    powered = max(cal.combos, key=lambda c: c.utility)
+    flat = max(cal.combos, key=lambda c: c.utility_at_pmax)
+    sessions = len(cal.scenario.sessions)
+    if math.isfinite(powered.utility):
+        gain = math.exp((powered.utility - flat.utility_at_pmax) / sessions) - 1.0 if math.isfinite(
+            flat.utility_at_pmax) else math.inf
+    else:
+        gain = -1.0
+    i_n = max(powered.link_i_over_n_db.values())
+    ok = gain >= POWER_CONTROL_GAIN and i_n >= INTERFERENCE_LIMITED_DB
     return Criterion("power_control", ok,
-                     f"fewest-hop routes: 1/ρ {combo.best_common_sir_db:.1f} dB, best common SINR in the power "
-                     f"box {combo.best_common_sinr_db:.1f} dB, worst SINR at p_max "
-                     f"{combo.min_sinr_at_pmax_db:.1f} dB (threshold {cal.threshold_db:.1f}), max I/N {i_n:.1f} dB; "
-                     f"{holds} of {len(cal.combos)} route pairs in the power-control regime")
+                     f"best route pair with power control: Σ ln(r/1 kbit/s) {powered.utility:.2f} (common SINR in the "
+                     f"power box {powered.best_common_sinr_db:.1f} dB, max I/N {i_n:.1f} dB); best at all-p_max "
+                     f"{flat.utility_at_pmax:.2f}; geometric-mean rate {gain:+.0%} (needs {POWER_CONTROL_GAIN:+.0%})")
 
 
 def _shared_relay(cal: Calibration) -> Criterion:
@@ -425,6 +475,10 @@ def _shared_relay(cal: Calibration) -> Criterion:
     common = set.intersection(*[set(r[1:-1]) for routes in cal.routes for r in routes]) if all(cal.routes) else set()
     names = sorted(cal.name(i) for i in common)
     return Criterion("shared_relay", bool(common), f"on every candidate route: {names or 'none'}")
+
+
+MOTION_LAYOUTS = 200  # random relay layouts tried by the motion criterion (plus the straight spread)
+MOTION_GAIN_DB = 3.0  # motion must be able to raise the routes' best common SINR by at least this
 
 
 def spread_layout(sc: Scenario, paths: Sequence[tuple[int, ...]]) -> np.ndarray:
@@ -441,23 +495,57 @@ def spread_layout(sc: Scenario, paths: Sequence[tuple[int, ...]]) -> np.ndarray:
     return pos
 
 
+def random_layouts(sc: Scenario, count: int, seed: int | None) -> list[np.ndarray]:
+    """``count`` layouts with the free relays drawn uniformly in the room (1 m from the walls, 1–6 m
+    up) and at least the separation apart from every node; the other nodes where they start."""
+    rng = np.random.default_rng([0 if seed is None else seed, 7919])
+    lo = np.asarray(sc.bounds.min_m, dtype=float) + 1.0
+    hi = np.asarray(sc.bounds.max_m, dtype=float) - 1.0
+    lo[2], hi[2] = max(lo[2], 1.0), min(hi[2], 6.0)
+    movable = [i for i, nd in enumerate(sc.nodes) if nd.movable]
+    layouts = []
+    while len(layouts) < count:
+        pos = sc.initial_positions_m()
+        for i in movable:
+            for _ in range(100):
+                pos[i] = rng.uniform(lo, hi)
+                others = np.delete(pos, i, axis=0)
+                if np.min(np.linalg.norm(others - pos[i], axis=1)) >= sc.flight.min_separation_m:
+                    break
+        layouts.append(pos)
+    return layouts
+
+
+def combo_at(cal: Calibration, paths: tuple[tuple[int, ...], ...], positions_m: np.ndarray) -> RouteCombo:
+    """The same routes evaluated with the nodes at ``positions_m`` (same seed's shadowing)."""
+    sc = cal.scenario
+    gain, _ = _gains(sc, cal.seed, np.asarray(positions_m, dtype=float))
+    src, dst = sc.session_endpoints()
+    return _combo(sc, paths, gain, cal.p_max_w, cal.noise_w, src, dst)
+
+
+def best_routes_utility(cal: Calibration) -> float:
+    """The best route pair's Σ ln(r / 1 kbit/s) at max-min powers (``RouteCombo.utility``)."""
+    return max((c.utility for c in cal.combos), default=-math.inf)
+
+
 def _motion(cal: Calibration) -> Criterion:
-    """At the start no power vector decodes every link of the fewest-hop routes (1/ρ(F̂) below the
-    threshold); with the free relays spread evenly along their sessions' segments some power vector
-    does, and the worst link's SINR at p_max rises by at least ROUTE_COST_SPREAD_DB."""
+    """The relays start where no power vector decodes every link of the fewest-hop routes (best common
+    SINR in the power box below the threshold), and some reachable relay layout — the straight spread
+    of those routes or one of MOTION_LAYOUTS random ones — raises that figure for the same routes by at
+    least MOTION_GAIN_DB. The detail also gives the best route pair's Σ ln r at the start and there."""
     combo = cal.min_hop_combo()
-    spread = calibrate(cal.scenario, cal.seed, positions_m=spread_layout(cal.scenario, combo.paths))
-    moved = next((c for c in spread.combos if c.paths == combo.paths), None)
-    start_bad = combo.best_common_sinr_db < cal.threshold_db
-    moved_ok = moved is not None and moved.best_common_sinr_db >= cal.threshold_db and (
-        moved.min_sinr_at_pmax_db >= combo.min_sinr_at_pmax_db + ROUTE_COST_SPREAD_DB)
-    after = "routes out of range" if moved is None else (
-        f"{moved.best_common_sinr_db:.1f} dB / {moved.min_sinr_at_pmax_db:.1f} dB")
-    return Criterion("motion", start_bad and moved_ok,
-                     f"fewest-hop routes, best common SINR in the power box / worst SINR at p_max: "
-                     f"{combo.best_common_sinr_db:.1f} dB / "
-                     f"{combo.min_sinr_at_pmax_db:.1f} dB at the start, {after} with relays spread "
-                     f"(threshold {cal.threshold_db:.1f})")
+    layouts = [spread_layout(cal.scenario, combo.paths), *random_layouts(cal.scenario, MOTION_LAYOUTS, cal.seed)]
+    moved = [combo_at(cal, combo.paths, pos) for pos in layouts]
+    best = max(moved, key=lambda c: c.best_common_sinr_db)
+    start = combo.best_common_sinr_db
+    ok = start < cal.threshold_db and best.best_common_sinr_db >= start + MOTION_GAIN_DB
+    return Criterion("motion", ok,
+                     f"fewest-hop routes' best common SINR in the power box: {start:.1f} dB at the start, "
+                     f"{best.best_common_sinr_db:.1f} dB at the best of {len(layouts)} relay layouts (needs "
+                     f"+{MOTION_GAIN_DB:.0f} dB; threshold {cal.threshold_db:.1f}); their Σ ln(r/1 kbit/s) at "
+                     f"max-min powers {combo.utility:.2f} -> {best.utility:.2f}; best route pair at the start "
+                     f"{best_routes_utility(cal):.2f}")
 
 
 _CHECKS = {
@@ -470,27 +558,47 @@ _CHECKS = {
 }
 
 
+def seed_counts(scenario: Scenario, seeds: int) -> dict[str, int]:
+    """How many of the shadowing draws 0..seeds-1 meet each criterion (the same for every draw in a
+    room without shadowing)."""
+    if scenario.channel.shadowing_sigma_db == 0:
+        return {c.name: seeds * c.holds for c in check_criteria(calibrate(scenario, None))}
+    counts: dict[str, int] = {}
+    for seed in range(seeds):
+        for c in check_criteria(calibrate(scenario, seed)):
+            counts[c.name] = counts.get(c.name, 0) + int(c.holds)
+    return counts
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     from swarm_env import scenarios
 
     parser = argparse.ArgumentParser(prog="python -m swarm_env.scenarios.calibration",
                                      description="Print a scenario's calibration table and criteria.")
     parser.add_argument("scenarios", nargs="*", default=list(CRITERIA), help="registered names (default: the paper's)")
-    parser.add_argument("--seed", type=int, default=0, help="shadowing draw (default 0)")
+    parser.add_argument("--seed", type=int, default=None,
+                        help="a shadowing draw (default: the designed geometry's mean gains)")
+    parser.add_argument("--seeds", type=int, default=10, help="also count the criteria over seeds 0..N-1 (default 10)")
     args = parser.parse_args(argv)
-    if args.seed < 0:
+    if args.seed is not None and args.seed < 0:
         parser.error(f"--seed: got {args.seed}; allowed: an integer >= 0")
+    if args.seeds < 0:
+        parser.error(f"--seeds: got {args.seeds}; allowed: an integer >= 0")
     unknown = [s for s in args.scenarios if s not in scenarios.names()]
     if unknown:
         parser.error(f"scenario: got {unknown[0]!r}; allowed: {', '.join(scenarios.names())}")
     failed = 0
     for name in args.scenarios:
-        cal = calibrate(scenarios.get(name), args.seed)
+        sc = scenarios.get(name)
+        cal = calibrate(sc, args.seed)
         print(cal.table())
         print()
+        per_seed = seed_counts(sc, args.seeds) if args.seeds else {}
         for crit in check_criteria(cal):
             failed += not crit.holds
-            print(f"- {crit.name}: {'holds' if crit.holds else 'FAILS'} — {crit.detail}")
+            drawn = (f" [holds on {per_seed[crit.name]} of {args.seeds} shadowing draws]"
+                     if crit.name in per_seed else "")
+            print(f"- {crit.name}: {'holds' if crit.holds else 'FAILS'} — {crit.detail}{drawn}")
         print()
     return 1 if failed else 0
 

@@ -46,7 +46,7 @@ def test_negative_seed(capsys, no_episode):
     (["--fps", "0"], "--fps: got 0.0; allowed:"),
     (["--render", "out.bmp"], "--render: got 'out.bmp'; allowed: a file ending in .png"),
     (["--animate", "out.avi"], "--animate: got 'out.avi'; allowed: a file ending in .gif or .mp4"),
-    (["--scenario", "nowhere"], "--scenario: got 'nowhere'; allowed: s1, s2"),
+    (["--scenario", "nowhere"], "--scenario: got 'nowhere'; allowed: s1, s1_fdm, s2"),
     (["--physics", "warp"], "argument --physics: invalid choice: 'warp'"),
     (["--bogus"], "unrecognized arguments: --bogus"),
 ])

@@ -60,3 +60,27 @@ def test_fdm_never_gives_two_in_links_of_one_receiver_one_band():
     assert snap.channel[sc.index_of("S1")] != snap.channel[sc.index_of("S2")]
     assert r2 not in snap.paths[1]
     env.close()
+
+
+def test_min_hop_routes_on_the_fdm_toy_fail_by_eq1_and_a_full_knowledge_plan_carries_both():
+    """FDM at full power on the min-hop routes (both sources through C, the lower index): the plan
+    moves B off A's band into C (two in-links of one receiver), which is C's own hop-1 band, so B
+    interferes at E with C→E at SIR = 20·log10(d_BE/d_CE) ≈ 6 dB, far under GMSK's 10.7 dB: nothing
+    reaches E. Choosing sub-bands and powers with full knowledge (the true-world reference, stepped
+    in this env) delivers both sessions."""
+    from decomposition.reference.true_world import true_world_reference
+
+    env = swarm_env.parallel_env("toy_fdm", physics="kinematic", max_periods=20)
+    env.reset(seed=0)
+    for _ in range(10):
+        env.step({a: env.keep_action(a) for a in env.agents})
+    snap = env.snapshot()
+    a, b, c, e = 0, 1, 2, 4
+    assert [p[1] for p in snap.paths] == [c, c]
+    assert snap.channel[b] != snap.channel[a] and snap.channel[b] == snap.channel[c]
+    sir_db = 10 * np.log10(snap.gain[c, e] / snap.gain[b, e])
+    assert sir_db == pytest.approx(20 * np.log10(np.hypot(12.0, 3.0) / np.hypot(6.0, 1.5)), abs=0.01)
+    assert np.all(snap.session_throughput_bps == 0)
+    ref = true_world_reference(env.scenario, 0)
+    assert min(ref.throughput_bps) > 50e3
+    env.close()

@@ -69,7 +69,7 @@ def test_emulate_bad_flags(argv, want, capsys):
 
 
 @pytest.mark.parametrize(("argv", "want"), [
-    (["--scenario", "nope"], "--scenario: got 'nope'; allowed: s1, s2, s3, s4, s5"),
+    (["--scenario", "nope"], "--scenario: got 'nope'; allowed: s1, s1_fdm, s2, s2_fdm, s3"),
     (["--periods", "0"], "--periods: got 0; allowed: an integer >= 1"),
     (["--speed", "0"], "--speed: got 0.0; allowed: a finite number > 0"),
     (["--speed", "-1"], "--speed: got -1.0; allowed: a finite number > 0"),

@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+import swarm_env
 from swarm_env import scenarios
 from swarm_env.radio.noise import noise_w
 from swarm_env.scenarios.calibration import best_common_sir_db, calibrate, check_criteria
@@ -74,3 +75,30 @@ def test_best_common_sinr_in_the_power_box_by_brute_force():
         s2 = g[1] * p2 / (noise + f[1, 0] * p1)
         brute = 10 * np.log10(np.max(np.minimum(s1, s2)))
         assert best_common_sinr_db(g, f, noise, lo, hi) == pytest.approx(brute, abs=0.06)
+
+
+@pytest.mark.parametrize("name", ["toy_fdm", "s1_fdm", "s2_fdm", "s3_fdm", "s4_fdm", "s5_fdm", "s6_fdm"])
+def test_each_fdm_scenario_meets_the_criteria_it_states(name):
+    """MATH.md §5's criteria, from gains alone, on each designed geometry (mean gains)."""
+    from swarm_env.scenarios.calibration import CRITERIA
+
+    sc = scenarios.get(name)
+    results = check_criteria(calibrate(sc, None))
+    assert [c.name for c in results] == list(CRITERIA[name])
+    failing = [f"{c.name}: {c.detail}" for c in results if not c.holds]
+    assert not failing, failing
+
+
+def test_fdm_chamber_seeds_are_real_repetitions():
+    """No shadowing in the anechoic chamber: the seeds differ by where the drones were placed and by
+    the radios' reading errors."""
+    env = swarm_env.parallel_env("s5_fdm", physics="kinematic", max_periods=3)
+    starts, readings = [], []
+    for seed in (0, 1):
+        obs, _ = env.reset(seed=seed)
+        starts.append(env.snapshot().positions_m.copy())
+        readings.append(np.asarray(obs["R1"]["L1_physical"]["gain_db"]).copy())
+    env.close()
+    moved = np.abs(starts[0] - starts[1])
+    assert 0 < moved.max() < 1.0  # 10 cm placement error per axis
+    assert not np.allclose(readings[0], readings[1])
