@@ -77,10 +77,12 @@ def draw(scenario: Scenario, snap: Snapshot, fig: Figure | None = None) -> Figur
     for role, colour in ROLE_COLOURS.items():
         if any(n.role == role for n in scenario.nodes):
             top.scatter([], [], c=colour, s=30, edgecolors="k", label=role)
-    top.legend(loc="upper right", fontsize=7, framealpha=0.7)
+    # the legend sits under the axes, where it covers no node, link or label
+    handles, labels = top.get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=max(1, len(labels)), fontsize=7, frameon=False)
     mappable = matplotlib.cm.ScalarMappable(norm=norm, cmap=cmap)
     fig.colorbar(mappable, ax=side, label="link SINR [dB]", fraction=0.05)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0.0, 0.07, 1.0, 1.0))
     return fig
 
 
