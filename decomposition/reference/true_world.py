@@ -25,23 +25,25 @@ the airtimes, and this decomposition does not hold).
 from __future__ import annotations
 
 import itertools
+import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from swarm_env.environment.actions import MOTION_HOVER, Commands
+from swarm_env.environment.actions import MOTION_HOVER, MOTION_POSITION, Commands
 from swarm_env.environment.config import EnvConfig
 from swarm_env.environment.world import SwarmWorld
 from swarm_env.network.channels import assign_sub_bands, in_link_conflicts
 from swarm_env.network.rate_region import RATE_UNIT_BPS, best_rates
 from swarm_env.radio.gmsk import gmsk_goodput_bps
 from swarm_env.scenario import Scenario
-from swarm_env.scenarios.calibration import calibrate
+from swarm_env.scenarios.calibration import calibrate, random_layouts, spread_layout
 from swarm_env.units import dbm_to_w
 
 DEFAULT_POWER_STEPS_DB = (0.0, 2.0, 4.0, 7.0, 10.0, 15.0, 20.0, 30.0)
 OBJECTIVES = ("log_rate", "sum_rate")
+MOTION_ROUTES = 4  # candidate routes per session at each relay layout the motion search tries
 
 
 @dataclass(frozen=True)
@@ -52,6 +54,8 @@ class Configuration:
     sub_band: tuple[int, ...]
     tx_power_dbm: tuple[float, ...]
     rate_bps: tuple[float, ...]
+    # where the free relays fly to first (None: everyone holds its start position)
+    positions_m: tuple[tuple[float, float, float], ...] | None = None
 
     def next_hop(self, num_nodes: int) -> np.ndarray:
         table = np.full((len(self.paths), num_nodes), -1, dtype=np.int64)
@@ -89,8 +93,16 @@ def true_world_reference(
     periods: int = 20,
     average_last: int = 10,
     max_routes: int = 8,
+    motion: bool = False,
+    layouts: int = 24,
 ) -> ReferenceResult:
-    """Search as in the module docstring; return the best stepped configuration for ``objective``."""
+    """Search as in the module docstring; return the best stepped configuration for ``objective``.
+
+    With ``motion`` the free relays may also fly first: the search runs at the start positions and
+    at ``layouts`` relay layouts (the straight spread of the four best start route pairs, then random
+    ones from `swarm_env.scenarios.calibration.random_layouts`), each with fewer routes and one pass;
+    the best configurations are stepped with the relays flown to their layout before the measured
+    periods. Not certified global (MATH.md §3.3: best known)."""
     if objective not in OBJECTIVES:
         raise ValueError(f"objective: got {objective!r}; allowed: {', '.join(OBJECTIVES)}")
     if scenario.channel.mac != "fdm":
@@ -103,6 +115,21 @@ def true_world_reference(
         raise ValueError(f"scenario {scenario.name!r}, seed {seed}: some session has no candidate route")
     search = _Search(scenario, cal.gain, cal.noise_w, objective, tuple(power_steps_db), passes)
     found = [search.best_for(combo.paths) for combo in cal.combos]
+    evaluations = search.evaluations
+    if motion and any(nd.movable for nd in scenario.nodes):
+        ranked = sorted(cal.combos, key=lambda c: -c.utility)[:4]
+        targets = [spread_layout(scenario, c.paths) for c in ranked]
+        targets += random_layouts(scenario, max(0, layouts - len(targets)), seed)
+        for pos in targets:
+            moved = calibrate(scenario, seed, positions_m=pos, max_routes=MOTION_ROUTES)
+            if not moved.combos:
+                continue
+            at = _Search(scenario, moved.gain, moved.noise_w, objective, tuple(power_steps_db), 1)
+            placed = tuple(tuple(float(x) for x in row) for row in pos)
+            for combo in moved.combos:
+                config, value = at.best_for(combo.paths)
+                found.append((replace(config, positions_m=placed), value))
+            evaluations += at.evaluations
     found.sort(key=lambda item: -item[1])
     verified = []
     for config, predicted in found[:verify_top]:
@@ -112,7 +139,7 @@ def true_world_reference(
     return ReferenceResult(
         objective=objective, configuration=config, throughput_bps=tuple(float(x) for x in throughput),
         log_rate_utility=log_rate_utility(throughput), sum_throughput_bps=float(np.sum(throughput)),
-        predicted_utility=predicted, candidates_searched=search.evaluations,
+        predicted_utility=predicted, candidates_searched=evaluations,
     )
 
 
@@ -131,12 +158,21 @@ def step_configuration(scenario: Scenario, config: Configuration, seed: int, *, 
                        average_last: int = 10) -> np.ndarray:
     """Step the env's world with ``config`` held fixed; the per-session throughput averaged over the
     last ``average_last`` periods."""
-    world = SwarmWorld(scenario, EnvConfig(physics="kinematic", max_periods=periods))
+    world = SwarmWorld(scenario, EnvConfig(physics="kinematic"))
     try:
         world.reset(seed)
         n, s = world.n, world.num_sessions
+        mode = np.full(n, MOTION_HOVER)
+        target = world.positions_m.copy()
+        if config.positions_m is not None:
+            movable = np.array([nd.movable for nd in scenario.nodes])
+            goal = np.array(config.positions_m, dtype=float)
+            target[movable] = goal[movable]
+            mode[movable] = MOTION_POSITION
+            travel_s = float(np.max(np.linalg.norm(goal - world.positions_m, axis=1)))
+            periods += math.ceil(travel_s / scenario.flight.max_speed_mps / scenario.control_period_s) + 3
         commands = Commands(
-            motion_mode=np.full(n, MOTION_HOVER), velocity_mps=np.zeros((n, 3)), position_m=world.positions_m.copy(),
+            motion_mode=mode, velocity_mps=np.zeros((n, 3)), position_m=target,
             tx_power_dbm=np.array(config.tx_power_dbm, dtype=float), next_hop=config.next_hop(n),
             set_rate=np.ones(s, dtype=bool), source_rate_bps=np.array(config.rate_bps, dtype=float),
             messages=np.zeros((n, world.config.message_size), dtype=np.float32),

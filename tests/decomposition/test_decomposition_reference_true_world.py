@@ -85,3 +85,19 @@ def test_bad_options_are_refused_by_name():
         base = swarm_env.scenarios.get("s3")
         true_world_reference(base.with_changes(channel=ChannelParams(**{**base.channel.to_dict(),
                                                                         "mac": "random_access"})), 0)
+
+
+def test_with_motion_the_reference_flies_the_relays_and_beats_holding_on_s6_fdm():
+    """s6_fdm's relays start in an interfering row where no route pair carries both sessions
+    (calibration: motion); letting them fly first, the reference finds a layout that does."""
+    from decomposition.reference.true_world import step_configuration
+
+    sc = swarm_env.scenarios.get("s6_fdm")
+    hold = true_world_reference(sc, 0, verify_top=1)
+    moved = true_world_reference(sc, 0, motion=True, layouts=12, verify_top=2)
+    assert not math.isfinite(hold.log_rate_utility)
+    assert math.isfinite(moved.log_rate_utility) and min(moved.throughput_bps) > 10e3
+    assert moved.configuration.positions_m is not None
+    # the stepped figure is reproducible from the configuration alone
+    again = step_configuration(sc, moved.configuration, 0)
+    assert tuple(again) == pytest.approx(moved.throughput_bps, rel=1e-9)
