@@ -130,9 +130,13 @@ def true_world_reference(
                 config, value = at.best_for(combo.paths)
                 found.append((replace(config, positions_m=placed), value))
             evaluations += at.evaluations
+    # the best holding candidates and the best flying ones are both stepped (travel can cost what the
+    # prediction does not see)
     found.sort(key=lambda item: -item[1])
+    held = [f for f in found if f[0].positions_m is None][:verify_top]
+    flown = [f for f in found if f[0].positions_m is not None][:verify_top]
     verified = []
-    for config, predicted in found[:verify_top]:
+    for config, predicted in held + flown:
         throughput = step_configuration(scenario, config, seed, periods=periods, average_last=average_last)
         verified.append((_score(objective, throughput), config, predicted, throughput))
     _, config, predicted, throughput = max(verified, key=lambda v: v[0])

@@ -90,6 +90,23 @@ def gain_rows(sweep: Sweep, groups: dict[tuple, list]) -> list[list[str]]:
     return rows
 
 
+def _reference_section(sweep: Sweep, groups: dict[tuple, list], out_dir: Path) -> list[str]:
+    """The gap of every scheme to the true-world reference, for the scenarios in the FDM world."""
+    from experiments import reference_gap
+    from swarm_env import scenarios
+
+    fdm = [sc for sc in sweep.scenarios if scenarios.get(sc).channel.mac == "fdm"]
+    if not fdm:
+        return []
+    motion = not sweep.layers or "motion" in sweep.layers
+    refs = reference_gap.references(fdm, sweep.seeds, motion, out_dir)
+    rows = reference_gap.gap_rows(fdm, sweep.controllers, groups, refs, SC)
+    if not rows:
+        return []
+    return ["## Gap to the true-world reference (FDM scenarios; same seeds, paired)", "",
+            markdown_table(reference_gap.HEADER, rows), "", *reference_gap.explanation(motion)]
+
+
 def report(records: list[dict[str, Any]], sweep: Sweep, args: argparse.Namespace, out_dir: Path,
            prefix: str = NAME) -> tuple[str, list[Path]]:
     """Markdown sections and PNG plots for a comparison."""
@@ -106,6 +123,7 @@ def report(records: list[dict[str, Any]], sweep: Sweep, args: argparse.Namespace
         parts += [f"On {', '.join(same)} every seed gave the same run (an interval of zero width): the seed drives "
                   "shadowing, fading and message loss, and these scenarios have none (e.g. the anechoic chamber "
                   "of s5/s6).", ""]
+    parts += _reference_section(sweep, groups, out_dir)
     gains = gain_rows(sweep, groups)
     if gains:
         parts += ["## SwarmControl's gain over the second-best scheme, ours vs the paper's", "",

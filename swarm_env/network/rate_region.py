@@ -20,38 +20,54 @@ RATE_UNIT_BPS = 1_000.0  # Σ ln(r / 1 kbit/s), the unit the reports use
 RATE_OBJECTIVES = ("log_rate", "sum_rate")
 
 
+DEAD_LINK_BPS = 1e-3  # a link slower than this carries nothing (the data plane's cut-off)
+
+
 def airtime_matrix(paths: Sequence[tuple[int, ...]], goodput: dict[tuple[int, int], float]) -> tuple[np.ndarray, bool]:
     """(transmitters, sessions) airtime per bit/s: A[i, s] = 1 / g(i → next_s(i)); False when a route
     link carries nothing."""
+    a, live = _airtime(paths, goodput)
+    return a, bool(np.all(live))
+
+
+def _airtime(paths: Sequence[tuple[int, ...]], goodput: dict[tuple[int, int], float]) -> tuple[np.ndarray, np.ndarray]:
+    """A as above over the live sessions' links, and which sessions are live (every link carries)."""
     nodes = sorted({i for p in paths for i in p[:-1]})
     row = {i: j for j, i in enumerate(nodes)}
     a = np.zeros((len(nodes), len(paths)))
+    live = np.ones(len(paths), dtype=bool)
     for s, p in enumerate(paths):
         for i, k in itertools.pairwise(p):
             g = goodput[(i, k)]
-            if g <= 1e-3:
-                return a, False
+            if g <= DEAD_LINK_BPS:
+                live[s] = False
+                a[:, s] = 0.0
+                break
             a[row[i], s] += 1.0 / g
-    return a, True
+    return a, live
 
 
 def best_rates(paths: Sequence[tuple[int, ...]], goodput: dict[tuple[int, int], float], lo: np.ndarray,
                hi: np.ndarray, objective: str) -> tuple[float, np.ndarray]:
     """The exact best source rates for fixed goodputs: every radio's airtime A·r ≤ 1, lo ≤ r ≤ hi.
 
-    Returns (objective value, rates); −inf (log_rate) or 0 (sum_rate) with the floor rates when a
-    route link carries nothing or the floors do not fit.
+    Returns (objective value, rates). For log_rate a session whose route has a dead link (or floors
+    that do not fit) gives −inf with the floor rates. For sum_rate such a session is starved (rate 0:
+    it delivers nothing whatever its source sends) and the others share the radios.
     """
     if objective not in RATE_OBJECTIVES:
         raise ValueError(f"objective: got {objective!r}; allowed: {', '.join(RATE_OBJECTIVES)}")
-    a, alive = airtime_matrix(paths, goodput)
-    if not alive or np.any(a @ lo > 1.0 + 1e-12):
-        return (-math.inf if objective == "log_rate" else 0.0), lo.copy()
+    a, live = _airtime(paths, goodput)
     if objective == "sum_rate":
-        res = linprog(-np.ones(len(lo)), A_ub=a, b_ub=np.ones(a.shape[0]), bounds=list(zip(lo, hi, strict=True)),
-                      method="highs")
-        rates = np.clip(res.x, lo, hi)
+        rates = np.zeros(len(lo))
+        if not live.any() or np.any(a[:, live] @ lo[live] > 1.0 + 1e-12):
+            return 0.0, rates
+        res = linprog(-np.ones(int(live.sum())), A_ub=a[:, live], b_ub=np.ones(a.shape[0]),
+                      bounds=list(zip(lo[live], hi[live], strict=True)), method="highs")
+        rates[live] = np.clip(res.x, lo[live], hi[live])
         return float(np.sum(rates)), rates
+    if not live.all() or np.any(a @ lo > 1.0 + 1e-12):
+        return -math.inf, lo.copy()
     # max Σ ln r over y = ln r: concave objective, convex constraints A·e^y ≤ 1
     y0 = np.log(lo)
     cons = {"type": "ineq", "fun": lambda y: 1.0 - a @ np.exp(y), "jac": lambda y: -a * np.exp(y)[None, :]}
