@@ -158,8 +158,10 @@ class SwarmControlPolicy:
         lo = float(directive.constraint("p_min_dbm", self.agent, spec.p_min_dbm))
         hi = float(directive.constraint("p_max_dbm", self.agent, spec.p_max_dbm))
         # an SINR-target program sees the mean (airtime-weighted) interference of random access; rate
-        # programs see the all-on SINR (their backlog prices already carry what collisions cost)
-        mode = "mean" if directive.objective == "min_power" else "all_on"
+        # programs see the all-on SINR (their backlog prices already carry what collisions cost); in the
+        # FDM world every radio with traffic is on the air, so every program sees the all-on SINR
+        random_access = spec.channel.mac == "random_access"
+        mode = "mean" if directive.objective == "min_power" and random_access else "all_on"
         codec = ObservationCodec(spec, solver.layout, (lo, hi), scheme=self.scheme,
                                  interference=mode)  # raises on a small message
         self.program, self.node_program, self.role, self.solver, self.codec = program, node, node.role, solver, codec

@@ -325,3 +325,25 @@ def test_mean_interference_mode_weights_neighbors_by_airtime_and_removes_the_own
     assert ObservationCodec(spec, layout)._out_sinr(2, 1e-9, 1e-3, 0.2, 0, {2: msg}, measured=0.01) == 0.01
     with pytest.raises(ValueError, match="interference"):
         ObservationCodec(spec, layout, interference="average")
+
+
+def test_min_power_programs_see_the_all_on_sinr_in_the_fdm_world():
+    """Under random access an SINR-target program sees the airtime-weighted interference; with the
+    paper's FDM MAC every radio with traffic is on the air, so it sees the all-on SINR."""
+    from controllers.swarmcontrol import SwarmControlPolicy
+    from decomposition.directive import Directive
+
+    modes = {}
+    for name in ("s3", "s3_fdm"):
+        env = swarm_env.parallel_env(name, physics="kinematic", max_periods=3, message_size=34)
+        policies = controllers.make_policies("swarmcontrol", env, scenario=env.scenario,
+                                             directive=Directive(objective="min_power",
+                                                                 layers=("physical", "network"),
+                                                                 constraints={"min_sinr_db": 10.0}))
+        env.reset(seed=0)
+        policy = policies["S1"]
+        assert isinstance(policy, SwarmControlPolicy)
+        policy.reset("S1", controllers.spec_for(env, "S1"))
+        modes[name] = policy.codec.interference
+        env.close()
+    assert modes == {"s3": "mean", "s3_fdm": "all_on"}
