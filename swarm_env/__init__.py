@@ -27,7 +27,7 @@ def parallel_env(scenario: str | Scenario = "s1", physics: str = "pybullet", **o
 
     Options (see `swarm_env.environment.EnvConfig`): objective, reward_split, max_periods (or max_cycles),
     message_size, message_loss, message_delay_steps, max_neighbors, neighbor_snr_db,
-    action_out_of_bounds, render_mode, battery_autonomy_s.
+    control_range_snr_db, action_out_of_bounds, render_mode, battery_autonomy_s.
     """
     from swarm_env.environment.parallel import SwarmParallelEnv
 

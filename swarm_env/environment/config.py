@@ -32,6 +32,10 @@ class EnvConfig:
     message_delay_steps: int = 1
     max_neighbors: int = 16
     neighbor_snr_db: float = NEIGHBOR_SNR_DB  # radio range: SNR at the sender's maximum power
+    # control range: messages are heard where the sender's full-power SNR reaches this (None: the
+    # radio range). A robust control channel (low rate, spread) is heard below the data link's range,
+    # so receivers can price interferers they cannot decode data from.
+    control_range_snr_db: float | None = None
     action_out_of_bounds: str = "clip"
     render_mode: str | None = None
     battery_autonomy_s: float = 1200.0  # Intel Aero: about 20 minutes of flight
@@ -64,6 +68,10 @@ class EnvConfig:
             raise field_error("max_neighbors", self.max_neighbors, "an integer >= 1")
         if not isinstance(self.neighbor_snr_db, (int, float)) or not math.isfinite(self.neighbor_snr_db):
             raise field_error("neighbor_snr_db", self.neighbor_snr_db, "a finite number of dB")
+        if self.control_range_snr_db is not None and not (
+            isinstance(self.control_range_snr_db, (int, float)) and math.isfinite(self.control_range_snr_db)
+        ):
+            raise field_error("control_range_snr_db", self.control_range_snr_db, "null or a finite number of dB")
         if self.action_out_of_bounds not in OUT_OF_BOUNDS_RULES:
             raise field_error("action_out_of_bounds", self.action_out_of_bounds, OUT_OF_BOUNDS_RULES)
         if self.render_mode is not None and self.render_mode not in RENDER_MODES:

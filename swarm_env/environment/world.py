@@ -169,7 +169,7 @@ class SwarmWorld:
             self.mac_cap = backoff_cap(self.mac_cap, self.collision_success, self.on_air > 0)
         self.aimd_rate_bps = next_source_rates(self.source_rate_bps, flow, self.sources, self.aimd)
         self.in_range = self._reachable(self.radio_state.gain)
-        self.messages.send(commands.messages, self.in_range)
+        self.messages.send(commands.messages, self._control_reach(self.radio_state.gain))
         self.inbox = self.messages.advance()
         self.step_count += 1
         self.time_s = self.step_count * dt
@@ -259,6 +259,16 @@ class SwarmWorld:
     def _reachable(self, gain: np.ndarray) -> np.ndarray:
         """Radio range: [i, k] when k decodes i at i's maximum power above `neighbor_snr_db`."""
         reach = in_radio_range(gain, self.p_max_w, self.noise_w, self.config.neighbor_snr_db)
+        reach[self.failed, :] = False
+        reach[:, self.failed] = False
+        return reach
+
+    def _control_reach(self, gain: np.ndarray) -> np.ndarray:
+        """Who hears whose messages: the radio range, or the config's control range when set."""
+        level = self.config.control_range_snr_db
+        if level is None:
+            return self.in_range
+        reach = in_radio_range(gain, self.p_max_w, self.noise_w, level)
         reach[self.failed, :] = False
         reach[:, self.failed] = False
         return reach

@@ -84,3 +84,35 @@ def test_min_hop_routes_on_the_fdm_toy_fail_by_eq1_and_a_full_knowledge_plan_car
     ref = true_world_reference(env.scenario, 0)
     assert min(ref.throughput_bps) > 50e3
     env.close()
+
+
+def test_the_control_range_delivers_messages_below_the_radio_range():
+    """s3_fdm: S2 reaches R3 at a full-power SNR between 0 and 12 dB (by hand from the path loss), so
+    R3 hears S2's messages with a 0 dB control range and not with the default 12 dB radio range."""
+    import math
+
+    from swarm_env.radio.noise import noise_w
+
+    sc = swarm_env.scenarios.get("s3_fdm")
+    s2, r3 = sc.index_of("S2"), sc.index_of("R3")
+    ch = sc.channel
+    d = math.dist(sc.nodes[s2].position_m, sc.nodes[r3].position_m)
+    loss = 20 * math.log10(4 * math.pi * ch.carrier_hz / 299_792_458.0) + 10 * ch.path_loss_exponent * math.log10(d)
+    snr_db = 10.0 - loss - ch.extra_attenuation_db - 10 * math.log10(noise_w(ch) * 1e3)
+    assert 3.0 < snr_db < 12.0 - 2.0  # well inside the gap, whatever the 1 dB shadowing draws
+    heard = {}
+    for level in (None, 0.0):
+        env = swarm_env.parallel_env(sc, physics="kinematic", max_periods=4, message_size=4,
+                                     control_range_snr_db=level)
+        env.reset(seed=0)
+        actions = {a: env.keep_action(a) for a in env.agents}
+        actions["S2"]["message"] = np.full(4, 0.5, dtype=np.float32)
+        obs = env.step(actions)[0]
+        slots = list(obs["R3"]["L3_network"]["neighbor_id"])
+        heard[level] = bool(obs["R3"]["messages"]["valid"][slots.index(s2)])
+        env.close()
+    assert heard == {None: False, 0.0: True}
+    from swarm_env.errors import SwarmEnvError
+
+    with pytest.raises(SwarmEnvError, match="control_range_snr_db: got nan"):
+        swarm_env.parallel_env(sc, physics="kinematic", control_range_snr_db=float("nan"))
