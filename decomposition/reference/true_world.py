@@ -34,9 +34,10 @@ import numpy as np
 from swarm_env.environment.actions import MOTION_HOVER, MOTION_POSITION, Commands
 from swarm_env.environment.config import EnvConfig
 from swarm_env.environment.world import SwarmWorld
-from swarm_env.network.channels import assign_sub_bands, in_link_conflicts
+from swarm_env.network.channels import in_link_conflicts, scenario_sub_bands
 from swarm_env.network.rate_region import RATE_UNIT_BPS, best_rates
-from swarm_env.radio.gmsk import gmsk_goodput_bps
+from swarm_env.network.routing import paths_next_hop
+from swarm_env.radio.collisions import route_link_goodput
 from swarm_env.scenario import Scenario
 from swarm_env.scenarios.calibration import calibrate, random_layouts, spread_layout
 from swarm_env.units import dbm_to_w
@@ -58,11 +59,7 @@ class Configuration:
     positions_m: tuple[tuple[float, float, float], ...] | None = None
 
     def next_hop(self, num_nodes: int) -> np.ndarray:
-        table = np.full((len(self.paths), num_nodes), -1, dtype=np.int64)
-        for s, p in enumerate(self.paths):
-            for a, b in itertools.pairwise(p):
-                table[s, a] = b
-        return table
+        return paths_next_hop(self.paths, num_nodes)
 
 
 @dataclass(frozen=True)
@@ -206,20 +203,12 @@ class _Search:
         self.src, self.dst = sc.session_endpoints()
         self.lo = np.array([x.min_rate_bps for x in sc.sessions])
         self.hi = np.array([x.max_rate_bps for x in sc.sessions])
-        k = sc.channel.num_channels
-        self.zeta = np.where(np.eye(k) > 0, 1.0, 0.0) + sc.channel.adjacent_channel_leakage * (
-            np.abs(np.arange(k)[:, None] - np.arange(k)[None, :]) == 1)
         self.evaluations = 0
 
     def best_for(self, paths: tuple[tuple[int, ...], ...]) -> tuple[Configuration, float]:
-        n = self.sc.num_nodes
-        table = np.full((len(paths), n), -1, dtype=np.int64)
-        for s, p in enumerate(paths):
-            for a, b in itertools.pairwise(p):
-                table[s, a] = b
+        table = paths_next_hop(paths, self.sc.num_nodes)
         transmitters = sorted({i for p in paths for i in p[:-1]})
-        band = assign_sub_bands(table, self.src, self.dst, self.sc.channel.num_channels,
-                                pinned=self.sc.pinned_sub_bands())
+        band = scenario_sub_bands(self.sc, table)
         power = self.p_max_dbm.copy()
         value, rates = self._value(paths, transmitters, band, power)
         for _ in range(self.passes):
@@ -254,18 +243,10 @@ class _Search:
     def goodput(self, paths: tuple[tuple[int, ...], ...], transmitters: list[int], band: np.ndarray,
                 power_dbm: np.ndarray) -> dict[tuple[int, int], float]:
         """GMSK goodput of every route link with every route transmitter on the air (FDM, eq. 1)."""
-        p = dbm_to_w(power_dbm)
         on = np.zeros(self.sc.num_nodes)
         on[transmitters] = 1.0
-        out = {}
-        for path in paths:
-            for i, k in itertools.pairwise(path):
-                leak = self.zeta[band, band[i]] * on * p
-                leak[[i, k]] = 0.0
-                interference = float(leak @ self.gain[:, k])
-                sinr = self.gain[i, k] * p[i] / (self.noise_w + interference)
-                out[(i, k)] = float(gmsk_goodput_bps(np.array(sinr), self.sc.channel))
-        return out
+        links = sorted({(i, k) for path in paths for i, k in itertools.pairwise(path)})
+        return route_link_goodput(self.sc.channel, self.gain, dbm_to_w(power_dbm), on, band, links, self.noise_w)
 
     def _value(self, paths, transmitters, band, power_dbm) -> tuple[tuple[float, float], np.ndarray]:
         """((objective, Σ log(1 + goodput/1 kbit/s)), rates): the second entry ranks configurations

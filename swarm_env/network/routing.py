@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -208,6 +209,15 @@ def path_links(path: Path | None) -> list[Link]:
 def session_links(next_hop: ArrayLike, sources: ArrayLike, destinations: ArrayLike) -> list[list[Link]]:
     """The links of each session's active path; empty for a session whose route is broken or loops."""
     return [path_links(p) for p in trace_session_paths(next_hop, sources, destinations)]
+
+
+def paths_next_hop(paths: Sequence[Sequence[int]], num_nodes: int) -> np.ndarray:
+    """The (S, N) next-hop table (-1: none) that sends session s along ``paths[s]``."""
+    table = np.full((len(paths), num_nodes), -1, dtype=np.int64)
+    for s, path in enumerate(paths):
+        for a, b in itertools.pairwise(path):
+            table[s, a] = b
+    return table
 
 
 def hop_indices(next_hop: ArrayLike, sources: ArrayLike, destinations: ArrayLike) -> np.ndarray:

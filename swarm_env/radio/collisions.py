@@ -42,6 +42,16 @@ def link_interference_terms_w(
     return terms
 
 
+def route_link_goodput(params: ChannelParams, gain: np.ndarray, tx_power_w: np.ndarray, on_air: np.ndarray,
+                       channel: np.ndarray, links: list[tuple[int, int]],
+                       noise_w: float) -> dict[tuple[int, int], float]:
+    """{(tx, rx): goodput} of ``links`` with the 0/1 ``on_air`` radios on the air (FDM: deterministic)
+    — the figure the env's data plane uses, for searches and calibrations."""
+    values = expected_link_goodput_bps(gain, tx_power_w, on_air, channel, np.array(links, dtype=np.int64),
+                                       noise_w, params)
+    return {link: float(v) for link, v in zip(links, values, strict=True)}
+
+
 def expected_link_goodput_bps(
     gain: np.ndarray,
     tx_power_w: np.ndarray,
@@ -66,8 +76,10 @@ def expected_link_goodput_bps(
     power = np.asarray(tx_power_w, dtype=np.float64)
     terms = link_interference_terms_w(gain, power, np.asarray(channel, dtype=np.int64), links, params)
     signal = np.asarray(gain, dtype=np.float64)[links[:, 0], links[:, 1]] * power[links[:, 0]]
-    # the strongest *expected* interferers are enumerated; the rest enter at their mean power
-    m = int(min(max_enumerated, max(terms.shape[1] - 2, 0)))
+    # the strongest *expected* interferers are enumerated; the rest enter at their mean power. Radios
+    # that are on or off all period (the FDM world) have one state: their mean power is exact.
+    on_or_off = bool(np.all((act == 0.0) | (act == 1.0)))
+    m = 0 if on_or_off else int(min(max_enumerated, max(terms.shape[1] - 2, 0)))
     weighted = terms * act[None, :]
     order = np.argsort(-weighted, axis=1)[:, :m]  # (L, m)
     rows = np.arange(len(links))[:, None]

@@ -25,16 +25,20 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from swarm_env.network.channels import assign_sub_bands
+from swarm_env.network.channels import scenario_sub_bands
 from swarm_env.network.rate_region import best_rates
-from swarm_env.radio.gmsk import gmsk_goodput_bps, sinr_for_packet_error_rate
+from swarm_env.network.routing import paths_next_hop
+from swarm_env.radio.collisions import route_link_goodput
+from swarm_env.radio.gmsk import sinr_for_packet_error_rate
 from swarm_env.radio.model import RadioModel
 from swarm_env.radio.noise import noise_w as effective_noise_w
 from swarm_env.radio.params import ChannelParams
 from swarm_env.radio.range import in_radio_range
+from swarm_env.radio.sinr import link_coupling_matrix
 from swarm_env.scenario import Scenario
 from swarm_env.units import dbm_to_w
 
+_ONE_BAND = ChannelParams()  # a co-channel set's links share one sub-band (ζ = 1 among them)
 DEFAULT_MAX_HOPS = 5
 DEFAULT_MAX_ROUTES = 12  # candidate routes kept per session (fewest hops first, then strongest link)
 POWER_CONTROL_GAIN = 0.2  # power control must raise the best geometric-mean rate by at least this
@@ -244,19 +248,10 @@ def _candidate_routes(
     return tuple(found[:max_routes])
 
 
-def _table_of(paths: Sequence[tuple[int, ...]], n: int) -> np.ndarray:
-    table = np.full((len(paths), n), -1, dtype=np.int64)
-    for s, p in enumerate(paths):
-        for a, b in itertools.pairwise(p):
-            table[s, a] = b
-    return table
-
-
 def _combo(sc: Scenario, paths: tuple[tuple[int, ...], ...], gain: np.ndarray, p_max: np.ndarray,
            noise: float, src: np.ndarray, dst: np.ndarray) -> RouteCombo:
     p_min = dbm_to_w(sc.power_limits_dbm()[0])
-    table = _table_of(paths, sc.num_nodes)
-    band = assign_sub_bands(table, src, dst, sc.channel.num_channels, pinned=sc.pinned_sub_bands())
+    band = scenario_sub_bands(sc, paths_next_hop(paths, sc.num_nodes))
     links = sorted({(a, b) for p in paths for a, b in itertools.pairwise(p)})
     by_band: dict[int, dict[int, list[tuple[int, int]]]] = {}
     for a, b in links:
@@ -289,14 +284,9 @@ def _utility(sc: Scenario, paths, links, band, gain, p_min, p_max, noise, *, max
         g, f = _coupling(chosen, gain)
         tx = np.array([a for a, _ in chosen])
         power[tx] = max_min_powers(g, f, noise, p_min[tx], p_max[tx])
-    goodput = {}
     on = np.zeros(sc.num_nodes)
     on[list(first_link)] = 1.0
-    for a, b in links:
-        co = (band == band[a]) & (on > 0)
-        co[[a, b]] = False
-        sinr = gain[a, b] * power[a] / (noise + float(gain[co, b] @ power[co]))
-        goodput[(a, b)] = float(gmsk_goodput_bps(np.array(sinr), sc.channel))
+    goodput = route_link_goodput(sc.channel, gain, power, on, band, links, noise)
     lo = np.array([x.min_rate_bps for x in sc.sessions])
     hi = np.array([x.max_rate_bps for x in sc.sessions])
     return best_rates(paths, goodput, lo, hi, "log_rate")[0]
@@ -307,9 +297,7 @@ def _coupling(links: Sequence[tuple[int, int]], gain: np.ndarray) -> tuple[np.nd
     a node never interferes with its own reception)."""
     tx = np.array([a for a, _ in links])
     rx = np.array([b for _, b in links])
-    f = gain[tx[None, :], rx[:, None]].copy()
-    f[(tx[None, :] == rx[:, None]) | (tx[None, :] == tx[:, None])] = 0.0
-    return gain[tx, rx], f
+    return link_coupling_matrix(gain, tx, rx, np.zeros(len(links), dtype=np.intp), _ONE_BAND)
 
 
 def _per_link(links: Sequence[tuple[int, int]], gain: np.ndarray, p_max: np.ndarray,

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from swarm_env.radio.params import ChannelParams
 from swarm_env.scenario import Bounds, FlightLimits, Node, Obstacle, Scenario, Session
+from swarm_env.scenarios import paper
 from swarm_env.scenarios.registry import register
 
 # The paper's MAC (FDM, every radio with traffic on the air, eq. 1) with K = 3 sub-bands: the channel
@@ -29,28 +30,14 @@ _FDM3 = {"num_channels": 3, "mac": "fdm"}
 
 
 def toy() -> Scenario:
-    """The §II-D toy network: sources A and B reach the sink E only through relays C or D.
+    """The §II-D toy network of `swarm_env.scenarios.paper.toy` on K = 3 sub-bands of the FDM MAC.
 
-    Open sky, free-space propagation (n = 2), one shared band (K = 1) as in eq. (1). A, B and E are
-    in hold mode (fixed by the operator); C and D are free. The relays sit between the sources and E
-    so that every source–relay and relay–E link is inside radio range at full power (13–15 dB SNR
-    over the 12 dB range rule) while A→E and B→E (12.4 m) are not (8.6 dB): each source must pick a
-    relay — the x_AC/x_AD choice of the paper's example.
+    Same nodes and calibration: A and B reach E only through C or D (source–relay and relay–E links
+    13–15 dB at full power, A→E and B→E 8.6 dB). With one band, as in the random-access toy, the two
+    in-links of E would share it; three bands let the plan keep them apart.
     """
-    channel = ChannelParams(path_loss_exponent=2.0, extra_attenuation_db=48.5, **_FDM3)
-    nodes = (
-        Node("A", "source", (0.0, 0.0, 3.0), hold=True),
-        Node("B", "source", (0.0, 6.0, 3.0), hold=True),
-        Node("C", "relay", (6.0, 1.5, 3.0)),
-        Node("D", "relay", (6.0, 4.5, 3.0)),
-        Node("E", "destination", (12.0, 3.0, 3.0), hold=True),
-    )
-    sessions = (Session("A-E", "A", "E"), Session("B-E", "B", "E"))
-    return Scenario(
-        name="toy", nodes=nodes, sessions=sessions,
-        bounds=Bounds((-4.0, -4.0, 0.0), (16.0, 10.0, 8.0), kind="open_sky"),
-        channel=channel, description="Paper §II-D toy example: A, B → {C, D} → E.",
-    )
+    base = paper.toy()
+    return base.with_changes(channel=ChannelParams(**{**base.channel.to_dict(), **_FDM3}))
 
 
 def _office_nodes() -> tuple[Node, ...]:
@@ -66,14 +53,8 @@ def _office_nodes() -> tuple[Node, ...]:
     )
 
 
-def _office_sessions() -> tuple[Session, ...]:
-    return (Session("session1", "S1", "D1"), Session("session2", "S2", "D2"))
-
-
 _OFFICE_OBSTACLES = (
-    # drywall partitions between the two sessions' source and destination areas (5 dB each)
-    Obstacle("partition_west", (2.5, 7.4, 0.0), (7.0, 7.6, 3.0), loss_db=5.0),
-    Obstacle("partition_east", (13.0, 7.4, 0.0), (17.5, 7.6, 3.0), loss_db=5.0),
+    *paper.OFFICE_PARTITIONS,  # drywall between the two sessions' areas (5 dB each)
     # cubicle blocks (steel filing cabinets and desks, 15 dB) on each session's straight line: the direct
     # links and the middle of the room are NLOS; the corridors (y = 1, y = 14) and the gap
     # between the blocks (y = 6.8–8.2) are open
@@ -99,7 +80,7 @@ def s1() -> Scenario:
         extra_attenuation_db=20.0, **_FDM3,
     )
     return Scenario(
-        name="s1", nodes=_office_nodes(), sessions=_office_sessions(),
+        name="s1", nodes=_office_nodes(), sessions=paper.office_sessions(),
         bounds=Bounds((0.0, 0.0, 0.0), (20.0, 15.0, 4.0)), obstacles=_OFFICE_OBSTACLES,
         channel=channel, description="Paper Scenario 1: dense indoor, NLOS, background interference.",
     )
@@ -151,7 +132,7 @@ def s3() -> Scenario:
         Node("D2", "destination", (40.0, 11.0, 2.0), hold=True),
     )
     return Scenario(
-        name="s3", nodes=nodes, sessions=_office_sessions(),
+        name="s3", nodes=nodes, sessions=paper.office_sessions(),
         bounds=Bounds((-1.0, 0.0, 0.0), (41.0, 20.0, 8.0)), channel=channel,
         description="Paper Scenario 3: obstacle-free hall, interference-limited parallel sessions.",
     )
@@ -201,7 +182,7 @@ def _chamber(name: str, nodes: tuple[Node, ...], description: str, attenuation_d
     channel = ChannelParams(path_loss_exponent=2.0, extra_attenuation_db=attenuation_db, measurement_noise_db=1.0,
                             **_FDM3)
     return Scenario(
-        name=name, nodes=nodes, sessions=_office_sessions(),
+        name=name, nodes=nodes, sessions=paper.office_sessions(),
         bounds=Bounds((0.0, 0.0, 0.0), (15.0, 15.0, 7.0)), channel=channel,
         flight=FlightLimits(max_speed_mps=1.0, max_accel_mps2=2.0, min_separation_m=1.0, start_jitter_m=0.1),
         description=description,
@@ -217,16 +198,7 @@ def s5() -> Scenario:
     interfere with each other; moving them raises the SINR of the routes they start on by several dB
     (calibration: motion).
     """
-    nodes = (
-        Node("S1", "source", (2.0, 2.0, 2.0), hold=True),
-        Node("S2", "source", (2.0, 13.0, 2.0), hold=True),
-        Node("R1", "relay", (6.5, 6.5, 2.0)),
-        Node("R2", "relay", (8.5, 6.5, 3.0)),
-        Node("R3", "relay", (6.5, 8.5, 3.0)),
-        Node("R4", "relay", (8.5, 8.5, 2.0)),
-        Node("D1", "destination", (13.0, 13.0, 2.0), hold=True),
-        Node("D2", "destination", (13.0, 2.0, 2.0), hold=True),
-    )
+    nodes = paper.s5().nodes
     return _chamber("s5", nodes, "Paper Scenario 5: chamber flight, crossing sessions, clustered relays.", 48.0)
 
 

@@ -58,11 +58,11 @@ def _office_nodes() -> tuple[Node, ...]:
     )
 
 
-def _office_sessions() -> tuple[Session, ...]:
+def office_sessions() -> tuple[Session, ...]:
     return (Session("session1", "S1", "D1"), Session("session2", "S2", "D2"))
 
 
-_OFFICE_PARTITIONS = (
+OFFICE_PARTITIONS = (
     # drywall partitions between the two sessions' source and destination areas (5 dB each);
     # the door-wide gap in the middle leaves the relays' area open
     Obstacle("partition_west", (2.5, 7.4, 0.0), (7.0, 7.6, 3.0), loss_db=5.0),
@@ -85,8 +85,8 @@ def s1() -> Scenario:
         extra_attenuation_db=20.0, **_FDM2,
     )
     return Scenario(
-        name="s1", nodes=_office_nodes(), sessions=_office_sessions(),
-        bounds=Bounds((0.0, 0.0, 0.0), (20.0, 15.0, 4.0)), obstacles=_OFFICE_PARTITIONS,
+        name="s1", nodes=_office_nodes(), sessions=office_sessions(),
+        bounds=Bounds((0.0, 0.0, 0.0), (20.0, 15.0, 4.0)), obstacles=OFFICE_PARTITIONS,
         channel=channel, description="Paper Scenario 1: dense indoor, NLOS, background interference.",
     )
 
@@ -102,7 +102,7 @@ def s2() -> Scenario:
     wall = Obstacle("concrete_wall", (4.0, 12.4, 0.0), (16.0, 12.8, 4.0), loss_db=12.0)
     channel = ChannelParams(**{**base.channel.to_dict(), "background_interference_dbm": -92.0})
     return base.with_changes(
-        name="s2", obstacles=(*_OFFICE_PARTITIONS, wall), channel=channel,
+        name="s2", obstacles=(*OFFICE_PARTITIONS, wall), channel=channel,
         description="Paper Scenario 2: Scenario 1 plus a concrete wall and stronger background noise.",
     )
 
@@ -130,7 +130,7 @@ def s3() -> Scenario:
         Node("D2", "destination", (40.0, 12.0, 2.0), hold=True),
     )
     return Scenario(
-        name="s3", nodes=nodes, sessions=_office_sessions(),
+        name="s3", nodes=nodes, sessions=office_sessions(),
         bounds=Bounds((-1.0, 0.0, 0.0), (41.0, 20.0, 8.0)), channel=channel,
         description="Paper Scenario 3: obstacle-free hall, interference-limited parallel sessions.",
     )
@@ -175,7 +175,7 @@ def _chamber(name: str, nodes: tuple[Node, ...], description: str, attenuation_d
     # Anechoic chamber: free space (n = 2), no shadowing, > 100 dB isolation (no background).
     channel = ChannelParams(path_loss_exponent=2.0, extra_attenuation_db=attenuation_db, **_FDM2)
     return Scenario(
-        name=name, nodes=nodes, sessions=_office_sessions(),
+        name=name, nodes=nodes, sessions=office_sessions(),
         bounds=Bounds((0.0, 0.0, 0.0), (15.0, 15.0, 7.0)), channel=channel,
         flight=FlightLimits(max_speed_mps=1.0, max_accel_mps2=2.0, min_separation_m=1.0),
         description=description,
