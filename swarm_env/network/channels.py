@@ -10,8 +10,14 @@ current routes every period:
    conflict-free), else a controller's requested band (when a directive opts in the MAC layer),
    else the hop index of the node on the first (lowest-index) session it forwards, mod K — so the
    hops of one path alternate while the sessions' parallel hops share bands and interfere;
-2. conflicts: transmitters are visited pinned first, then by (session, hop); one whose band is
-   already taken by another transmitter into one of its receivers moves to the lowest free band.
+   a requested band moves only off a hard conflict;
+2. conflicts: transmitters are visited pinned first, then by (session, hop). One whose band is
+   already taken by another transmitter into one of its receivers must move (hard); one whose band
+   is reused two hops away — by a transmitter into it, or by one of its own receivers — should move
+   (soft: a co-band transmitter two hops from a receiver is the interferer an FDM plan keeps off
+   the band). It takes the free band with the fewest such reuses (its base band, then the lowest
+   index, on a tie). On one chain the hop index mod K ≥ 3 already meets both; where paths merge
+   (two sources into one relay) the second source no longer lands on the relay's own band.
 
 A transmitter has at most S receivers (one next hop per session) and a receiver at most S
 in-links, so with K ≥ S·(S − 1) + 1 sub-bands a free band always exists and the plan is
@@ -79,6 +85,7 @@ def assign_sub_bands(
     wish = np.full(n, -1, dtype=np.int64) if requested is None else np.asarray(requested, dtype=np.int64)
     links = out_links(table, sources, destinations)
     fixed: set[int] = set()
+    chosen: set[int] = set()  # a controller's request: moved only off a hard conflict
     order: list[tuple[int, int, int, int]] = []  # (not pinned, session, hop, node)
     for i, outs in links.items():
         s, h, k = outs[0]
@@ -87,6 +94,7 @@ def assign_sub_bands(
             fixed.add(i)
         elif 0 <= wish[i] < num_channels:
             band[i] = wish[i]
+            chosen.add(i)
         else:
             band[i] = h % num_channels
         order.append((0 if i in fixed else 1, s, h, i))
@@ -95,15 +103,20 @@ def assign_sub_bands(
     for i, ks in receivers.items():
         for k in ks:
             into.setdefault(k, []).append(i)
-    placed: list[int] = []
+    placed: set[int] = set()
     for _, _, _, i in sorted(order):
         rivals = {j for k in receivers[i] for j in into[k] if j != i and j in placed}
         taken = {int(band[j]) for j in rivals}
-        if int(band[i]) in taken and i not in fixed:
+        if i not in fixed:
+            # two hops away on one band: an upstream transmitter of i hits i's receivers, and i hits
+            # the receivers of its own receivers' transmissions
+            near = {j for j in into.get(i, []) if j in placed} | {k for k in receivers[i] if k in placed}
+            reuse = [int(band[j]) for j in near]
             free = [c for c in range(num_channels) if c not in taken]
-            if free:
-                band[i] = free[0]
-        placed.append(i)
+            if free and (int(band[i]) in taken or (i not in chosen and int(band[i]) in reuse)):
+                # fewest two-hop reuses; the base band, then the lowest index, on a tie
+                band[i] = min(free, key=lambda c: (reuse.count(c), c != int(band[i]), c))
+        placed.add(i)
     return band
 
 

@@ -441,8 +441,11 @@ def _power_control(cal: Calibration) -> Criterion:
     """Power control pays on the best routes: the best route pair with each band's max-min powers
     carries a geometric-mean rate at least POWER_CONTROL_GAIN above the best route pair at all-p_max
     (one time-shared radio per node in both), and that pair is interference-limited (I/N at p_max ≥
-    INTERFERENCE_LIMITED_DB)."""
-    powered = max(cal.combos, key=lambda c: c.utility)
+    INTERFERENCE_LIMITED_DB). Several route pairs can tie at the best utility (a shared relay's
+    time share caps them all alike); the most interference-limited of them is the one examined."""
+    top = max(c.utility for c in cal.combos)
+    tied = [c for c in cal.combos if c.utility >= top - 1e-9] if math.isfinite(top) else list(cal.combos)
+    powered = max(tied, key=lambda c: max(c.link_i_over_n_db.values()))
     flat = max(cal.combos, key=lambda c: c.utility_at_pmax)
     sessions = len(cal.scenario.sessions)
     if math.isfinite(powered.utility):

@@ -111,11 +111,13 @@ def s3() -> Scenario:
 
     Tests power control. 40 × 20 × 8 m hall, n = 2.2, 1 dB shadowing (no multipath to speak of),
     −105 dBm background. Session 1 on y = 9 (S1 at x = 0, relays at 13 and 27, D1 at 40), session 2
-    2 m away on y = 11 with its relays 3 m further west (10 and 24), so co-band links of the two
+    1.2 m away on y = 10.2 with its relays 3 m further west (10 and 24), so co-band links of the two
     sessions are unequal: at all-p_max the strong ones drown the weak ones, while some powers
-    within the boxes let every link of the best routes decode (calibration: power_control — the
-    best route pair with max-min powers carries a geometric-mean rate well above the best at p_max,
-    with interference well above noise).
+    within the boxes let every link of the best routes decode (the chains were 2 m apart until
+    the channel plan kept two-hop co-band reuse off: at 2 m the best routes' interference fell to
+    I/N ≈ 10.0 dB, the criterion's edge; 1.2 m restores I ≫ N on 7 of 10 shadowing draws)
+    (calibration: power_control — the best route pair with max-min powers carries a geometric-mean
+    rate well above the best at p_max, with interference well above noise).
     """
     channel = ChannelParams(
         path_loss_exponent=2.2, shadowing_sigma_db=1.0, background_interference_dbm=-105.0,
@@ -123,13 +125,13 @@ def s3() -> Scenario:
     )
     nodes = (
         Node("S1", "source", (0.0, 9.0, 2.0), hold=True),
-        Node("S2", "source", (0.0, 11.0, 2.0), hold=True),
+        Node("S2", "source", (0.0, 10.2, 2.0), hold=True),
         Node("R1", "relay", (13.0, 9.0, 2.0), hold=True),
-        Node("R2", "relay", (10.0, 11.0, 2.0), hold=True),
+        Node("R2", "relay", (10.0, 10.2, 2.0), hold=True),
         Node("R3", "relay", (27.0, 9.0, 2.0), hold=True),
-        Node("R4", "relay", (24.0, 11.0, 2.0), hold=True),
+        Node("R4", "relay", (24.0, 10.2, 2.0), hold=True),
         Node("D1", "destination", (40.0, 9.0, 2.0), hold=True),
-        Node("D2", "destination", (40.0, 11.0, 2.0), hold=True),
+        Node("D2", "destination", (40.0, 10.2, 2.0), hold=True),
     )
     return Scenario(
         name="s3", nodes=nodes, sessions=paper.office_sessions(),

@@ -38,8 +38,10 @@ def test_fdm_route_links_get_eq1_goodput_with_every_co_band_radio_on_the_air(nam
                 for j in transmitters if j not in (i, k)
             )
             sinr = snap.gain[i, k] * snap.tx_power_w[i] / (snap.noise_w + interference)
+            # rel 1e-6: a link at the GMSK cliff (0.15 bit/s of 250 kbit/s) amplifies rounding in the
+            # interference sum ~70-fold; a missing or extra interferer moves it by orders of magnitude
             assert snap.goodput_bps[i, k] == pytest.approx(float(gmsk_goodput_bps(np.array(sinr), sc.channel)),
-                                                           rel=1e-9, abs=1e-9)
+                                                           rel=1e-6, abs=1e-9)
     env.close()
 
 
@@ -62,12 +64,13 @@ def test_fdm_never_gives_two_in_links_of_one_receiver_one_band():
     env.close()
 
 
-def test_min_hop_routes_on_the_fdm_toy_fail_by_eq1_and_a_full_knowledge_plan_carries_both():
+def test_min_hop_routes_on_the_fdm_toy_keep_two_hop_reuse_off_the_band_and_deliver():
     """FDM at full power on the min-hop routes (both sources through C, the lower index): the plan
-    moves B off A's band into C (two in-links of one receiver), which is C's own hop-1 band, so B
-    interferes at E with C→E at SIR = 20·log10(d_BE/d_CE) ≈ 6 dB, far under GMSK's 10.7 dB: nothing
-    reaches E. Choosing sub-bands and powers with full knowledge (the true-world reference, stepped
-    in this env) delivers both sessions."""
+    moves B off A's band (two in-links of one receiver) and off C's own band — on C's band B would
+    hit E with C→E at SIR = 20·log10(d_BE/d_CE) ≈ 6 dB, far under GMSK's 10.7 dB (the earlier plan did
+    that and nothing reached E). With three bands C→E has no co-band interferer, only the adjacent
+    bands' 1e-3 leakage, so every route link decodes and both sessions deliver their source rates;
+    the true-world reference, stepped in this env, also carries both."""
     from decomposition.reference.true_world import true_world_reference
 
     env = swarm_env.parallel_env("toy_fdm", physics="kinematic", max_periods=20)
@@ -77,10 +80,14 @@ def test_min_hop_routes_on_the_fdm_toy_fail_by_eq1_and_a_full_knowledge_plan_car
     snap = env.snapshot()
     a, b, c, e = 0, 1, 2, 4
     assert [p[1] for p in snap.paths] == [c, c]
-    assert snap.channel[b] != snap.channel[a] and snap.channel[b] == snap.channel[c]
-    sir_db = 10 * np.log10(snap.gain[c, e] / snap.gain[b, e])
-    assert sir_db == pytest.approx(20 * np.log10(np.hypot(12.0, 3.0) / np.hypot(6.0, 1.5)), abs=0.01)
-    assert np.all(snap.session_throughput_bps == 0)
+    assert len({int(snap.channel[a]), int(snap.channel[b]), int(snap.channel[c])}) == 3
+    assert 20 * np.log10(np.hypot(12.0, 3.0) / np.hypot(6.0, 1.5)) < 10.7  # what the old plan did to C→E
+    interference = sum(1e-3 * snap.gain[j, e] * snap.tx_power_w[j] for j in (a, b)
+                       if abs(int(snap.channel[j]) - int(snap.channel[c])) == 1)
+    sinr = snap.gain[c, e] * snap.tx_power_w[c] / (snap.noise_w + interference)
+    assert snap.sinr[c, e] == pytest.approx(sinr, rel=1e-6) and 10 * np.log10(sinr) > 12.0
+    # delivered within 5 % of what the sources offer (whole 1024-byte packets per period)
+    assert np.all(snap.session_throughput_bps >= 0.95 * snap.source_rate_bps)
     ref = true_world_reference(env.scenario, 0)
     assert min(ref.throughput_bps) > 50e3
     env.close()

@@ -34,8 +34,9 @@ def test_two_in_links_of_one_relay_never_share_a_band():
     # both sources send to R1 at hop 0: the hop-index rule alone gives both band 0 (degenerate)
     table = _table((0, 2, 4), (1, 2, 5))
     band = assign_sub_bands(table, SRC, DST, 3)
-    assert band[0] == 0 and band[1] == 1  # session 2's source moves to the lowest free band
-    assert band[2] == 1  # R1 forwards on its hop-1 band (its receivers D1, D2 have no other in-link)
+    # R1 forwards on its hop-1 band (its receivers D1, D2 have no other in-link); session 2's source
+    # must leave band 0 (S1's, into R1) and should leave band 1 (R1's own: S2 would hit D1 and D2)
+    assert band[0] == 0 and band[2] == 1 and band[1] == 2
     assert in_link_conflicts(table, SRC, DST, band) == []
     assert in_link_conflicts(table, SRC, DST, np.array([0, 0, 1, 0, 0, 0])) == [(2, 0, 1)]
 
@@ -50,6 +51,20 @@ def test_a_requested_band_replaces_the_rule_and_still_avoids_conflicts():
     table = _table((0, 2, 4), (1, 3, 5))
     band = assign_sub_bands(table, SRC, DST, 3, requested=np.array([2, -1, -1, -1, -1, -1]))
     assert band[0] == 2 and band[1] == 0
+
+
+def test_two_hop_reuse_is_avoided_only_when_a_band_is_free():
+    # chain S1 → R1 → R2 → D1 (hop bands 0, 1, 2) and S2 → R2 → D2 merging at R2: S2 must leave R1's
+    # band 1 (hard, both into R2) and should leave R2's band 2 (soft) — band 0 is free of both
+    table = _table((0, 2, 3, 4), (1, 3, 5))
+    band = assign_sub_bands(table, SRC, DST, 3)
+    assert band[[0, 2, 3]].tolist() == [0, 1, 2] and band[1] == 0
+    # with two bands the hard rule wins and the soft one cannot be met
+    band2 = assign_sub_bands(table, SRC, DST, 2)
+    assert band2[2] != band2[1]
+    # a requested band that only reuses two hops away is kept
+    asked = assign_sub_bands(table, SRC, DST, 3, requested=np.array([-1, 2, -1, -1, -1, -1]))
+    assert asked[1] == 2
 
 
 def test_one_band_puts_everyone_on_it():
