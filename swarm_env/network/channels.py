@@ -13,11 +13,13 @@ current routes every period:
    a requested band moves only off a hard conflict;
 2. conflicts: transmitters are visited pinned first, then by (session, hop). One whose band is
    already taken by another transmitter into one of its receivers must move (hard); one whose band
-   is reused two hops away — by a transmitter into it, or by one of its own receivers — should move
-   (soft: a co-band transmitter two hops from a receiver is the interferer an FDM plan keeps off
-   the band). It takes the free band with the fewest such reuses (its base band, then the lowest
-   index, on a tie). On one chain the hop index mod K ≥ 3 already meets both; where paths merge
-   (two sources into one relay) the second source no longer lands on the relay's own band.
+   is reused near a co-band receiver should move (soft: a co-band transmitter one or two hops from
+   a receiver is the interferer an FDM plan keeps off the band). Reuse is weighted 2 for a
+   transmitter two hops upstream (t → j → i: i would hit j, one hop away) and 1 for a transmitter
+   into it or one of its own receivers (two hops away); it takes the free band with the least
+   reuse (its base band, then the lowest index, on a tie). On one chain the hop index mod K ≥ 3
+   already meets both; where paths merge (two sources into one relay) the second source no longer
+   lands on the relay's own band, and a relay two hops on avoids the sources' bands.
 
 A transmitter has at most S receivers (one next hop per session) and a receiver at most S
 in-links, so with K ≥ S·(S − 1) + 1 sub-bands a free band always exists and the plan is
@@ -108,16 +110,32 @@ def assign_sub_bands(
         rivals = {j for k in receivers[i] for j in into[k] if j != i and j in placed}
         taken = {int(band[j]) for j in rivals}
         if i not in fixed:
-            # two hops away on one band: an upstream transmitter of i hits i's receivers, and i hits
-            # the receivers of its own receivers' transmissions
-            near = {j for j in into.get(i, []) if j in placed} | {k for k in receivers[i] if k in placed}
-            reuse = [int(band[j]) for j in near]
+            reuse = _reuse_weights(i, band, receivers, into, placed, num_channels)
             free = [c for c in range(num_channels) if c not in taken]
-            if free and (int(band[i]) in taken or (i not in chosen and int(band[i]) in reuse)):
-                # fewest two-hop reuses; the base band, then the lowest index, on a tie
-                band[i] = min(free, key=lambda c: (reuse.count(c), c != int(band[i]), c))
+            if free and (int(band[i]) in taken or (i not in chosen and reuse[int(band[i])] > 0)):
+                # the least reuse; the base band, then the lowest index, on a tie
+                band[i] = min(free, key=lambda c: (reuse[c], c != int(band[i]), c))
         placed.add(i)
     return band
+
+
+def _reuse_weights(i: int, band: np.ndarray, receivers: Mapping[int, set[int]], into: Mapping[int, list[int]],
+                   placed: set[int], num_channels: int) -> list[int]:
+    """Per band, how badly transmitter i would reuse it near a co-band receiver (placed nodes only):
+    2 for each transmitter two hops upstream (t → j → i: on t's band i hits j, one hop away), 1 for
+    each transmitter into i (j → i: j hits i's receivers two hops away) and for each of i's
+    receivers that transmits (i hits that receiver's receivers two hops away)."""
+    weight = [0] * num_channels
+    for j in into.get(i, []):
+        if j in placed:
+            weight[int(band[j])] += 1
+        for t in into.get(j, []):
+            if t in placed and t != i:
+                weight[int(band[t])] += 2
+    for k in receivers[i]:
+        if k in placed:
+            weight[int(band[k])] += 1
+    return weight
 
 
 def in_link_conflicts(

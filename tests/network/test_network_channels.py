@@ -67,6 +67,15 @@ def test_two_hop_reuse_is_avoided_only_when_a_band_is_free():
     assert asked[1] == 2
 
 
+def test_a_relay_two_hops_on_avoids_the_bands_it_would_hit_one_hop_away():
+    # S1 → R1 → D1 and S2 → R1 → D1 → D2: S1 0, R1 1, S2 2 (hard off 0, soft off R1's 1). D1's base
+    # band 2 is S2's: D1 sits one hop from R1, which receives S2 on band 2 — as would band 0 (S1's).
+    # Band 1 only reuses R1's own band two hops from D2, the least harm of the three.
+    table = _table((0, 2, 4), (1, 2, 4, 5))
+    band = assign_sub_bands(table, SRC, DST, 3)
+    assert band[[0, 2, 1]].tolist() == [0, 1, 2] and band[4] == 1
+
+
 def test_one_band_puts_everyone_on_it():
     table = _table((0, 2, 4), (1, 2, 5))
     assert assign_sub_bands(table, SRC, DST, 1).tolist() == [0] * 6
