@@ -102,6 +102,7 @@ def hover_action(spec: PolicySpec, observation: Observation) -> Action:
     phys = observation["L1_physical"]
     motion = observation["L0_motion"]
     space = spec.action_space
+    rule = {"sub_band": space["sub_band"].n - 1} if "sub_band" in space.spaces else {}  # the plan decides
     return {
         "motion_mode": 0,
         "velocity_mps": np.zeros(3, dtype=np.float32),
@@ -112,4 +113,5 @@ def hover_action(spec: PolicySpec, observation: Observation) -> Action:
         "set_rate": np.zeros(spec.num_sessions, dtype=np.int8),
         "source_rate_bps": np.array([s.min_rate_bps for s in spec.sessions], dtype=np.float32),
         "message": np.zeros(spec.message_size, dtype=np.float32),
+        **rule,
     }

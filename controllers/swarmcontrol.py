@@ -82,6 +82,7 @@ import numpy as np
 
 from controllers.base import Action, Observation, PolicySpec, hover_action
 from controllers.observation_inputs import ObservationCodec, w_to_dbm
+from controllers.sub_bands import BAND_HOLD_STEPS, DECODE_PER, band_values, choose_band
 from decomposition.compile import compile_directive
 from decomposition.directive import Directive
 from decomposition.solvers.base import NodeInputs, NodeSolution
@@ -141,6 +142,8 @@ class SwarmControlPolicy:
         self._routes: np.ndarray | None = None
         self._failures = 0
         self._last_switch = np.full(spec.num_sessions, 0)
+        self._band: int | None = None  # the sub-band asked for once the MAC step has switched
+        self._decode_sinr = float(sinr_for_packet_error_rate(DECODE_PER, spec.channel))
 
     def _program_for(self, directive: Directive) -> None:
         """Compile ``directive``, instantiate this node's program and solver, check the message size."""
@@ -219,8 +222,9 @@ class SwarmControlPolicy:
         if self._last is None:  # nothing decided yet: keep what the radio is doing
             action["next_hop"] = self._routes.copy()
             return action
-        for key in ("tx_power_dbm", "next_hop", "set_rate", "source_rate_bps", "message"):
-            action[key] = np.copy(self._last[key])
+        for key in ("tx_power_dbm", "next_hop", "set_rate", "source_rate_bps", "message", "sub_band"):
+            if key in self._last:
+                action[key] = np.copy(self._last[key])
         return action
 
     def _next_hops(self, observation: Observation, solution: NodeSolution) -> np.ndarray:
@@ -262,11 +266,48 @@ class SwarmControlPolicy:
         n = spec.num_nodes
         forwarded = {s: int(nh) for s, nh in enumerate(action["next_hop"])
                      if s in inputs.next_hop and 0 <= nh < n and nh != spec.index}
+        if "sub_band" in space.spaces:
+            action["sub_band"] = self._sub_band(observation, inputs, inbox, sorted(set(forwarded.values())))
         carried = self.codec.carried_rates(observation, self.codec.upstream(observation, inbox),
                                            {s: float(action["source_rate_bps"][s]) if set_rate[s] else r
                                             for s, r in inputs.source_rate_bps.items()})
         action["message"] = self.codec.encode(message, forwarded, carried, distance, hop_count)
         return action
+
+    def _sub_band(self, observation: Observation, inputs: NodeInputs, inbox: dict[int, np.ndarray],
+                  receivers: list[int]) -> int:
+        """The MAC-layer step (`controllers.sub_bands`) where the directive opts in the MAC layer, else
+        the channel plan's rule (value K)."""
+        k_count = self.spec.channel.num_channels
+        if not self.directive.optimizes("mac") or k_count == 1 or not receivers or inputs.tx_power_w <= 0.0:
+            return self._band if self._band is not None else k_count
+        lay, me = self.codec.layout, self.spec.index
+        current = int(np.clip(round(float(np.asarray(observation["L1_physical"]["sub_band"]).ravel()[0])), 0,
+                              k_count - 1))
+        own_weight: dict[int, float] = {}
+        busy: dict[int, set[int]] = {}
+        others: list[tuple[int, int, float]] = []
+        for j, msg in inbox.items():
+            for tx, ch, _lam, psi, m, *_ in lay.slots(msg):
+                if tx < 0:
+                    continue
+                if round(tx) == me:
+                    own_weight[j] = max(float(psi), 0.0)
+                else:
+                    busy.setdefault(j, set()).add(int(np.rint(ch)))
+                    others.append((j, int(np.rint(ch)), float(m)))
+        value, decodes, allowed = band_values(
+            me=me, power_w=inputs.tx_power_w, current_band=current, receivers=receivers,
+            gain_to=inputs.neighbor_gain, received_w={j: np.asarray(msg[lay.received], dtype=float)
+                                                      for j, msg in inbox.items()},
+            own_weight=own_weight, other_links=others, busy=busy, zeta=self.codec.zeta,
+            noise_w=inputs.noise_w, decode_sinr=self._decode_sinr)
+        in_phase = (self._step + me) % BAND_HOLD_STEPS == 0
+        choice = choose_band(current, value, decodes, allowed, sum(own_weight.get(k, 0.0) for k in receivers),
+                             in_phase)
+        if choice.switched or self._band is not None:
+            self._band = choice.band
+        return self._band if self._band is not None else k_count
 
     def _motion(self, observation: Observation, inputs: NodeInputs, inbox: dict[int, np.ndarray],
                 message: np.ndarray) -> np.ndarray | None:

@@ -29,7 +29,10 @@ from swarm_env.errors import ScenarioError, field_error
 from swarm_env.scenario import Scenario
 
 OBJECTIVE_TEMPLATES = ("max_log_rate", "min_power", "max_sum_rate")
-LAYERS = ("motion", "physical", "network", "transport")
+# "mac": the sub-band of each transmitter, a discrete choice made by the node's controller step
+# (controllers.sub_bands) from its neighbors' per-band received power and interference prices, as
+# routing's next hop is; the NCP has no continuous variable for it
+LAYERS = ("motion", "mac", "physical", "network", "transport")
 CONSTRAINT_NAMES = (
     "min_sinr_db", "min_rate_bps", "p_min_dbm", "p_max_dbm", "max_speed_mps", "min_altitude_m",
     "max_altitude_m", "geofence_min_m", "geofence_max_m", "min_separation_m",

@@ -174,4 +174,15 @@ def gather_commands(
         set_rate=np.array([checked[source_index[s]]["set_rate"][s] for s in sessions], dtype=bool),
         source_rate_bps=np.array([checked[source_index[s]]["source_rate_bps"][s] for s in sessions], dtype=float),
         messages=np.stack([c["message"] for c in checked]).astype(np.float32),
+        sub_band=_requested_bands(fields, first),
     )
+
+
+def _requested_bands(fields: Mapping[str, np.ndarray], space: spaces.Dict) -> np.ndarray | None:
+    """(N,) the sub-band each node asks for, −1 where it leaves the plan's rule (value K); None when
+    the action space has no ``sub_band``."""
+    if "sub_band" not in space.spaces:
+        return None
+    rule = space["sub_band"].n - 1
+    band = np.asarray(fields["sub_band"], dtype=np.int64).reshape(-1)
+    return np.where(band >= rule, -1, band)

@@ -36,6 +36,9 @@ class EnvConfig:
     # radio range). A robust control channel (low rate, spread) is heard below the data link's range,
     # so receivers can price interferers they cannot decode data from.
     control_range_snr_db: float | None = None
+    # a ``sub_band`` action (MAC layer: a controller asks for its radio's sub-band; K = the channel
+    # plan's rule). None: in the FDM world only, where the plan is a per-transmitter band choice
+    sub_band_actions: bool | None = None
     action_out_of_bounds: str = "clip"
     render_mode: str | None = None
     battery_autonomy_s: float = 1200.0  # Intel Aero: about 20 minutes of flight
@@ -72,6 +75,8 @@ class EnvConfig:
             isinstance(self.control_range_snr_db, (int, float)) and math.isfinite(self.control_range_snr_db)
         ):
             raise field_error("control_range_snr_db", self.control_range_snr_db, "null or a finite number of dB")
+        if self.sub_band_actions not in (None, True, False):
+            raise field_error("sub_band_actions", self.sub_band_actions, "null, true or false")
         if self.action_out_of_bounds not in OUT_OF_BOUNDS_RULES:
             raise field_error("action_out_of_bounds", self.action_out_of_bounds, OUT_OF_BOUNDS_RULES)
         if self.render_mode is not None and self.render_mode not in RENDER_MODES:

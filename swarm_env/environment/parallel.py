@@ -161,6 +161,10 @@ class SwarmParallelEnv(ParallelEnv):
         i = self._index[agent]
         w = self._world
         space = self._action_spaces[agent]
+        keep = {}
+        if "sub_band" in space.spaces:  # the band it asked for, else the plan's rule
+            asked = int(w.requested_sub_band[i])
+            keep["sub_band"] = asked if 0 <= asked < space["sub_band"].n - 1 else space["sub_band"].n - 1
         return {
             "motion_mode": MOTION_HOVER,
             "velocity_mps": np.zeros(3, dtype=np.float32),
@@ -172,6 +176,7 @@ class SwarmParallelEnv(ParallelEnv):
             "source_rate_bps": np.clip(w.source_rate_bps, space["source_rate_bps"].low,
                                        space["source_rate_bps"].high).astype(np.float32),
             "message": np.zeros(self.layout.message_size, dtype=np.float32),
+            **keep,
         }
 
     def _reward_members(self) -> list[tuple[int, ...]]:

@@ -37,6 +37,9 @@ Action:
 * ``set_rate`` (S) and ``source_rate_bps`` (S): where ``set_rate`` is 1 and this node is the
   session's source, the controller sets the rate; elsewhere AIMD (TCP-like) sets it.
 * ``message`` (M): the float vector broadcast to the neighbors this step.
+* ``sub_band`` (in the FDM world, or with ``sub_band_actions=True``): the sub-band this node's radio
+  asks for, 0 … K−1, or K for the channel plan's rule. The plan honours it unless it would give two
+  in-links of one receiver one band (`swarm_env.network.channels`).
 """
 
 from __future__ import annotations
@@ -130,11 +133,20 @@ def observation_space(scenario: Scenario, config: EnvConfig, agent_index: int) -
     })
 
 
+def has_sub_band_action(scenario: Scenario, config: EnvConfig) -> bool:
+    """Whether the action space carries ``sub_band``: as configured, else in the FDM world."""
+    if config.sub_band_actions is None:
+        return scenario.channel.mac == "fdm"
+    return bool(config.sub_band_actions)
+
+
 def action_space(scenario: Scenario, config: EnvConfig, agent_index: int) -> spaces.Dict:
     lay = Layout.of(scenario, config)
     n, s, m = lay.num_nodes, lay.num_sessions, lay.message_size
     node = scenario.nodes[agent_index]
     vmax = scenario.flight.max_speed_mps
+    extra = {"sub_band": spaces.Discrete(scenario.channel.num_channels + 1)} if has_sub_band_action(
+        scenario, config) else {}
     return spaces.Dict({
         "motion_mode": spaces.Discrete(3),
         "velocity_mps": _box(-vmax, vmax, (3,)),
@@ -145,4 +157,5 @@ def action_space(scenario: Scenario, config: EnvConfig, agent_index: int) -> spa
         "source_rate_bps": _box([x.min_rate_bps for x in scenario.sessions],
                                 [x.max_rate_bps for x in scenario.sessions], (s,)),
         "message": _box(-MESSAGE_ABS_MAX, MESSAGE_ABS_MAX, (m,)),
+        **extra,
     })

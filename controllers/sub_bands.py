@@ -1,0 +1,106 @@
+"""SwarmControl's MAC-layer step: which sub-band a transmitter asks for (directive layer ``mac``).
+
+A band is a discrete variable, so, like the next hop, it is chosen by comparing the node's
+linearized Lagrangian over the choices instead of by a gradient step (MATH.md §4's power update uses
+the same prices). For transmitter i at power p_i, with receivers k (its next hops) and band f:
+
+    value(f) = Σ_k ψ_ik · ln( G_ik·p_i / I_k(f) )  −  Σ_{l heard, tx(l) ≠ i} m_l · ζ(f, f_l) · G_{i, rx(l)} · p_i
+
+* I_k(f): what k receives on band f (noise included) as k published it (``received`` of its
+  message), less i's own contribution where i is on the air near f now;
+* ψ_ik: the power weight k publishes for the link i → k; m_l: the interference price of every
+  link l its neighbors receive (their in-link slots), with its band f_l;
+* a band on which another transmitter already sends into one of i's receivers is ruled out (the
+  channel plan would move i off it anyway).
+
+Bands on which every own link is predicted to decode (SINR ≥ the 1 % packet-error SINR) come
+first; among them the largest value. The node switches only in its own phase of a
+``BAND_HOLD_STEPS`` cycle (so neighbors do not all move at once) and only to a band whose value is
+at least the equivalent of ``BAND_SWITCH_DB`` of own SINR better, or that makes an undecodable own
+link decodable.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+BAND_HOLD_STEPS = 3
+BAND_SWITCH_DB = 1.0
+DECODE_PER = 0.01
+
+
+@dataclass(frozen=True)
+class BandChoice:
+    """The band the node asks for, and the values behind it (for logs and tests)."""
+
+    band: int
+    values: tuple[float, ...]
+    decodes: tuple[bool, ...]
+    switched: bool
+
+
+def band_values(
+    *,
+    me: int,
+    power_w: float,
+    current_band: int,
+    receivers: Sequence[int],
+    gain_to: Mapping[int, float],
+    received_w: Mapping[int, np.ndarray],
+    own_weight: Mapping[int, float],
+    other_links: Sequence[tuple[int, int, float]],
+    busy: Mapping[int, set[int]],
+    zeta: np.ndarray,
+    noise_w: float,
+    decode_sinr: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per band: (value, every own link decodes, allowed) as in the module docstring.
+
+    ``other_links``: (receiver, band, m_l) of the links other transmitters send to i's neighbors;
+    ``busy``: receiver -> the bands its other in-links use.
+    """
+    k_count = zeta.shape[0]
+    value = np.zeros(k_count)
+    decodes = np.ones(k_count, dtype=bool)
+    allowed = np.ones(k_count, dtype=bool)
+    for k in receivers:
+        g = float(gain_to.get(k, 0.0))
+        heard = received_w.get(k)
+        if g <= 0.0 or heard is None:
+            continue
+        signal = g * power_w
+        for f in range(k_count):
+            own = zeta[current_band, f] * signal
+            interference = max(float(heard[f]) - own, noise_w)
+            sinr = signal / interference
+            value[f] += float(own_weight.get(k, 0.0)) * math.log(max(sinr, 1e-300))
+            decodes[f] &= sinr >= decode_sinr
+        for f in busy.get(k, set()):
+            if 0 <= f < k_count:
+                allowed[f] = False
+    for rx, band_l, price in other_links:
+        g = float(gain_to.get(rx, 0.0))
+        if g <= 0.0 or price <= 0.0 or not 0 <= band_l < k_count:
+            continue
+        value -= price * zeta[:, band_l] * g * power_w
+    return value, decodes, allowed
+
+
+def choose_band(current_band: int, value: np.ndarray, decodes: np.ndarray, allowed: np.ndarray,
+                own_weight_total: float, in_phase: bool) -> BandChoice:
+    """Apply the switching rule of the module docstring to the per-band values."""
+    candidates = [f for f in range(len(value)) if allowed[f]] or [current_band]
+    best = max(candidates, key=lambda f: (bool(decodes[f]), float(value[f])))
+    margin = max(own_weight_total, 0.0) * BAND_SWITCH_DB * math.log(10.0) / 10.0
+    better = (bool(decodes[best]) and not bool(decodes[current_band])) or (
+        bool(decodes[best]) == bool(decodes[current_band]) and value[best] > value[current_band] + margin)
+    switch = in_phase and best != current_band and (better or not allowed[current_band])
+    return BandChoice(band=best if switch else current_band, values=tuple(float(v) for v in value),
+                      decodes=tuple(bool(d) for d in decodes), switched=switch)
+
+
+__all__ = ["BAND_HOLD_STEPS", "BAND_SWITCH_DB", "BandChoice", "band_values", "choose_band"]

@@ -1,0 +1,58 @@
+"""SwarmControl's MAC-layer step, against values worked out by hand from its definition."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from controllers.sub_bands import band_values, choose_band
+
+NOISE = 1e-12
+ZETA = np.array([[1.0, 1e-3, 0.0], [1e-3, 1.0, 1e-3], [0.0, 1e-3, 1.0]])
+
+
+def _values(received, other_links=(), busy=None, psi=2.0):
+    # node 0 at 10 mW sends to node 1 (gain 1e-8: signal 1e-10 W) on band 0; node 2 is a neighbor
+    return band_values(me=0, power_w=1e-2, current_band=0, receivers=[1], gain_to={1: 1e-8, 2: 1e-9},
+                       received_w={1: np.asarray(received)}, own_weight={1: psi}, other_links=list(other_links),
+                       busy=busy or {}, zeta=ZETA, noise_w=NOISE, decode_sinr=10 ** 1.07)
+
+
+def test_values_are_the_own_log_sinr_less_the_interference_price_of_each_band():
+    signal = 1e-10
+    # what node 1 hears per band: on band 0 its own signal plus 5e-12 of interference, band 1 noise
+    # plus 1e-3 leakage of the signal, band 2 noise plus 1e-12
+    received = [NOISE + signal + 5e-12, NOISE + 1e-3 * signal, NOISE + 1e-12]
+    # a link received by node 2 on band 2 with interference price 1e9 per W
+    value, decodes, allowed = _values(received, other_links=[(2, 2, 1e9)])
+    own_i = [NOISE + 5e-12, NOISE, NOISE + 1e-12]  # the own contribution removed (ζ from band 0)
+    harm = [0.0, 1e9 * 1e-3 * 1e-9 * 1e-2, 1e9 * 1e-9 * 1e-2]  # m·ζ(f, 2)·G(0→2)·p
+    expected = [2.0 * math.log(signal / own_i[f]) - harm[f] for f in range(3)]
+    assert value == pytest.approx(expected, rel=1e-12)
+    assert decodes.tolist() == [True, True, True] and allowed.all()
+    # band 1 is best by about ln(6) of own SINR over band 0: it switches in phase, not out of phase
+    assert choose_band(0, value, decodes, allowed, 2.0, in_phase=True).band == 1
+    assert choose_band(0, value, decodes, allowed, 2.0, in_phase=False).band == 0
+
+
+def test_a_band_another_in_link_of_the_receiver_uses_is_ruled_out_and_decoding_comes_first():
+    signal = 1e-10
+    # band 0 is crushed (SINR 0 dB), band 1 quiet but taken by another in-link of node 1, band 2
+    # decodes at 13 dB: band 2 although the harm it does would make band 0 score higher on value
+    received = [NOISE + signal + 1e-10, NOISE, NOISE + 4e-12]
+    value, decodes, allowed = _values(received, other_links=[(2, 2, 1e12)], busy={1: {1}})
+    assert decodes.tolist() == [False, True, True] and allowed.tolist() == [True, False, True]
+    assert value[0] > value[2]
+    assert choose_band(0, value, decodes, allowed, 2.0, in_phase=True).band == 2
+
+
+def test_a_gain_under_the_hysteresis_keeps_the_band():
+    # band 1's own SINR is 0.5 dB better than band 0's: under the 1 dB switching margin
+    signal = 1e-10
+    i0 = 1e-11
+    received = [NOISE + signal + i0 - NOISE, NOISE + (i0 / 10 ** 0.05 - NOISE) + 1e-3 * signal, 1.0]
+    value, decodes, allowed = _values(received)
+    assert value[1] - value[0] == pytest.approx(2.0 * 0.05 * math.log(10), rel=1e-9)
+    assert choose_band(0, value, decodes, allowed, 2.0, in_phase=True).band == 0
