@@ -57,7 +57,7 @@ def test_zero_seeds(capsys, tmp_path, command):
 def test_other_bad_values(capsys, tmp_path):
     assert "--periods" in _fail(capsys, ["compare", "--periods", "0"], tmp_path)
     assert "--physics" in _fail(capsys, ["compare", "--physics", "warp"], tmp_path)
-    assert "motion, physical, network, transport" in _fail(capsys, ["compare", "--layers", "warp"], tmp_path)
+    assert "motion, mac, physical, network, transport" in _fail(capsys, ["compare", "--layers", "warp"], tmp_path)
     assert "--sizes" in _fail(capsys, ["scale", "--sizes", "4"], tmp_path)
     assert "jotp" in _fail(capsys, ["compare", "--objective", "min_power"], tmp_path)
     assert "--stop-s" in _fail(capsys, ["switch", "--periods", "10", "--stop-s", "50"], tmp_path)
