@@ -20,8 +20,10 @@ Who is on the air depends on the scenario's MAC (``channel.mac``, MATH.md §2):
   links that carry traffic the goodput is the expectation over which interferers are on the air
   (`swarm_env.radio.collisions`), made consistent with the data plane's airtimes by damped
   fixed-point passes, and each radio's attempts are capped by collision-driven backoff
-  (`swarm_env.network.mac`). Known fault, kept until the registered scenarios move to the FDM world
-  (issue 17): a radio whose own link delivers nothing stops attempting instead of colliding.
+  (`swarm_env.network.mac`). A radio with a backlog keeps attempting even when its own link delivers
+  nothing (it cannot tell a dead link from a busy one): it takes the airtime its cap leaves, is on
+  the air and interferes for that time, and, none of its attempts getting through, backs off to the
+  floor.
 """
 
 from __future__ import annotations
@@ -44,6 +46,7 @@ from swarm_env.network import (
     trace_path,
 )
 from swarm_env.network.channels import scenario_sub_bands
+from swarm_env.network.flow import MIN_LINK_RATE_BPS
 from swarm_env.network.mac import backoff_cap
 from swarm_env.radio.collisions import expected_link_goodput_bps
 from swarm_env.radio.gmsk import gmsk_goodput_bps
@@ -180,6 +183,7 @@ class SwarmWorld:
             self.queues_bits, self.next_hop, self.link_goodput_bps, offered, self.sources,
             self.destinations, self.session_active, self.scenario.network.buffer_bits,
             self.scenario.control_period_s, n_substeps=max(FLOW_SUBSTEPS, longest + 1), airtime_cap=airtime_cap,
+            attempt_dead_links=not self.fdm,
         )
 
     def _advance_fdm(self, offered: np.ndarray) -> object:
@@ -321,7 +325,11 @@ class SwarmWorld:
                                      self.scenario.channel)
             kept = np.bincount(tx, weights=expected, minlength=self.n)
             possible = np.bincount(tx, weights=alone, minlength=self.n)
-            self.collision_success = np.where(possible > 0, kept / np.maximum(possible, 1e-300), 1.0)
+            # a transmitter whose links deliver nothing even alone gets no acknowledgement either: like
+            # exponential backoff, the MAC counts its attempts as failed (it cannot tell why they failed)
+            sends = np.bincount(tx, minlength=self.n) > 0
+            self.collision_success = np.where(possible >= MIN_LINK_RATE_BPS, kept / np.maximum(possible, 1e-300),
+                                              np.where(sends, 0.0, 1.0))
         return goodput
 
     def _setpoints(self, commands: Commands) -> FlightSetpoints:

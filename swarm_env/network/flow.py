@@ -31,6 +31,11 @@ Model (one call = one control period of ``dt_s`` seconds):
 
   Sessions with weight 0 (offered rate 0, e.g. a stopped session that still has queued bits) get
   the airtime left over after the weighted pass. That leftover is shared equally.
+* **Dead links.** A link slower than ``MIN_LINK_RATE_BPS`` carries nothing. By default its queue
+  waits without taking airtime. With ``attempt_dead_links`` (random access: a radio cannot tell a
+  dead link from a busy one, it only misses the acknowledgements) a backlogged queue on a routable
+  dead link keeps attempting: it gets the airtime left over after the other queues (up to the
+  radio's cap), sends nothing with it, and its radio counts as on the air for that time.
 * **Several hops per period.** The period is cut into ``n_substeps`` equal sub-steps. Bits sent in a
   sub-step join the next node's queue at its end, so traffic advances one hop per sub-step. A path of
   H hops delivers its first bits in sub-step H, and after that it delivers every sub-step. Steady
@@ -114,6 +119,7 @@ def advance_flow(
     n_substeps: int = 10,
     airtime_rule: str = "proportional",
     airtime_cap: ArrayLike | None = None,
+    attempt_dead_links: bool = False,
 ) -> FlowStepResult:
     """Advance the fluid data plane by one control period. See the module docstring for the model.
 
@@ -122,6 +128,9 @@ def advance_flow(
     ``next_hop`` is checked like an action (``validate_next_hop``).
     ``airtime_cap`` (N,), optional: the most airtime each radio may use this period (a MAC's attempt
     limit, e.g. `swarm_env.network.mac.backoff_cap`); default 1 everywhere.
+    ``attempt_dead_links``: a backlogged queue whose routable link is slower than
+    ``MIN_LINK_RATE_BPS`` still takes the radio's leftover airtime, delivering nothing (see the
+    module docstring); default False, such a queue waits silently.
     """
     link_rate = square_matrix(link_rate_bps, "link_rate_bps")
     n = link_rate.shape[0]
@@ -151,6 +160,8 @@ def advance_flow(
         raise field_error("dt_s", dt_s, "a finite number > 0", SwarmEnvError)
     if isinstance(n_substeps, bool) or not isinstance(n_substeps, (int, np.integer)) or n_substeps < 1:
         raise field_error("n_substeps", n_substeps, "an integer >= 1", SwarmEnvError)
+    if not isinstance(attempt_dead_links, (bool, np.bool_)):
+        raise field_error("attempt_dead_links", attempt_dead_links, "True or False", SwarmEnvError)
     if airtime_rule not in AIRTIME_RULES:
         raise field_error("airtime_rule", airtime_rule, AIRTIME_RULES, SwarmEnvError)
     s_idx = np.arange(s_count)
@@ -174,6 +185,8 @@ def advance_flow(
     hop = np.where(forwards, table, 0)
     rate = np.where(forwards, link_rate[np.arange(n)[None, :], hop], 0.0)  # (S, N) bit/s
     can_send = rate >= MIN_LINK_RATE_BPS
+    # routable queues whose link delivers nothing: they attempt (and collide) only if asked to
+    attempts_dead = forwards & ~can_send if attempt_dead_links else np.zeros_like(can_send)
     rate = np.where(can_send, rate, 0.0)
     tau_s = dt_s / n_substeps
     capacity_bits = rate * tau_s  # per sub-step at full airtime
@@ -196,6 +209,8 @@ def advance_flow(
         queues[s_idx, src] += injected_bits
         offered_bits += injected_bits
         need = np.where(can_send, queues / safe_capacity_bits, 0.0)
+        # a dead link never empties its backlog: weight 0, need the whole period (the cap bounds it)
+        need = np.where(attempts_dead & (queues > 0), 1.0, need)
         share = weighted_max_min_share(need.T, weight.T, cap).T
         # A queue granted its whole need empties exactly, so no floating-point dust is left over.
         # Nothing moves without airtime, even a subnormal backlog whose need rounds to 0.

@@ -4,7 +4,10 @@ Radios share the band without coordination. A radio that keeps transmitting whil
 collide only makes things worse (a saturated ALOHA channel collapses), so, like binary exponential
 backoff, each radio limits the fraction of the period it may transmit: halved after a period in which
 most of its packets collided, raised additively after a good one. The collision measure is the node's
-own: the goodput its links achieved over what they would achieve with no interferer on the air.
+own: the goodput its links achieved over what they would achieve with no interferer on the air (0
+for a radio whose links deliver nothing even alone: no attempt is acknowledged). A radio with a
+backlog keeps attempting even when its link delivers nothing (the data plane's
+``attempt_dead_links``), so its cap, never below ``BACKOFF_FLOOR``, is also how often it collides.
 """
 
 from __future__ import annotations
