@@ -43,6 +43,7 @@ from swarm_env.network import (
     hop_indices,
     min_hop_routes,
     next_source_rates,
+    routable_mask,
     trace_path,
 )
 from swarm_env.network.channels import scenario_sub_bands
@@ -304,13 +305,19 @@ class SwarmWorld:
 
     def _link_goodput(self, activity: np.ndarray) -> np.ndarray:
         """The goodput matrix the data plane uses: collision-averaged on the links of every route
-        (a stopped session's route still drains its queued bits). Also records, per transmitter, the
+        (a stopped session's route still drains its queued bits) and, under random access, on the
+        links of queues held off the routes. Also records, per transmitter, the
         fraction of its interference-free goodput its links kept (the MAC's collision measure)."""
         goodput = np.array(self.radio_state.goodput_bps, dtype=float)
         goodput[self.failed, :] = 0.0
         goodput[:, self.failed] = 0.0
-        links = sorted({(int(path[h]), int(path[h + 1])) for path in self.paths() if path
-                        for h in range(len(path) - 1)})
+        served = {(int(path[h]), int(path[h + 1])) for path in self.paths() if path for h in range(len(path) - 1)}
+        if not self.fdm:
+            # random access: a radio attempts every queue it can forward, also one left off the working
+            # paths by a route change, so those links are collision-averaged and measured as well
+            held = routable_mask(self.next_hop, self.destinations) & (self.queues_bits > 0) & (self.next_hop >= 0)
+            served |= {(int(i), int(self.next_hop[s, i])) for s, i in zip(*np.nonzero(held), strict=True)}
+        links = sorted(served)
         self.collision_success = np.ones(self.n)
         if links:
             arr = np.array(links, dtype=np.int64)
@@ -323,7 +330,8 @@ class SwarmWorld:
             goodput[tx, rx] = expected
             alone = gmsk_goodput_bps(np.asarray(rs.gain, dtype=float)[tx, rx] * self.tx_power_w[tx] / rs.noise_w,
                                      self.scenario.channel)
-            kept = np.bincount(tx, weights=expected, minlength=self.n)
+            # a link below the data plane's cut-off carries nothing: none of its attempts count as kept
+            kept = np.bincount(tx, weights=np.where(expected >= MIN_LINK_RATE_BPS, expected, 0.0), minlength=self.n)
             possible = np.bincount(tx, weights=alone, minlength=self.n)
             # a transmitter whose links deliver nothing even alone gets no acknowledgement either: like
             # exponential backoff, the MAC counts its attempts as failed (it cannot tell why they failed)

@@ -95,3 +95,67 @@ def test_a_backlogged_radio_on_a_dead_link_keeps_attempting_and_colliding(case):
     assert snap.goodput_bps[A, B] == pytest.approx(expected_ab, rel=1e-9)
     assert snap.goodput_bps[A, B] < alone_ab
     assert snap.session_throughput_bps[0] == pytest.approx((1.0 - BACKOFF_FLOOR) * rb, rel=1e-9)
+    assert _assert_backs_off(history) >= 15  # C, from period 12 on
+
+
+def test_a_backlog_left_off_the_routes_is_attempted_and_measured_like_any_other():
+    """s3 at 100 kbit/s each: from period 8 R1 forwards session 1 to R4, leaving R3's backlog off the
+    working paths. R3 still forwards it (its next hop still leads to D1), so under random access it is
+    on the air for it; its link's goodput is the expectation over who is on the air and the MAC
+    measures it, so R3 drains the backlog and falls silent. (Measured only on the routes, R3 → D1 was
+    dead at the all-on SINR: R3 attempted at cap 1 for ever, none of it measured, and its jamming cut
+    both sessions to 0.)"""
+    env = swarm_env.parallel_env("s3", physics="kinematic", max_periods=30)
+    env.reset(seed=0)
+    sc = env.scenario
+    r1, r3, r4 = sc.index_of("R1"), sc.index_of("R3"), sc.index_of("R4")
+    history = []
+    for t in range(20):
+        actions = {a: env.keep_action(a) for a in env.agents}
+        for s, src in enumerate(("S1", "S2")):
+            actions[src]["set_rate"][s] = 1
+            actions[src]["source_rate_bps"][s] = 100e3
+        if t >= 8:
+            actions["R1"]["next_hop"][0] = r4
+        env.step(actions)
+        history.append(env.snapshot())
+    env.close()
+    before, moved = history[7], history[8]
+    assert r3 in before.paths[0] and r3 not in moved.paths[0] and moved.paths[0][1:3] == (r1, r4)
+    stranded = before.queues_bits[0, r3]
+    assert stranded > 0
+    # the whole backlog goes to D1 in the period the route moves, and R3 is silent afterwards
+    dt = sc.control_period_s
+    assert moved.forwarded_bps[0, r3] * dt == pytest.approx(stranded, rel=1e-9)
+    assert moved.queues_bits[0, r3] == 0.0 and moved.on_air[r3] > 0
+    assert all(s.on_air[r3] == 0.0 and s.queues_bits[:, r3].sum() == 0.0 for s in history[9:])
+    assert all(min(s.session_throughput_bps) > 10e3 for s in history[9:])
+
+
+def test_a_radio_that_gets_nothing_through_backs_off_to_the_floor():
+    """The same rule on every radio of s3 driven by SwarmControl (seed 0, 60 periods: routes move,
+    backlogs are left behind, links die). Before a backlog left off the routes was measured, R3 sat on
+    the air at cap 1 from period 8 on with nothing sent, and the network delivered nothing."""
+    import controllers
+
+    env = swarm_env.parallel_env("s3", physics="kinematic", max_periods=60, message_size=34)
+    trace = controllers.run_episode(env, controllers.make_policies("swarmcontrol", env, scenario=env.scenario),
+                                    seed=0)
+    _assert_backs_off(trace.snapshots)
+    assert np.all(trace.throughput_bps()[-20:].sum(axis=1) > 0)  # the network does not die
+
+
+def _assert_backs_off(snapshots) -> int:
+    """Backoff (swarm_env.network.mac): a radio on the air whose packets all fail halves its cap each
+    period, never below the floor; from a cap ≤ 1, five such periods in a row leave it at
+    max(0.05, 1/32) = 0.05. "All failed" is read from the data plane: on the air, nothing sent.
+    Returns how many (period, radio) pairs it checked."""
+    on_air = np.array([s.on_air for s in snapshots])
+    sent = np.array([s.forwarded_bps.sum(axis=0) for s in snapshots])
+    failed_all = (on_air > 0) & (sent == 0)
+    checked = 0
+    for t in range(5, len(snapshots)):
+        for i in np.flatnonzero(failed_all[t - 5:t].all(axis=0)):
+            assert on_air[t, i] <= BACKOFF_FLOOR + 1e-12, (t, i)
+            checked += 1
+    return checked
