@@ -292,7 +292,13 @@ def test_routes_re_form_around_a_failed_relay_and_every_session_delivers_again()
     policies = controllers.make_policies("swarmcontrol", env, scenario=env.scenario)
     trace = controllers.run_episode(env, policies, seed=1, events={30: fail_the_relay_of_session_one})
     throughput = trace.throughput_bps()
-    assert throughput[31:33, 0].max() < 0.5 * throughput[20:30, 0].mean()  # the failure does hit session 1
+    # the failure does hit: a session routed through the relay when it fails loses more than half its
+    # throughput. (Not necessarily session 1: with losers attempting under random access, SwarmControl
+    # moves session 1 onto session 2's relay R1 at period 25 and, from what it saw at period 29, back
+    # off it at period 30 itself, so the failure of R1 breaks session 2's route.)
+    through = [s for s, p in enumerate(trace.snapshots[29].paths) if p and failed["index"] in p]
+    assert 0 in through
+    assert any(throughput[31:33, s].max() < 0.5 * throughput[20:30, s].mean() for s in through)
     repaired = [t for t in range(30, 60) if all(p is not None and failed["index"] not in p
                                                  for p in trace.snapshots[t].paths)]
     assert repaired and repaired[0] <= 45  # routes around it within 15 periods
