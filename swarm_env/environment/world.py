@@ -20,8 +20,10 @@ Who is on the air depends on the scenario's MAC (``channel.mac``, MATH.md §2):
   links that carry traffic the goodput is the expectation over which interferers are on the air
   (`swarm_env.radio.collisions`), made consistent with the data plane's airtimes by damped
   fixed-point passes, and each radio's attempts are capped by collision-driven backoff
-  (`swarm_env.network.mac`). Known fault, kept until the registered scenarios move to the FDM world
-  (issue 17): a radio whose own link delivers nothing stops attempting instead of colliding.
+  (`swarm_env.network.mac`). A radio with a backlog keeps attempting even when its own link delivers
+  nothing (it cannot tell a dead link from a busy one): it takes the airtime its cap leaves, is on
+  the air and interferes for that time, and, none of its attempts getting through, backs off to the
+  floor.
 """
 
 from __future__ import annotations
@@ -41,9 +43,11 @@ from swarm_env.network import (
     hop_indices,
     min_hop_routes,
     next_source_rates,
+    routable_mask,
     trace_path,
 )
 from swarm_env.network.channels import scenario_sub_bands
+from swarm_env.network.flow import MIN_LINK_RATE_BPS
 from swarm_env.network.mac import backoff_cap
 from swarm_env.radio.collisions import expected_link_goodput_bps
 from swarm_env.radio.gmsk import gmsk_goodput_bps
@@ -180,6 +184,7 @@ class SwarmWorld:
             self.queues_bits, self.next_hop, self.link_goodput_bps, offered, self.sources,
             self.destinations, self.session_active, self.scenario.network.buffer_bits,
             self.scenario.control_period_s, n_substeps=max(FLOW_SUBSTEPS, longest + 1), airtime_cap=airtime_cap,
+            attempt_dead_links=not self.fdm,
         )
 
     def _advance_fdm(self, offered: np.ndarray) -> object:
@@ -300,13 +305,19 @@ class SwarmWorld:
 
     def _link_goodput(self, activity: np.ndarray) -> np.ndarray:
         """The goodput matrix the data plane uses: collision-averaged on the links of every route
-        (a stopped session's route still drains its queued bits). Also records, per transmitter, the
+        (a stopped session's route still drains its queued bits) and, under random access, on the
+        links of queues held off the routes. Also records, per transmitter, the
         fraction of its interference-free goodput its links kept (the MAC's collision measure)."""
         goodput = np.array(self.radio_state.goodput_bps, dtype=float)
         goodput[self.failed, :] = 0.0
         goodput[:, self.failed] = 0.0
-        links = sorted({(int(path[h]), int(path[h + 1])) for path in self.paths() if path
-                        for h in range(len(path) - 1)})
+        served = {(int(path[h]), int(path[h + 1])) for path in self.paths() if path for h in range(len(path) - 1)}
+        if not self.fdm:
+            # random access: a radio attempts every queue it can forward, also one left off the working
+            # paths by a route change, so those links are collision-averaged and measured as well
+            held = routable_mask(self.next_hop, self.destinations) & (self.queues_bits > 0) & (self.next_hop >= 0)
+            served |= {(int(i), int(self.next_hop[s, i])) for s, i in zip(*np.nonzero(held), strict=True)}
+        links = sorted(served)
         self.collision_success = np.ones(self.n)
         if links:
             arr = np.array(links, dtype=np.int64)
@@ -319,9 +330,14 @@ class SwarmWorld:
             goodput[tx, rx] = expected
             alone = gmsk_goodput_bps(np.asarray(rs.gain, dtype=float)[tx, rx] * self.tx_power_w[tx] / rs.noise_w,
                                      self.scenario.channel)
-            kept = np.bincount(tx, weights=expected, minlength=self.n)
+            # a link below the data plane's cut-off carries nothing: none of its attempts count as kept
+            kept = np.bincount(tx, weights=np.where(expected >= MIN_LINK_RATE_BPS, expected, 0.0), minlength=self.n)
             possible = np.bincount(tx, weights=alone, minlength=self.n)
-            self.collision_success = np.where(possible > 0, kept / np.maximum(possible, 1e-300), 1.0)
+            # a transmitter whose links deliver nothing even alone gets no acknowledgement either: like
+            # exponential backoff, the MAC counts its attempts as failed (it cannot tell why they failed)
+            sends = np.bincount(tx, minlength=self.n) > 0
+            self.collision_success = np.where(possible >= MIN_LINK_RATE_BPS, kept / np.maximum(possible, 1e-300),
+                                              np.where(sends, 0.0, 1.0))
         return goodput
 
     def _setpoints(self, commands: Commands) -> FlightSetpoints:
