@@ -7,7 +7,8 @@ the same prices). For transmitter i at power p_i, with receivers k (its next hop
     value(f) = Σ_k ψ_ik · ln( G_ik·p_i / I_k(f) )  −  Σ_{l heard, tx(l) ≠ i} m_l · ζ(f, f_l) · G_{i, rx(l)} · p_i
 
 * I_k(f): what k receives on band f (noise included) as k published it (``received`` of its
-  message), less i's own contribution where i is on the air near f now;
+  message), less i's own contribution where i is on the air near f now; on the current band the
+  SINR k fed back replaces the estimate (the published powers cover only what k hears);
 * ψ_ik: the power weight k publishes for the link i → k; m_l: the interference price of every
   link l its neighbors receive (their in-link slots), with its band f_l;
 * a band on which another transmitter already sends into one of i's receivers is ruled out (the
@@ -57,11 +58,14 @@ def band_values(
     zeta: np.ndarray,
     noise_w: float,
     decode_sinr: float,
+    measured_sinr: Mapping[int, float] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per band: (value, every own link decodes, allowed) as in the module docstring.
 
     ``other_links``: (receiver, band, m_l) of the links other transmitters send to i's neighbors;
-    ``busy``: receiver -> the bands its other in-links use.
+    ``busy``: receiver -> the bands its other in-links use; ``measured_sinr``: receiver -> the SINR
+    it fed back for the link on the current band, which replaces the estimate there (the published
+    powers only cover the transmitters the receiver hears).
     """
     k_count = zeta.shape[0]
     value = np.zeros(k_count)
@@ -77,6 +81,8 @@ def band_values(
             own = zeta[current_band, f] * signal
             interference = max(float(heard[f]) - own, noise_w)
             sinr = signal / interference
+            if f == current_band and measured_sinr is not None and k in measured_sinr:
+                sinr = float(measured_sinr[k])
             value[f] += float(own_weight.get(k, 0.0)) * math.log(max(sinr, 1e-300))
             decodes[f] &= sinr >= decode_sinr
         for f in busy.get(k, set()):

@@ -301,7 +301,8 @@ class SwarmControlPolicy:
             gain_to=inputs.neighbor_gain, received_w={j: np.asarray(msg[lay.received], dtype=float)
                                                       for j, msg in inbox.items()},
             own_weight=own_weight, other_links=others, busy=busy, zeta=self.codec.zeta,
-            noise_w=inputs.noise_w, decode_sinr=self._decode_sinr)
+            noise_w=inputs.noise_w, decode_sinr=self._decode_sinr,
+            measured_sinr={link.rx: float(link.sinr) for link in inputs.out_links})
         in_phase = (self._step + me) % BAND_HOLD_STEPS == 0
         choice = choose_band(current, value, decodes, allowed, sum(own_weight.get(k, 0.0) for k in receivers),
                              in_phase)

@@ -37,7 +37,12 @@ def _inputs(*, queue: float, sent: float, rate: float, downstream_price: float, 
 
 def test_queueing_delay_is_the_price_and_the_rate_keeps_b_bits_queued():
     solver = _solver()
-    # first period: 10 kbit queued while sending 100 kbit/s -> base delay 0.1 s, no congestion yet
+    # first period: 10 kbit queued while sending 100 kbit/s, delay 0.1 s; no earlier period to call it
+    # steady, so no base delay yet: the whole delay is the price and r = B/0.1
+    solution, msg = solver.step(_inputs(queue=10e3, sent=100e3, rate=100e3, downstream_price=0.0))
+    assert msg[LAYOUT.out_price][0] == pytest.approx(0.1)
+    assert solution.rates_bps[0] == pytest.approx(B / 0.1)
+    # the same again: a steady period, so 0.1 s is the base delay of the bits in flight, no congestion
     solution, msg = solver.step(_inputs(queue=10e3, sent=100e3, rate=100e3, downstream_price=0.0))
     assert msg[LAYOUT.out_price][0] == pytest.approx(0.0)
     assert solution.rates_bps[0] == pytest.approx(125e3)  # q = 0: grow by 25 %
@@ -46,6 +51,21 @@ def test_queueing_delay_is_the_price_and_the_rate_keeps_b_bits_queued():
     assert msg[LAYOUT.out_price][0] == pytest.approx(0.5)
     assert msg[LAYOUT.path_price][0] == pytest.approx(0.8)  # own 0.5 s + downstream 0.3 s
     assert solution.rates_bps[0] == pytest.approx(B / 0.8)  # r = B/q: B bits kept queued on the path
+
+
+def test_a_draining_or_jumping_period_does_not_lower_the_base_delay():
+    solver = _solver()
+    for _ in range(2):  # steady at 0.25 s of bits in flight
+        solver.step(_inputs(queue=25e3, sent=100e3, rate=100e3, downstream_price=0.0))
+    # the inflow stopped: the queue drains to 1 kbit while sending 100 kbit/s (delay 0.01 s)
+    _, msg = solver.step(_inputs(queue=1e3, sent=100e3, rate=100e3, downstream_price=0.0))
+    assert msg[LAYOUT.out_price][0] == pytest.approx(0.0)  # below the base: no price, base kept
+    # the service jumps (60 → 100 kbit/s would be +67 %): not steady either
+    solver.step(_inputs(queue=6e3, sent=60e3, rate=100e3, downstream_price=0.0))
+    _, msg = solver.step(_inputs(queue=5e3, sent=100e3, rate=100e3, downstream_price=0.0))
+    # back to steady with 50 kbit queued at 100 kbit/s: 0.5 s, of which 0.25 s in flight
+    _, msg = solver.step(_inputs(queue=50e3, sent=100e3, rate=100e3, downstream_price=0.0))
+    assert msg[LAYOUT.out_price][0] == pytest.approx(0.25)
 
 
 def test_a_dead_link_gets_a_prohibitive_price_and_the_rate_falls_to_its_minimum():
