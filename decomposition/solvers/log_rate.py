@@ -95,19 +95,16 @@ from decomposition.solvers.base import (
     NodeSolution,
 )
 from swarm_env.radio.capacity import capacity_sinr_derivative, fit_gap, shannon_capacity_bps
-from swarm_env.radio.gmsk import gmsk_goodput_bps, sinr_for_packet_error_rate
+from swarm_env.radio.gmsk import sinr_for_packet_error_rate
 from swarm_env.radio.params import ChannelParams
 from swarm_env.radio.sinr import channel_leakage_matrix
 
 LAMBDA_FLOOR = 1e-15  # 1/(bit/s): far below any price that matters (1/R_b ≈ 4e-6)
 LAMBDA_CEIL = 1e6  # keeps m_l = ψ_l/I_l within float32 when a link's capacity collapses
-PRICE_MODES = ("model", "backlog", "airtime")
-AIRTIME_PRICE_START = 1.0  # airtime mode: a node radio's price before any load was seen
-AIRTIME_PRICE_FLOOR = 1e-2  # and the least it decays to where its radio is never full
+PRICE_MODES = ("model", "backlog")
 DYNAMICS = ("scale", "relaxed")
 DEFAULT_SNR_FLOOR_DB = 13.0  # 1 % PER of 1024-byte GMSK packets (11.7 dB) plus a margin
 SERVICE_FLOOR_BPS = 1e3  # f_0: the service rate a backlog is divided by on a link that sent nothing
-RATE_LAWS = ("target", "window")  # backlog mode: r ← B/q smoothed, or FAST's bounded window step
 BASE_STEADY = 0.05  # a period is steady when the node's service moved by at most 5 %
 
 
@@ -126,11 +123,8 @@ class LogRateSolver(GuardedSolver):
                  anchor_smoothing: float = sd.ANCHOR_SMOOTHING, power_gain: float = sd.POWER_GAIN,
                  rate_hops_gain: float = sd.RATE_HOPS_GAIN, price_ceiling: float = sd.PRICE_CEILING,
                  extrapolation: float = sd.EXTRAPOLATION, price_catch_up: float = sd.PRICE_CATCH_UP,
-                 session_min_rates_bps: tuple[float, ...] | None = None, rate_law: str = "target") -> None:
+                 session_min_rates_bps: tuple[float, ...] | None = None) -> None:
         super().__init__(layout)
-        if rate_law not in RATE_LAWS:
-            raise ValueError(f"rate_law: got {rate_law!r}; allowed: {', '.join(RATE_LAWS)}")
-        self.rate_law = rate_law
         if dynamics is None:
             dynamics = "scale" if prices == "model" and utility == "log" else "relaxed"
         if dynamics not in DYNAMICS:
@@ -192,7 +186,6 @@ class LogRateSolver(GuardedSolver):
         self.collision_prices = bool(collision_prices)
         self.kill_sinr = float(sinr_for_packet_error_rate(0.5, channel))
         self.base_delay: dict[int, float] = {}  # -1 -> least delay seen at this node's radio (backlog mode)
-        self.airtime_lam = AIRTIME_PRICE_START  # airtime mode: λ_i of the node's radio
         self.last_backlog = 0.0  # the node's backlog (bits) and service (bit/s) last period, to tell
         self.last_served = 0.0  # a steady period from a transient
         self.lam: dict[int, float] = {}  # incoming link (by transmitter) -> λ_l
@@ -204,9 +197,9 @@ class LogRateSolver(GuardedSolver):
         slots = np.zeros((self.layout.num_sessions, SLOT_WIDTH))
         slots[:, 0] = -1.0
         for k, link in enumerate(inputs.in_links[: self.layout.num_sessions]):
-            if self.prices in ("backlog", "airtime"):
+            if self.prices == "backlog":
                 lam = self._backlog_price_of(inputs, link.tx, link.sessions)
-                tolerated, weight = self._collision_terms(inputs, link, lam) if self.prices == "backlog" else (0.0, 0.0)
+                tolerated, weight = self._collision_terms(inputs, link, lam)
             elif self.dynamics == "scale":
                 lam, slope = self._scale_price(link)
                 tolerated, weight = 0.0, 0.0
@@ -289,24 +282,6 @@ class LogRateSolver(GuardedSolver):
         published = np.asarray(msg[self.layout.out_price], dtype=float)
         values = [float(published[s]) for s in sessions if 0 <= s < len(published) and published[s] >= 0.0]
         return min(max(values), LAMBDA_CEIL) if values else 0.0
-
-    def _own_airtime_prices(self, inputs: NodeInputs) -> dict[int, float]:
-        """session -> the price (s) of this node's radio for the packets of s: λ_i·L/g_l.
-
-        The node's one radio serves its out-links in turn, so its constraint is on airtime,
-        u_i = Σ_l load_l/g_l ≤ 1, with g_l the GMSK goodput of out-link l at the SINR its receiver feeds
-        back (the FDM world's goodput is that, deterministic) and load_l the sessions' nominal rates.
-        λ_i ← λ_i·exp(a·clip(u_i − 1, −1, 1)), floored: the dual of the airtime constraint, in the
-        scale-free form of the model prices, priced per packet at each link's own goodput."""
-        if not inputs.out_links:
-            return {}
-        goodput = [max(float(gmsk_goodput_bps(np.array(link.sinr), self.params)), 1e-3) for link in inputs.out_links]
-        use = sum(link.load_bps / g for link, g in zip(inputs.out_links, goodput, strict=True))
-        lam = self.airtime_lam * math.exp(self.price_gain * min(max(use - 1.0, -1.0), 1.0))
-        self.airtime_lam = min(max(lam, AIRTIME_PRICE_FLOOR), LAMBDA_CEIL)
-        bits = float(self.params.packet_bits)
-        return {s: min(self.airtime_lam * bits / g, LAMBDA_CEIL)
-                for link, g in zip(inputs.out_links, goodput, strict=True) for s in link.sessions}
 
     def _own_backlog_prices(self, inputs: NodeInputs) -> dict[int, float]:
         """session -> λ of this node's radio: Σ Q / max(Σ f, f_0) − base over every session it sends (s).
@@ -407,7 +382,7 @@ class LogRateSolver(GuardedSolver):
             if msg is None:
                 continue
             downstream = float(msg[self.layout.path_price][s])
-            if self.prices in ("backlog", "airtime"):
+            if self.prices == "backlog":
                 if downstream >= 0.0 and s in own:
                     out[s] = own[s] + collisions + downstream
                 continue
@@ -438,14 +413,7 @@ class LogRateSolver(GuardedSolver):
                 continue
                 rates[s] = current
                 continue
-            if self.prices == "backlog" and self.rate_law == "window":
-                # FAST TCP's window law in rate form: the session holds r·q bits queued along its path
-                # (Little); it grows while that is under the target B and shrinks while above, by at most
-                # the growth factor a period, so a price that arrives late cannot throw it far off
-                target_bits = self.weights[s] * self.backlog_target_bits
-                error = float(np.clip((target_bits - current * max(q, 0.0)) / target_bits, -1.0, 1.0))
-                rates[s] = float(np.clip(current * self.rate_growth ** error, lo, hi))
-            elif self.prices in ("backlog", "airtime"):
+            if self.prices == "backlog":
                 now = math.log(float(np.clip(current, lo, hi)))
                 if q > 0.0:
                     target = math.log(float(np.clip(self.weights[s] * self.backlog_target_bits / q, lo, hi)))
@@ -465,8 +433,7 @@ class LogRateSolver(GuardedSolver):
         msg = self.layout.empty()
         msg[self.layout.position] = inputs.position_m
         slots = self._receiver(inputs)
-        own = (self._own_backlog_prices(inputs) if self.prices == "backlog"
-               else self._own_airtime_prices(inputs) if self.prices == "airtime" else {})
+        own = self._own_backlog_prices(inputs) if self.prices == "backlog" else {}
         path_price = self._path_prices(inputs, own)
         rates = self._rates(inputs, path_price)
         power = self._power(inputs)
