@@ -14,8 +14,11 @@ the same prices). For transmitter i at power p_i, with receivers k (its next hop
 * a band on which another transmitter already sends into one of i's receivers is ruled out (the
   channel plan would move i off it anyway).
 
-Bands on which every own link is predicted to decode (SINR ≥ the 1 % packet-error SINR) come
-first; among them the largest value. The node switches only in its own phase of a
+Bands are ranked first by the links predicted to decode: +1 where every own link decodes (SINR ≥
+the 1 % packet-error SINR), −1 for each link of a neighbor that decodes now and that i's extra
+interference on f would push past the room its receiver publishes (T_l: what one more interferer
+may add before l's packets fail) — so a node never buys its own link with a neighbor's — then by
+the value. The node switches only in its own phase of a
 ``BAND_HOLD_STEPS`` cycle (so neighbors do not all move at once) and only to a band whose value is
 at least the equivalent of ``BAND_SWITCH_DB`` of own SINR better, or that makes an undecodable own
 link decodable.
@@ -40,7 +43,7 @@ class BandChoice:
 
     band: int
     values: tuple[float, ...]
-    decodes: tuple[bool, ...]
+    scores: tuple[float, ...]
     switched: bool
 
 
@@ -60,9 +63,11 @@ def band_values(
     decode_sinr: float,
     measured_sinr: Mapping[int, float] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per band: (value, every own link decodes, allowed) as in the module docstring.
+    """Per band: (value, links decoding — own +1, neighbors' broken −1 each —, allowed) as in the
+    module docstring.
 
-    ``other_links``: (receiver, band, m_l) of the links other transmitters send to i's neighbors;
+    ``other_links``: (receiver, band, m_l, T_l) of the links other transmitters send to i's neighbors
+    (T_l ≤ 0: the link does not decode now, nothing to break);
     ``busy``: receiver -> the bands its other in-links use; ``measured_sinr``: receiver -> the SINR
     it fed back for the link on the current band, which replaces the estimate there (the published
     powers only cover the transmitters the receiver hears).
@@ -88,25 +93,30 @@ def band_values(
         for f in busy.get(k, set()):
             if 0 <= f < k_count:
                 allowed[f] = False
-    for rx, band_l, price in other_links:
+    score = decodes.astype(float)
+    for rx, band_l, price, room in other_links:
         g = float(gain_to.get(rx, 0.0))
-        if g <= 0.0 or price <= 0.0 or not 0 <= band_l < k_count:
+        if g <= 0.0 or not 0 <= band_l < k_count:
             continue
-        value -= price * zeta[:, band_l] * g * power_w
-    return value, decodes, allowed
+        if price > 0.0:
+            value -= price * zeta[:, band_l] * g * power_w
+        if room > 0.0:  # what i would add there beyond what it adds now
+            extra = (zeta[:, band_l] - zeta[current_band, band_l]) * g * power_w
+            score -= (extra > room).astype(float)
+    return value, score, allowed
 
 
-def choose_band(current_band: int, value: np.ndarray, decodes: np.ndarray, allowed: np.ndarray,
+def choose_band(current_band: int, value: np.ndarray, score: np.ndarray, allowed: np.ndarray,
                 own_weight_total: float, in_phase: bool) -> BandChoice:
-    """Apply the switching rule of the module docstring to the per-band values."""
+    """Apply the switching rule of the module docstring to the per-band values and decoding scores."""
     candidates = [f for f in range(len(value)) if allowed[f]] or [current_band]
-    best = max(candidates, key=lambda f: (bool(decodes[f]), float(value[f])))
+    best = max(candidates, key=lambda f: (float(score[f]), float(value[f])))
     margin = max(own_weight_total, 0.0) * BAND_SWITCH_DB * math.log(10.0) / 10.0
-    better = (bool(decodes[best]) and not bool(decodes[current_band])) or (
-        bool(decodes[best]) == bool(decodes[current_band]) and value[best] > value[current_band] + margin)
+    better = score[best] > score[current_band] or (
+        score[best] == score[current_band] and value[best] > value[current_band] + margin)
     switch = in_phase and best != current_band and (better or not allowed[current_band])
     return BandChoice(band=best if switch else current_band, values=tuple(float(v) for v in value),
-                      decodes=tuple(bool(d) for d in decodes), switched=switch)
+                      scores=tuple(float(d) for d in score), switched=switch)
 
 
 __all__ = ["BAND_HOLD_STEPS", "BAND_SWITCH_DB", "BandChoice", "band_values", "choose_band"]

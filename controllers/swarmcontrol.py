@@ -106,6 +106,12 @@ def default_directive(scenario: Scenario) -> Directive:
     return Directive(objective="max_log_rate", layers=layers)
 ROUTE_SWITCH_RATIO = 0.9  # switch only to a route at least 10 % cheaper
 ROUTE_HOLD_STEPS = 5  # at most one switch per session every 5 periods
+# "turns" (the FDM world's default): discrete choices — next hops and sub-bands — change one node at a
+# time, node i at the periods t with (t // TURN_STEPS) mod N = i and t mod TURN_STEPS = 0, so every
+# change is measured by the network before the next one ("phases", random access: a node in every
+# ROUTE_HOLD_STEPS-th or BAND_HOLD_STEPS-th period, neighbors in different phases)
+DISCRETE_SCHEDULES = ("phases", "turns")
+TURN_STEPS = 2
 MOTION_GAIN_M2 = 5.0  # step length = gain × |∇L|/Σψ (1/m), capped at v_max·Δt
 MOTION_MARGIN_M = 1.0  # free nodes stay in the room box shrunk by 1 m
 MOTION_ALTITUDE_M = (1.0, 6.0)
@@ -118,7 +124,10 @@ class SwarmControlPolicy:
     scheme = "swarmcontrol"
 
     def __init__(self, directive: Directive | None = None, scenario: Scenario | str | None = None,
-                 compile_seed: int = 0, **solver_options: Any) -> None:
+                 compile_seed: int = 0, discrete_schedule: str | None = None, **solver_options: Any) -> None:
+        if discrete_schedule is not None and discrete_schedule not in DISCRETE_SCHEDULES:
+            raise ValueError(f"discrete_schedule: got {discrete_schedule!r}; allowed: {', '.join(DISCRETE_SCHEDULES)}")
+        self.discrete_schedule = discrete_schedule
         self.directive = directive
         self.scenario = scenario
         self.compile_seed = int(compile_seed)
@@ -142,6 +151,8 @@ class SwarmControlPolicy:
         self._routes: np.ndarray | None = None
         self._failures = 0
         self._last_switch = np.full(spec.num_sessions, 0)
+        self._rerouted_at = -1
+        self._schedule = self.discrete_schedule or ("turns" if spec.channel.mac == "fdm" else "phases")
         self._band: int | None = None  # the sub-band asked for once the MAC step has switched
         self._decode_sinr = float(sinr_for_packet_error_rate(DECODE_PER, spec.channel))
 
@@ -286,16 +297,16 @@ class SwarmControlPolicy:
                               k_count - 1))
         own_weight: dict[int, float] = {}
         busy: dict[int, set[int]] = {}
-        others: list[tuple[int, int, float]] = []
+        others: list[tuple[int, int, float, float]] = []
         for j, msg in inbox.items():
-            for tx, ch, _lam, psi, m, *_ in lay.slots(msg):
+            for tx, ch, _lam, psi, m, room, _w in lay.slots(msg):
                 if tx < 0:
                     continue
                 if round(tx) == me:
                     own_weight[j] = max(float(psi), 0.0)
                 else:
                     busy.setdefault(j, set()).add(int(np.rint(ch)))
-                    others.append((j, int(np.rint(ch)), float(m)))
+                    others.append((j, int(np.rint(ch)), float(m), float(room)))
         value, decodes, allowed = band_values(
             me=me, power_w=inputs.tx_power_w, current_band=current, receivers=receivers,
             gain_to=inputs.neighbor_gain, received_w={j: np.asarray(msg[lay.received], dtype=float)
@@ -303,7 +314,9 @@ class SwarmControlPolicy:
             own_weight=own_weight, other_links=others, busy=busy, zeta=self.codec.zeta,
             noise_w=inputs.noise_w, decode_sinr=self._decode_sinr,
             measured_sinr={link.rx: float(link.sinr) for link in inputs.out_links})
-        in_phase = (self._step + me) % BAND_HOLD_STEPS == 0
+        # under "turns" one change per turn: a node that re-routed keeps its band this time
+        in_phase = (self._my_turn() and self._rerouted_at != self._step if self._schedule == "turns"
+                    else (self._step + me) % BAND_HOLD_STEPS == 0)
         choice = choose_band(current, value, decodes, allowed, sum(own_weight.get(k, 0.0) for k in receivers),
                              in_phase)
         if choice.switched or self._band is not None:
@@ -463,13 +476,23 @@ class SwarmControlPolicy:
             if may_route and (current is None or (
                     best != current
                     and (current not in values or values[best] < ROUTE_SWITCH_RATIO * values[current])
-                    and self._step - self._last_switch[s] >= ROUTE_HOLD_STEPS
-                    and (self._step + me) % ROUTE_HOLD_STEPS == 0)):
+                    and self._may_switch_route(s))):
                 hops[s] = best
                 chosen = best
                 self._last_switch[s] = self._step
+                self._rerouted_at = self._step
             distance[s] = own_delay.get(s, 0.0) + values[chosen]
         return hops, distance, hop_count
+
+    def _my_turn(self) -> bool:
+        """This node's turn to change a discrete choice under the "turns" schedule."""
+        return self._step % TURN_STEPS == 0 and (self._step // TURN_STEPS) % self.spec.num_nodes == self.spec.index
+
+    def _may_switch_route(self, session: int) -> bool:
+        if self._schedule == "turns":
+            return self._my_turn()
+        return (self._step - self._last_switch[session] >= ROUTE_HOLD_STEPS
+                and (self._step + self.spec.index) % ROUTE_HOLD_STEPS == 0)
 
     def _own_link_prices(self, inputs: NodeInputs, inbox: dict[int, np.ndarray],
                          message: np.ndarray) -> dict[int, float]:

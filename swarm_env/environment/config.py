@@ -18,6 +18,7 @@ RENDER_MODES = ("rgb_array", "human")
 # integrated exactly enough at 20 Hz (0.05 s steps at 2 m/s^2 move 2.5 mm), which keeps large swarms fast.
 DEFAULT_PHYSICS_HZ = {"pybullet": 240.0, "kinematic": 20.0}
 
+FDM_CONTROL_RANGE_SNR_DB = 0.0  # the control range the FDM world defaults to
 
 @dataclass(frozen=True)
 class EnvConfig:
@@ -32,9 +33,10 @@ class EnvConfig:
     message_delay_steps: int = 1
     max_neighbors: int = 16
     neighbor_snr_db: float = NEIGHBOR_SNR_DB  # radio range: SNR at the sender's maximum power
-    # control range: messages are heard where the sender's full-power SNR reaches this (None: the
-    # radio range). A robust control channel (low rate, spread) is heard below the data link's range,
-    # so receivers can price interferers they cannot decode data from.
+    # control range: messages are heard where the sender's full-power SNR reaches this (None: 0 dB in
+    # the FDM world, FDM_CONTROL_RANGE_SNR_DB, the radio range under random access). A robust control
+    # channel (low rate, spread) is heard below the data link's range, so receivers can price the
+    # interferers they cannot decode data from — in the FDM world every co-band radio interferes
     control_range_snr_db: float | None = None
     # a ``sub_band`` action (MAC layer: a controller asks for its radio's sub-band; K = the channel
     # plan's rule). None: in the FDM world only, where the plan is a per-transmitter band choice

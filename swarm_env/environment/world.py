@@ -31,7 +31,7 @@ from __future__ import annotations
 import numpy as np
 
 from swarm_env.environment.actions import MOTION_HOVER, MOTION_POSITION, MOTION_VELOCITY, Commands
-from swarm_env.environment.config import EnvConfig
+from swarm_env.environment.config import FDM_CONTROL_RANGE_SNR_DB, EnvConfig
 from swarm_env.environment.observations import ViewInputs
 from swarm_env.environment.rewards import objective_value
 from swarm_env.environment.snapshot import Snapshot
@@ -269,8 +269,11 @@ class SwarmWorld:
         return reach
 
     def _control_reach(self, gain: np.ndarray) -> np.ndarray:
-        """Who hears whose messages: the radio range, or the config's control range when set."""
+        """Who hears whose messages: the config's control range when set, else 0 dB in the FDM world
+        and the radio range under random access."""
         level = self.config.control_range_snr_db
+        if level is None and self.fdm:
+            level = FDM_CONTROL_RANGE_SNR_DB
         if level is None:
             return self.in_range
         reach = in_radio_range(gain, self.p_max_w, self.noise_w, level)

@@ -15,8 +15,8 @@ current routes every period:
    already taken by another transmitter into one of its receivers must move (hard); one whose band
    is reused near a co-band receiver should move (soft: a co-band transmitter one or two hops from
    a receiver is the interferer an FDM plan keeps off the band). Reuse is weighted 2 for a
-   transmitter two hops upstream (t → j → i: i would hit j, one hop away) and 1 for a transmitter
-   into it or one of its own receivers (two hops away); it takes the free band with the least
+   transmitter two hops upstream or downstream (t → j → i: i would hit j; i → k → m: m would hit
+   k; one hop away) and 1 for a transmitter into it or one of its own receivers (two hops away); it takes the free band with the least
    reuse (its base band, then the lowest index, on a tie). On one chain the hop index mod K ≥ 3
    already meets both; where paths merge (two sources into one relay) the second source no longer
    lands on the relay's own band, and a relay two hops on avoids the sources' bands.
@@ -122,9 +122,10 @@ def assign_sub_bands(
 def _reuse_weights(i: int, band: np.ndarray, receivers: Mapping[int, set[int]], into: Mapping[int, list[int]],
                    placed: set[int], num_channels: int) -> list[int]:
     """Per band, how badly transmitter i would reuse it near a co-band receiver (placed nodes only):
-    2 for each transmitter two hops upstream (t → j → i: on t's band i hits j, one hop away), 1 for
-    each transmitter into i (j → i: j hits i's receivers two hops away) and for each of i's
-    receivers that transmits (i hits that receiver's receivers two hops away)."""
+    2 for each transmitter two hops upstream (t → j → i: on t's band i hits j, one hop away) and two
+    hops downstream (i → k → m: m hits k, which receives i), 1 for each transmitter into i (j → i: j
+    hits i's receivers two hops away) and for each of i's receivers that transmits (i hits that
+    receiver's receivers two hops away)."""
     weight = [0] * num_channels
     for j in into.get(i, []):
         if j in placed:
@@ -135,6 +136,9 @@ def _reuse_weights(i: int, band: np.ndarray, receivers: Mapping[int, set[int]], 
     for k in receivers[i]:
         if k in placed:
             weight[int(band[k])] += 1
+        for m in receivers.get(k, ()):
+            if m in placed and m != i:  # i → k → m: on m's band, m hits k, which receives i
+                weight[int(band[m])] += 2
     return weight
 
 

@@ -26,15 +26,15 @@ def test_values_are_the_own_log_sinr_less_the_interference_price_of_each_band():
     # plus 1e-3 leakage of the signal, band 2 noise plus 1e-12
     received = [NOISE + signal + 5e-12, NOISE + 1e-3 * signal, NOISE + 1e-12]
     # a link received by node 2 on band 2 with interference price 1e9 per W
-    value, decodes, allowed = _values(received, other_links=[(2, 2, 1e9)])
+    value, score, allowed = _values(received, other_links=[(2, 2, 1e9, 0.0)])
     own_i = [NOISE + 5e-12, NOISE, NOISE + 1e-12]  # the own contribution removed (ζ from band 0)
     harm = [0.0, 1e9 * 1e-3 * 1e-9 * 1e-2, 1e9 * 1e-9 * 1e-2]  # m·ζ(f, 2)·G(0→2)·p
     expected = [2.0 * math.log(signal / own_i[f]) - harm[f] for f in range(3)]
     assert value == pytest.approx(expected, rel=1e-12)
-    assert decodes.tolist() == [True, True, True] and allowed.all()
+    assert score.tolist() == [1.0, 1.0, 1.0] and allowed.all()  # own link decodes everywhere, nothing broken
     # band 1 is best by about ln(6) of own SINR over band 0: it switches in phase, not out of phase
-    assert choose_band(0, value, decodes, allowed, 2.0, in_phase=True).band == 1
-    assert choose_band(0, value, decodes, allowed, 2.0, in_phase=False).band == 0
+    assert choose_band(0, value, score, allowed, 2.0, in_phase=True).band == 1
+    assert choose_band(0, value, score, allowed, 2.0, in_phase=False).band == 0
 
 
 def test_a_band_another_in_link_of_the_receiver_uses_is_ruled_out_and_decoding_comes_first():
@@ -42,10 +42,22 @@ def test_a_band_another_in_link_of_the_receiver_uses_is_ruled_out_and_decoding_c
     # band 0 is crushed (SINR 0 dB), band 1 quiet but taken by another in-link of node 1, band 2
     # decodes at 13 dB: band 2 although the harm it does would make band 0 score higher on value
     received = [NOISE + signal + 1e-10, NOISE, NOISE + 4e-12]
-    value, decodes, allowed = _values(received, other_links=[(2, 2, 1e12)], busy={1: {1}})
-    assert decodes.tolist() == [False, True, True] and allowed.tolist() == [True, False, True]
+    value, score, allowed = _values(received, other_links=[(2, 2, 1e12, 0.0)], busy={1: {1}})
+    assert score.tolist() == [0.0, 1.0, 1.0] and allowed.tolist() == [True, False, True]
     assert value[0] > value[2]
-    assert choose_band(0, value, decodes, allowed, 2.0, in_phase=True).band == 2
+    assert choose_band(0, value, score, allowed, 2.0, in_phase=True).band == 2
+
+
+def test_a_band_that_would_break_a_neighbors_decoding_link_loses_its_point():
+    signal = 1e-10
+    # band 2 is the quietest for the own link, but node 2 receives a link on band 2 with room for
+    # 5e-12 W more, and this node would add G·p = 1e-9·1e-2 = 1e-11 there: band 2 scores 1 − 1 = 0;
+    # on band 1 it adds 1e-3 of that (1e-14, within the room), so band 1 keeps its point
+    received = [NOISE + signal + 5e-11, NOISE + 2e-12 + 1e-3 * signal, NOISE]
+    value, score, allowed = _values(received, other_links=[(2, 2, 0.0, 5e-12)])
+    assert score.tolist() == [0.0, 1.0, 0.0]
+    assert value[2] > value[1]
+    assert choose_band(0, value, score, allowed, 2.0, in_phase=True).band == 1
 
 
 def test_a_gain_under_the_hysteresis_keeps_the_band():
@@ -53,6 +65,6 @@ def test_a_gain_under_the_hysteresis_keeps_the_band():
     signal = 1e-10
     i0 = 1e-11
     received = [NOISE + signal + i0 - NOISE, NOISE + (i0 / 10 ** 0.05 - NOISE) + 1e-3 * signal, 1.0]
-    value, decodes, allowed = _values(received)
+    value, score, allowed = _values(received)
     assert value[1] - value[0] == pytest.approx(2.0 * 0.05 * math.log(10), rel=1e-9)
-    assert choose_band(0, value, decodes, allowed, 2.0, in_phase=True).band == 0
+    assert choose_band(0, value, score, allowed, 2.0, in_phase=True).band == 0

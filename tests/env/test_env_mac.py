@@ -95,7 +95,8 @@ def test_min_hop_routes_on_the_fdm_toy_keep_two_hop_reuse_off_the_band_and_deliv
 
 def test_the_control_range_delivers_messages_below_the_radio_range():
     """s3_fdm: S2 reaches R3 at a full-power SNR between 0 and 12 dB (by hand from the path loss), so
-    R3 hears S2's messages with a 0 dB control range and not with the default 12 dB radio range."""
+    R3 hears S2's messages with a 0 dB control range (the FDM world's default) and not with a control
+    range at the 12 dB radio range (random access's default)."""
     import math
 
     from swarm_env.radio.noise import noise_w
@@ -108,7 +109,7 @@ def test_the_control_range_delivers_messages_below_the_radio_range():
     snr_db = 10.0 - loss - ch.extra_attenuation_db - 10 * math.log10(noise_w(ch) * 1e3)
     assert 3.0 < snr_db < 12.0 - 2.0  # well inside the gap, whatever the 1 dB shadowing draws
     heard = {}
-    for level in (None, 0.0):
+    for level in (12.0, None, 0.0):
         env = swarm_env.parallel_env(sc, physics="kinematic", max_periods=4, message_size=4,
                                      control_range_snr_db=level)
         env.reset(seed=0)
@@ -118,7 +119,7 @@ def test_the_control_range_delivers_messages_below_the_radio_range():
         slots = list(obs["R3"]["L3_network"]["neighbor_id"])
         heard[level] = bool(obs["R3"]["messages"]["valid"][slots.index(s2)])
         env.close()
-    assert heard == {None: False, 0.0: True}
+    assert heard == {12.0: False, None: True, 0.0: True}
     from swarm_env.errors import SwarmEnvError
 
     with pytest.raises(SwarmEnvError, match="control_range_snr_db: got nan"):

@@ -76,6 +76,15 @@ def test_a_relay_two_hops_on_avoids_the_bands_it_would_hit_one_hop_away():
     assert band[[0, 2, 1]].tolist() == [0, 1, 2] and band[4] == 1
 
 
+def test_a_source_avoids_the_band_of_the_relay_two_hops_downstream():
+    # S1 → R1 → R2 → D1 (bands 0, 1, 2) and S2 → R1 → R2 → D1 → D2: S2 must leave band 0 (S1's, into
+    # R1). On band 2 R2 — R1's next hop, one hop from R1 — would hit R1 while it receives S2; on band 1
+    # S2 only hits R2 (which receives R1 on band 1) from two hops: band 1
+    table = _table((0, 2, 3, 4), (1, 2, 3, 4, 5))
+    band = assign_sub_bands(table, SRC, DST, 3)
+    assert band[[0, 2, 3]].tolist() == [0, 1, 2] and band[1] == 1
+
+
 def test_one_band_puts_everyone_on_it():
     table = _table((0, 2, 4), (1, 2, 5))
     assert assign_sub_bands(table, SRC, DST, 1).tolist() == [0] * 6
