@@ -16,8 +16,8 @@ current routes every period:
    is reused near a co-band receiver should move (soft: a co-band transmitter one or two hops from
    a receiver is the interferer an FDM plan keeps off the band). Reuse is weighted 2 for a
    transmitter two hops upstream or downstream (t → j → i: i would hit j; i → k → m: m would hit
-   k; one hop away) and 1 for a transmitter into it or one of its own receivers (two hops away); it takes the free band with the least
-   reuse (its base band, then the lowest index, on a tie). On one chain the hop index mod K ≥ 3
+   k; one hop away) and 1 for a transmitter into it or one of its own receivers (two hops away);
+   it takes the free band with the least reuse (its base band, then the lowest index, on a tie). On one chain the hop index mod K ≥ 3
    already meets both; where paths merge (two sources into one relay) the second source no longer
    lands on the relay's own band, and a relay two hops on avoids the sources' bands.
 
