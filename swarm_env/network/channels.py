@@ -17,9 +17,10 @@ current routes every period:
    a receiver is the interferer an FDM plan keeps off the band). Reuse is weighted 2 for a
    transmitter two hops upstream or downstream (t → j → i: i would hit j; i → k → m: m would hit
    k; one hop away) and 1 for a transmitter into it or one of its own receivers (two hops away);
-   it takes the free band with the least reuse (its base band, then the lowest index, on a tie). On one chain the hop index mod K ≥ 3
-   already meets both; where paths merge (two sources into one relay) the second source no longer
-   lands on the relay's own band, and a relay two hops on avoids the sources' bands.
+   it takes the free band with the least reuse (its base band, then the lowest index, on a tie).
+   On one chain the hop index mod K ≥ 3 already meets both; where paths merge (two sources into
+   one relay) the second source no longer lands on the relay's own band, and a relay two hops on
+   avoids the sources' bands.
 
 A transmitter has at most S receivers (one next hop per session) and a receiver at most S
 in-links, so with K ≥ S·(S − 1) + 1 sub-bands a free band always exists and the plan is
