@@ -99,8 +99,11 @@ BACKLOG_PRICE_OPTIONS = {"prices": "backlog", "rate_smoothing": 0.5}
 
 
 def default_directive(scenario: Scenario) -> Directive:
-    """``max_log_rate`` over the physical, network and transport layers, plus motion where a node may fly."""
+    """``max_log_rate`` over the physical, network and transport layers, plus motion where a node may
+    fly and the MAC layer (sub-bands) in the FDM world, where a band is a per-transmitter choice."""
     layers = ("physical", "network", "transport")
+    if scenario.channel.mac == "fdm":
+        layers = ("mac", *layers)
     if any(node.movable for node in scenario.nodes):
         layers = ("motion", *layers)
     return Directive(objective="max_log_rate", layers=layers)

@@ -33,10 +33,11 @@ DEFAULT_MESSAGE_SIZE = 8
 
 
 def default_layers(scenario: Scenario) -> tuple[str, ...]:
-    """The paper's directive layers: all four where some node may fly, else hold mode (no motion)."""
-    if any(node.movable for node in scenario.nodes):
-        return ("motion", "physical", "network", "transport")
-    return ("physical", "network", "transport")
+    """SwarmControl's default directive layers (`controllers.swarmcontrol.default_directive`): motion
+    where some node may fly, the MAC layer in the FDM world, physical, network and transport."""
+    from controllers.swarmcontrol import default_directive
+
+    return tuple(default_directive(scenario).layers)
 
 
 def build_scenario(spec: RunSpec) -> Scenario:

@@ -46,6 +46,8 @@ def test_session_stop_and_layers():
     assert sc.sessions[0].stop_s == 2.0 and sc.sessions[1].stop_s is None
     assert default_layers(sc) == ("physical", "network", "transport")  # s1: hold mode
     assert "motion" in default_layers(swarm_env.scenarios.get("s5"))  # s5: relays fly
+    # the FDM world: sub-bands are a per-transmitter choice, so SwarmControl opts in the MAC layer
+    assert default_layers(swarm_env.scenarios.get("s3_fdm")) == ("mac", "physical", "network", "transport")
     record = execute(RunSpec(study="t", scenario="s1", controller="best_response", seed=0, periods=5,
                              stop_session=0, stop_s=2.0, detail=True))
     active = np.array(record["detail"]["session_active"])
