@@ -30,8 +30,10 @@ from swarm_env.radio.noise import background_interference_w, noise_w, thermal_no
 from swarm_env.radio.obstacles import (
     PairLossCache,
     PyBulletObstacleScene,
+    SlabObstacleScene,
     points_in_boxes,
     resolve_obstacle_losses_db,
+    segment_box_crossings,
     segment_box_crossings_slab,
     validate_boxes,
 )
@@ -66,6 +68,7 @@ __all__ = [
     "PyBulletObstacleScene",
     "RadioModel",
     "RadioState",
+    "SlabObstacleScene",
     "background_interference_w",
     "bit_error_probability",
     "capacity_bps",
@@ -95,6 +98,7 @@ __all__ = [
     "received_power_per_channel_w",
     "reference_path_loss_db",
     "resolve_obstacle_losses_db",
+    "segment_box_crossings",
     "segment_box_crossings_slab",
     "shannon_capacity_bps",
     "signal_power_w",

@@ -5,7 +5,8 @@ reference solver. It composes the pure functions of the sibling modules (path lo
 shadowing/fading, noise, SINR, GMSK, capacity) and adds what only a stateful object can do:
 
 * frozen shadowing drawn at :meth:`reset`;
-* a private pybullet client with the static boxes, and a per-pair NLOS cache so that pairs whose
+* the static boxes in an exact slab-test scene (:class:`SlabObstacleScene`, the same crossings as
+  the reference :func:`segment_box_crossings_slab`), and a per-pair NLOS cache so that pairs whose
   endpoints did not move (by more than 1 mm, see :class:`PairLossCache`) are not re-cast;
 * a cache of the deterministic gain matrix, reused while no node moves (hold mode).
 
@@ -33,7 +34,7 @@ from swarm_env.radio.gmsk import gmsk_goodput_bps
 from swarm_env.radio.noise import noise_w
 from swarm_env.radio.obstacles import (
     PairLossCache,
-    PyBulletObstacleScene,
+    SlabObstacleScene,
     resolve_obstacle_losses_db,
     validate_boxes,
 )
@@ -96,10 +97,10 @@ class RadioModel:
         self.gap_linear = fit_gap(params).gap_linear
         self._base_gain = 10.0 ** (-distance_independent_loss_db(params) / 10.0)
         self._zeta = channel_leakage_matrix(params.num_channels, params.adjacent_channel_leakage)
-        self._scene: PyBulletObstacleScene | None = None
+        self._scene: SlabObstacleScene | None = None
         self._nlos: PairLossCache | None = None
         if box_min.shape[0]:
-            self._scene = PyBulletObstacleScene(box_min, box_max)
+            self._scene = SlabObstacleScene(box_min, box_max)
             self._nlos = PairLossCache(self._scene, self.obstacle_loss_db)
         if num_threads is None:
             num_threads = min(2, os.cpu_count() or 1)
@@ -131,7 +132,7 @@ class RadioModel:
         self._gain_cache = None
 
     def close(self) -> None:
-        """Release the private pybullet client and the worker threads."""
+        """Release the obstacle scene and the worker threads."""
         if self._scene is not None:
             self._scene.close()
         if self._pool is not None:
@@ -150,7 +151,7 @@ class RadioModel:
 
     @property
     def rays_cast(self) -> int:
-        """Total rays cast so far (0 without obstacles); lets callers see the cache working."""
+        """Total line-of-sight segments tested so far (0 without obstacles); lets callers see the cache working."""
         return 0 if self._scene is None else self._scene.rays_cast
 
     # ------------------------------------------------------------------ row blocks

@@ -4,11 +4,19 @@ A box counts for a segment when the segment passes through the box's *interior* 
 length: grazing a face, an edge or a corner, or ending exactly on a face, does not count. Each
 crossed box adds its own NLOS penalty once, however far the segment runs inside it.
 
-Two implementations, deliberately independent:
+Three implementations:
 
-* :class:`PyBulletObstacleScene` — what the radio model uses. A private ``p.DIRECT`` client that
-  holds only static box collision shapes (the flight simulation is a separate client). Facts of
-  pybullet 3.2.x it relies on, checked against the installed build:
+* :func:`segment_box_crossings_slab` — the textbook slab method in numpy, exact in floating point:
+  the reference the tests hold the others to.
+* :class:`SlabObstacleScene` (:func:`segment_box_crossings`, :meth:`SlabObstacleScene.pair_crossings`)
+  — what the radio model uses: the same decisions as the reference, bit for bit (the same rounded
+  operations on the same operands decide), but computed only for the segments whose bounding box
+  reaches into a box, and, for the N(N−1)/2 node pairs of a swarm, from per-node tables so that
+  the pairs every box rejects are never touched (the notes above :func:`segment_box_crossings`).
+* :class:`PyBulletObstacleScene` — the same question as batched multi-hit ray tests in a private
+  ``p.DIRECT`` client that holds only static box collision shapes (the flight simulation is a
+  separate client); the radio model used it before the fast slab test. Facts of pybullet 3.2.x it
+  relies on, checked against the installed build:
 
   - ``rayTestBatch(..., reportHitNumber=h)`` switches to an all-hits query and returns the h-th hit
     (in no particular order, one hit per convex body), or ``-1`` when the ray has fewer hits; so
@@ -22,17 +30,15 @@ Two implementations, deliberately independent:
   - boxes keep pybullet's default collision margin (0.001 m); decisions within ~1 mm of a box
     surface may therefore differ from the exact geometry.
 
-* :func:`segment_box_crossings_slab` — the textbook slab method in numpy, exact in floating point,
-  used by the tests as the reference (and usable where pybullet is unwanted).
-
-Both return the crossings as a sparse list of ``(segment index, box index)`` pairs, sorted and
+All return the crossings as a sparse list of ``(segment index, box index)`` pairs, sorted and
 unique, so counts and per-box losses follow from ``np.bincount``. pybullet is imported only when a
-scene is built, so the pure formulas of this package load without it.
+pybullet scene is built, so the pure formulas of this package load without it.
 """
 
 from __future__ import annotations
 
 import contextlib
+import itertools
 import weakref
 
 import numpy as np
@@ -152,6 +158,259 @@ def _sorted_unique_pairs(
     return (codes // num_boxes).astype(np.intp), (codes % num_boxes).astype(np.intp)
 
 
+# --------------------------------------------------------------------------- fast exact slab test
+#
+# The reference clips s(t) = a + t·d, d = b − a, against each slab lo < x < hi of each box. For a
+# given box, sort every endpoint of every axis into L (x <= lo), M (lo < x < hi) or R (x >= hi):
+#
+# * both endpoints in L (or both in R) on some axis: the reference rejects the box (its t values on
+#   that axis lie outside [0, 1] after rounding, by monotonicity of rounded subtraction and
+#   division), so these pairs are never computed;
+# * otherwise the entry bound on an axis is the start's slab face (lo for L, hi for R) and the exit
+#   bound is the end's; an endpoint in M has no face there, and the formula below gives it t = 0
+#   (start) or t = fl(d / d) = 1 (end), which is what the reference's max(0, ·) and min(1, ·) make
+#   of its own (negative, resp. >= 1) values for that face. So with
+#
+#       B(p) = lo if p <= lo, hi if p >= hi, else p        (per endpoint, axis and box)
+#       t_entry = fl(fl(B(a) − a) / d),   t_exit = fl(fl(B(b) − a) / d)
+#
+#   every t that decides is computed with the reference's own operations on the same operands
+#   (fl(lo − a) / d or fl(hi − a) / d), and max(0, t_entry...) < min(1, t_exit...) is its decision.
+#   An axis with d = 0 has both endpoints in M here (L–L and R–R are rejected): 0 / 0 gives NaN,
+#   which fmax / fmin skip, as the reference's ±inf for a segment inside that slab.
+#
+# For node pairs the codes, B(p) and fl(B(a) − a) are per node, so they are computed once per box
+# for all N nodes, and candidate pairs are enumerated region by region (27 code combinations per
+# box) without touching the pairs every box rejects.
+
+_LOW, _INSIDE, _HIGH = 0, 1, 2
+_COMBOS_PER_CHUNK = 1 << 16
+
+
+def _region_codes() -> np.ndarray:
+    """(27, 3) per-axis codes of each region id r = cx + 3·cy + 9·cz."""
+    r = np.arange(27)
+    return np.stack([r % 3, (r // 3) % 3, r // 9], axis=1)
+
+
+def _compatible_regions() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Region pairs (g <= h) that no axis rejects, and which axes they need (not both inside)."""
+    codes = _region_codes()
+    g, h = np.triu_indices(27)
+    cg, ch = codes[g], codes[h]
+    rejected = ((cg == ch) & (cg != _INSIDE)).any(axis=1)
+    needs_axis = ~((cg == _INSIDE) & (ch == _INSIDE))
+    keep = ~rejected
+    return g[keep], h[keep], needs_axis[keep]
+
+
+_PAIR_G, _PAIR_H, _PAIR_AXES = _compatible_regions()
+_INSIDE_REGION = 13  # all three axes inside the box
+
+
+def _slab_codes(points: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Per-axis L/M/R code (0/1/2) of points against one or several boxes (broadcasting)."""
+    return (points > lo).astype(np.int8) + (points >= hi)
+
+
+def _face_bounds(points: np.ndarray, codes: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """B(p): the slab face an endpoint sees (lo for L, hi for R), the point itself inside."""
+    return np.where(codes == _LOW, lo, np.where(codes == _HIGH, hi, points))
+
+
+def _clip_decisions(starts: list[np.ndarray], entry_num: list[np.ndarray], exit_bound: list[np.ndarray],
+                    ends: list[np.ndarray]) -> np.ndarray:
+    """The reference decision max(0, t_entry…) < min(1, t_exit…) over the given axes (see above)."""
+    t_enter = np.zeros(starts[0].shape[0])
+    t_exit = np.ones(starts[0].shape[0])
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        for a, num, bound, b in zip(starts, entry_num, exit_bound, ends, strict=True):
+            d = b - a
+            np.fmax(t_enter, num / d, out=t_enter)
+            np.fmin(t_exit, (bound - a) / d, out=t_exit)
+    return t_enter < t_exit
+
+
+def segment_box_crossings(
+    starts_m: ArrayLike, ends_m: ArrayLike, box_min_m: ArrayLike, box_max_m: ArrayLike
+) -> tuple[np.ndarray, np.ndarray]:
+    """The same crossings as :func:`segment_box_crossings_slab`, bit for bit, computed only for the
+    segments whose bounding box reaches into each box (see the notes above this function)."""
+    a = np.asarray(starts_m, dtype=np.float64).reshape(-1, 3)
+    b = np.asarray(ends_m, dtype=np.float64).reshape(-1, 3)
+    if a.shape != b.shape:
+        raise ValueError(f"starts_m and ends_m differ in shape: {a.shape} vs {b.shape}")
+    lo = np.asarray(box_min_m, dtype=np.float64).reshape(-1, 3)
+    hi = np.asarray(box_max_m, dtype=np.float64).reshape(-1, 3)
+    seg_parts: list[np.ndarray] = []
+    box_parts: list[np.ndarray] = []
+    for m in range(lo.shape[0]):
+        code_a = _slab_codes(a, lo[m], hi[m])
+        code_b = _slab_codes(b, lo[m], hi[m])
+        cand = np.flatnonzero(~((code_a == code_b) & (code_a != _INSIDE)).any(axis=1))
+        if not cand.size:
+            continue
+        ca, cb, sa, sb = code_a[cand], code_b[cand], a[cand], b[cand]
+        axes = range(3)
+        bound_a = _face_bounds(sa, ca, lo[m], hi[m])
+        bound_b = _face_bounds(sb, cb, lo[m], hi[m])
+        hit = _clip_decisions([sa[:, k] for k in axes], [bound_a[:, k] - sa[:, k] for k in axes],
+                              [bound_b[:, k] for k in axes], [sb[:, k] for k in axes])
+        seg_parts.append(cand[hit])
+        box_parts.append(np.full(seg_parts[-1].shape, m, dtype=np.intp))
+    return _sorted_unique_pairs(seg_parts, box_parts, max(lo.shape[0], 1))
+
+
+class SlabObstacleScene:
+    """Static boxes queried with the exact slab test: the same answers as
+    :func:`segment_box_crossings_slab`, fast for the N(N−1)/2 node pairs of a swarm (see
+    :meth:`pair_crossings`). Same interface as :class:`PyBulletObstacleScene` (``crossings``,
+    ``close``, ``rays_cast``: here the number of segments tested), and needs no pybullet."""
+
+    def __init__(self, box_min_m: ArrayLike, box_max_m: ArrayLike) -> None:
+        self.box_min_m, self.box_max_m, _ = validate_boxes(box_min_m, box_max_m)
+        self.num_boxes = self.box_min_m.shape[0]
+        self.rays_cast = 0  # segments tested so far, for tests and benchmarks
+
+    def close(self) -> None:
+        """Nothing to release (kept for the interface of the pybullet scene)."""
+
+    def __enter__(self) -> SlabObstacleScene:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def crossings(self, starts_m: ArrayLike, ends_m: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        """Every (segment, box) pair where the segment crosses the box, sorted and unique."""
+        seg, box = segment_box_crossings(starts_m, ends_m, self.box_min_m, self.box_max_m)
+        self.rays_cast += np.asarray(starts_m).reshape(-1, 3).shape[0]
+        return seg, box
+
+    def pair_crossings(
+        self, positions_m: ArrayLike, moved: ArrayLike | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Crossings of the segments between node pairs i < j (from i to j, as the reference takes
+        ``positions[rows]`` to ``positions[cols]`` of ``np.triu_indices``), only for pairs with a
+        node in ``moved`` (default: all). Returns (i, j, box) arrays sorted by box; a pair appears
+        once per box it crosses."""
+        pos = np.asarray(positions_m, dtype=np.float64).reshape(-1, 3)
+        n = pos.shape[0]
+        moved_mask = np.ones(n, dtype=bool) if moved is None else np.asarray(moved, dtype=bool).reshape(n)
+        num_moved = int(np.count_nonzero(moved_mask))
+        self.rays_cast += num_moved * (n - num_moved) + num_moved * (num_moved - 1) // 2
+        empty = np.zeros(0, dtype=np.intp)
+        if self.num_boxes == 0 or num_moved == 0 or n < 2:
+            return empty, empty, empty
+        i_parts, j_parts, box_parts = [], [], []
+        for rows, cols, boxes in _pair_candidates_hits(pos, moved_mask, self.box_min_m, self.box_max_m):
+            i_parts.append(rows)
+            j_parts.append(cols)
+            box_parts.append(boxes)
+        if not i_parts:
+            return empty, empty, empty
+        rows, cols, boxes = np.concatenate(i_parts), np.concatenate(j_parts), np.concatenate(box_parts)
+        order = np.argsort(boxes, kind="stable")
+        return rows[order], cols[order], boxes[order]
+
+
+def _pair_candidates_hits(pos: np.ndarray, moved: np.ndarray, lo: np.ndarray, hi: np.ndarray):
+    """Yield (i, j, box) hit arrays of the node pairs with a moved node, box group by box group."""
+    n, num_boxes = pos.shape[0], lo.shape[0]
+    codes = _slab_codes(pos[None, :, :], lo[:, None, :], hi[:, None, :])  # (M, N, 3)
+    bounds = _face_bounds(pos[None, :, :], codes, lo[:, None, :], hi[:, None, :])  # (M, N, 3)
+    entry_num = bounds - pos[None, :, :]  # fl(B(a) − a): 0 inside
+    # tables indexed by flat id m·N + node
+    pos_flat = [np.tile(pos[:, k], num_boxes) for k in range(3)]
+    entry_flat = [entry_num[:, :, k].ravel() for k in range(3)]
+    bound_flat = [bounds[:, :, k].ravel() for k in range(3)]
+    region = (codes[:, :, 0] + 3 * codes[:, :, 1] + 9 * codes[:, :, 2]).astype(np.int64)  # (M, N)
+    # within a box, nodes sorted by region, moved ones first in each region
+    key = 2 * region + (~moved)[None, :]
+    order = np.argsort(key, axis=1, kind="stable")
+    order_flat = (order + (np.arange(num_boxes) * n)[:, None]).ravel()
+    counts = np.bincount((key + 54 * np.arange(num_boxes)[:, None]).ravel(), minlength=54 * num_boxes)
+    counts = counts.reshape(num_boxes, 54)
+    offsets = np.concatenate([np.zeros((num_boxes, 1), dtype=np.int64), np.cumsum(counts, axis=1)[:, :-1]], axis=1)
+    offsets += (np.arange(num_boxes) * n)[:, None]
+    # an axis no node leaves (every code inside) never decides for that box
+    box_axes = (codes != _INSIDE).any(axis=1)  # (M, 3)
+    # sub-blocks (rows × columns of the region-sorted order) that hold every candidate pair once:
+    # g < h: moved(g) × all(h) and static(g) × moved(h); g = h (inside the box): moved × static,
+    # and moved × moved (upper triangle, below)
+    g, h, pair_axes = _PAIR_G, _PAIR_H, _PAIR_AXES
+    boxes = np.repeat(np.arange(num_boxes), g.size)
+    gg, hh = np.tile(g, num_boxes), np.tile(h, num_boxes)
+    axes = np.tile(pair_axes, (num_boxes, 1)) & box_axes[boxes]
+    c_mov_g, c_sta_g = counts[boxes, 2 * gg], counts[boxes, 2 * gg + 1]
+    c_mov_h, c_sta_h = counts[boxes, 2 * hh], counts[boxes, 2 * hh + 1]
+    o_mov_g, o_mov_h = offsets[boxes, 2 * gg], offsets[boxes, 2 * hh]
+    distinct = gg != hh
+    row_start = np.concatenate([o_mov_g, o_mov_g + c_mov_g])
+    row_count = np.concatenate([c_mov_g, c_sta_g])
+    col_start = np.concatenate([np.where(distinct, o_mov_h, o_mov_h + c_mov_h), o_mov_h])
+    col_count = np.concatenate([np.where(distinct, c_mov_h + c_sta_h, c_sta_h), c_mov_h])
+    col_count[row_count.size // 2:] *= distinct  # static(g) × moved(g) is moved × static again
+    sub_axes = np.concatenate([axes, axes])
+    sub_box = np.concatenate([boxes, boxes])
+    live = (row_count * col_count) > 0
+    # moved × moved inside a box: the upper triangle of each box's inside group
+    inside = np.flatnonzero(counts[:, 2 * _INSIDE_REGION] >= 2)
+    tri_i, tri_j, tri_m = [], [], []
+    for m in inside.tolist():
+        start, count = offsets[m, 2 * _INSIDE_REGION], counts[m, 2 * _INSIDE_REGION]
+        u, v = np.triu_indices(int(count), k=1)
+        tri_i.append(order_flat[start + u])
+        tri_j.append(order_flat[start + v])
+        tri_m.append(np.full(u.size, m))
+    if tri_i:
+        ti, tj = np.concatenate(tri_i), np.concatenate(tri_j)
+        yield from _decide(np.minimum(ti, tj), np.maximum(ti, tj), np.concatenate(tri_m), np.ones(3, dtype=bool),
+                           pos_flat, entry_flat, bound_flat, n)
+    # one pass per set of deciding axes (typically one or two sets), chunked by rows
+    axis_sets, axis_set_of = np.unique(sub_axes[live], axis=0, return_inverse=True)
+    live_idx = np.flatnonzero(live)
+    for set_id, axis_set in enumerate(axis_sets):
+        idx = live_idx[axis_set_of.reshape(-1) == set_id]
+        yield from _enumerate_and_decide(row_start[idx], row_count[idx], col_start[idx], col_count[idx],
+                                         sub_box[idx], axis_set, order_flat, pos_flat, entry_flat, bound_flat, n)
+
+
+def _enumerate_and_decide(row_start, row_count, col_start, col_count, sub_box, axis_set, order_flat,
+                          pos_flat, entry_flat, bound_flat, n):
+    # one entry per row of every sub-block: its node and its columns
+    row_sub = np.repeat(np.arange(row_start.size), row_count)
+    first_row = np.cumsum(row_count) - row_count
+    row_node = order_flat[row_start[row_sub] + np.arange(row_sub.size) - first_row[row_sub]]
+    row_cols = col_count[row_sub]
+    row_col_start = col_start[row_sub]
+    row_box = sub_box[row_sub]
+    combos_before = np.concatenate([[0], np.cumsum(row_cols)])
+    begin = 0
+    while begin < row_sub.size:
+        stop = int(np.searchsorted(combos_before, combos_before[begin] + _COMBOS_PER_CHUNK, side="right")) - 1
+        stop = min(max(stop, begin + 1), row_sub.size)
+        cols = row_cols[begin:stop]
+        first = combos_before[begin:stop] - combos_before[begin]
+        total = int(combos_before[stop] - combos_before[begin])
+        node_i = np.repeat(row_node[begin:stop], cols)
+        node_j = order_flat[np.repeat(row_col_start[begin:stop] - first, cols) + np.arange(total)]
+        yield from _decide(np.minimum(node_i, node_j), np.maximum(node_i, node_j),
+                           np.repeat(row_box[begin:stop], cols), axis_set, pos_flat, entry_flat, bound_flat, n)
+        begin = stop
+
+
+def _decide(s, e, box, axis_set, pos_flat, entry_flat, bound_flat, n):
+    axes = np.flatnonzero(axis_set).tolist()
+    if not axes:  # both endpoints inside the box on every axis
+        hit = np.ones(s.shape[0], dtype=bool)
+    else:
+        hit = _clip_decisions([pos_flat[k][s] for k in axes], [entry_flat[k][s] for k in axes],
+                              [bound_flat[k][e] for k in axes], [pos_flat[k][e] for k in axes])
+    s, e = s[hit], e[hit]
+    yield s - box[hit] * n, e - box[hit] * n, box[hit]
+
+
 class PyBulletObstacleScene:
     """Static boxes in a private pybullet DIRECT client, queried with batched multi-hit ray tests."""
 
@@ -265,13 +524,17 @@ class PairLossCache:
     """(N, N) NLOS loss in dB between node pairs, re-cast only for pairs whose endpoints moved.
 
     Nodes in hold mode keep their position, so after the first update only the rows and columns of
-    moving nodes cost ray casts; without boxes nothing is ever cast. A node counts as moved when it
-    is more than ``tolerance_m`` (per axis) from where its pairs were last cast — by default 1 mm,
-    the resolution of pybullet's collision margin, so that hover jitter of a flight simulation does
-    not force re-casts; 0 re-casts on any change.
+    moving nodes are cast; without boxes nothing is ever cast. A node counts as moved when it is more
+    than ``tolerance_m`` (per axis) from where its pairs were last cast — by default 1 mm, so that
+    hover jitter of a flight simulation does not force re-casts; 0 re-casts on any change.
+
+    ``scene`` is a :class:`SlabObstacleScene` (exact; what the radio model uses) or a
+    :class:`PyBulletObstacleScene`. Each pair's loss is the sum of its crossed boxes' losses, added
+    in box order.
     """
 
-    def __init__(self, scene: PyBulletObstacleScene, box_loss_db: np.ndarray, tolerance_m: float = 1e-3) -> None:
+    def __init__(self, scene: SlabObstacleScene | PyBulletObstacleScene, box_loss_db: np.ndarray,
+                 tolerance_m: float = 1e-3) -> None:
         if not tolerance_m >= 0.0:
             raise ValueError(f"tolerance_m must be >= 0; got {tolerance_m}")
         self.scene = scene
@@ -287,7 +550,7 @@ class PairLossCache:
         n = pos.shape[0]
         if self._positions_m is None or self._positions_m.shape != pos.shape:
             self._loss_db = np.zeros((n, n))
-            self._pairs = np.triu_indices(n, k=1)
+            self._pairs = None
             self._positions_m = pos.copy()
             moved = np.ones(n, dtype=bool)
         else:
@@ -295,6 +558,31 @@ class PairLossCache:
             if not moved.any():
                 return self._loss_db, False
             self._positions_m[moved] = pos[moved]
+        if not isinstance(self.scene, SlabObstacleScene):
+            return self._update_by_segments(pos, moved)
+        every = bool(moved.all())
+        rows, cols, boxes = self.scene.pair_crossings(pos, None if every else moved)
+        loss = self._loss_db
+        before = None if every else loss[moved]
+        if every:
+            loss.fill(0.0)
+        else:
+            loss[moved, :] = 0.0
+            loss[:, moved] = 0.0
+        # boxes come sorted, and a pair crosses a box at most once: add box by box
+        edges = np.searchsorted(boxes, np.arange(self.box_loss_db.shape[0] + 1))
+        for m, (begin, end) in enumerate(itertools.pairwise(edges.tolist())):
+            if end > begin:
+                i, j = rows[begin:end], cols[begin:end]
+                loss[i, j] += self.box_loss_db[m]
+                loss[j, i] += self.box_loss_db[m]
+        return loss, every or not np.array_equal(before, loss[moved])
+
+    def _update_by_segments(self, pos: np.ndarray, moved: np.ndarray) -> tuple[np.ndarray, bool]:
+        """The same for a scene that only answers ``crossings(starts, ends)`` (pybullet's)."""
+        n = pos.shape[0]
+        if self._pairs is None:
+            self._pairs = np.triu_indices(n, k=1)
         rows, cols = self._pairs
         if not moved.all():
             redo = moved[rows] | moved[cols]

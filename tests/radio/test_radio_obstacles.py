@@ -10,7 +10,9 @@ from swarm_env.radio import (
     ChannelParams,
     PyBulletObstacleScene,
     RadioModel,
+    SlabObstacleScene,
     path_loss_db,
+    segment_box_crossings,
     segment_box_crossings_slab,
     validate_boxes,
 )
@@ -57,6 +59,96 @@ def test_single_box_hand_counts_both_implementations(one_box_scene: PyBulletObst
     expected = np.array([c[2] for c in SINGLE_BOX_CASES])
     np.testing.assert_array_equal(_counts(segment_box_crossings_slab(starts, ends, BOX_MIN, BOX_MAX), 16), expected)
     np.testing.assert_array_equal(_counts(one_box_scene.crossings(starts, ends), 16), expected)
+
+
+def test_single_box_hand_counts_fast_slab() -> None:
+    starts = np.array([c[0] for c in SINGLE_BOX_CASES], dtype=float)
+    ends = np.array([c[1] for c in SINGLE_BOX_CASES], dtype=float)
+    expected = np.array([c[2] for c in SINGLE_BOX_CASES])
+    np.testing.assert_array_equal(_counts(segment_box_crossings(starts, ends, BOX_MIN, BOX_MAX), 16), expected)
+
+
+def _grazing_segments(rng: np.random.Generator, count: int, lo: np.ndarray, hi: np.ndarray) -> tuple:
+    """Random segments, a third of them built to touch faces, edges and corners exactly."""
+    starts = rng.uniform(-5.0, 35.0, (count, 3))
+    ends = rng.uniform(-5.0, 35.0, (count, 3))
+    k = count // 10
+    ends[:k] = starts[:k]  # points, some of them inside boxes
+    ends[k:2 * k] = starts[k:2 * k] + rng.normal(0.0, 0.3, (k, 3))  # short segments
+    # endpoints on a 0.5 m lattice, the boxes' lattice: exact face, edge and corner contacts
+    starts[2 * k:4 * k] = rng.integers(-2, 70, (2 * k, 3)) * 0.5
+    ends[2 * k:4 * k] = rng.integers(-2, 70, (2 * k, 3)) * 0.5
+    # one coordinate pinned to a face of a random box (segments in a face's plane, or ending on it)
+    boxes = rng.integers(0, lo.shape[0], k)
+    axis = rng.integers(0, 3, k)
+    face = np.where(rng.random(k) < 0.5, lo[boxes, axis], hi[boxes, axis])
+    rows = np.arange(4 * k, 5 * k)
+    starts[rows, axis] = face
+    ends[rows[: k // 2], axis[: k // 2]] = face[: k // 2]
+    # endpoints one ulp either side of a face
+    rows = np.arange(5 * k, 6 * k)
+    starts[rows, axis] = np.nextafter(face, np.where(rng.random(k) < 0.5, np.inf, -np.inf))
+    ends[rows, axis] = np.nextafter(face, np.where(rng.random(k) < 0.5, np.inf, -np.inf))
+    return starts, ends
+
+
+def test_fast_slab_equals_reference_on_10000_segments() -> None:
+    rng = np.random.default_rng(11)
+    centres = rng.integers(0, 60, (20, 3)) * 0.5
+    half = rng.integers(2, 16, (20, 3)) * 0.5
+    lo, hi = centres - half, centres + half
+    starts, ends = _grazing_segments(rng, 10_000, lo, hi)
+    with np.errstate(over="ignore"):  # a subnormal direction (ulps beside the face 0) sends t to ±inf
+        reference = segment_box_crossings_slab(starts, ends, lo, hi)
+        grown = set(zip(*segment_box_crossings_slab(starts, ends, lo - 1e-9, hi + 1e-9), strict=True))
+        shrunk = set(zip(*segment_box_crossings_slab(starts, ends, lo + 1e-9, hi - 1e-9), strict=True))
+    fast = segment_box_crossings(starts, ends, lo, hi)
+    assert reference[0].size > 5_000  # many crossings, several per segment
+    assert len(grown - shrunk) > 500  # and many exact contacts with faces, edges and corners
+    np.testing.assert_array_equal(fast[0], reference[0])
+    np.testing.assert_array_equal(fast[1], reference[1])
+    with SlabObstacleScene(lo, hi) as scene:
+        seg, box = scene.crossings(starts, ends)
+        assert scene.rays_cast == 10_000
+    np.testing.assert_array_equal(seg, reference[0])
+    np.testing.assert_array_equal(box, reference[1])
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_pair_crossings_equal_reference(seed: int) -> None:
+    # node pairs i < j cast from i to j (the reference's orientation), all pairs or those with a
+    # moved node; lattice coordinates put nodes on faces, edges and corners, and inside boxes
+    rng = np.random.default_rng(seed)
+    n, m = int(rng.integers(2, 80)), int(rng.integers(1, 10))
+    pos = rng.integers(0, 12, (n, 3)) * 0.5 if seed % 2 else rng.uniform(0.0, 6.0, (n, 3))
+    centres, half = rng.integers(0, 12, (m, 3)) * 0.5, rng.integers(1, 6, (m, 3)) * 0.5
+    lo, hi = centres - half, centres + half
+    moved = None if seed % 3 == 0 else rng.random(n) < 0.3
+    rows, cols = np.triu_indices(n, k=1)
+    if moved is not None:
+        keep = moved[rows] | moved[cols]
+        rows, cols = rows[keep], cols[keep]
+    seg, box = segment_box_crossings_slab(pos[rows], pos[cols], lo, hi)
+    expected = sorted(zip(rows[seg].tolist(), cols[seg].tolist(), box.tolist(), strict=True))
+    with SlabObstacleScene(lo, hi) as scene:
+        i, j, b = scene.pair_crossings(pos, moved)
+        assert scene.rays_cast == rows.size
+    assert np.all(np.diff(b) >= 0)  # sorted by box
+    assert sorted(zip(i.tolist(), j.tolist(), b.tolist(), strict=True)) == expected
+
+
+def test_pair_crossings_of_a_large_swarm_equal_reference() -> None:
+    rng = np.random.default_rng(5)
+    pos = np.column_stack([rng.uniform(0.0, 100.0, (300, 2)), rng.uniform(8.0, 12.0, 300)])
+    centres = np.column_stack([rng.uniform(0.0, 100.0, (20, 2)), rng.uniform(4.0, 16.0, 20)])
+    half = rng.uniform(1.0, 8.0, (20, 3))
+    lo, hi = centres - half, centres + half
+    rows, cols = np.triu_indices(300, k=1)
+    seg, box = segment_box_crossings_slab(pos[rows], pos[cols], lo, hi)
+    i, j, b = SlabObstacleScene(lo, hi).pair_crossings(pos)
+    assert len(i) == len(seg) > 1000
+    assert set(zip(i.tolist(), j.tolist(), b.tolist(), strict=True)) == set(
+        zip(rows[seg].tolist(), cols[seg].tolist(), box.tolist(), strict=True))
 
 
 def test_edge_contact_is_exact_in_the_slab_reference() -> None:
