@@ -46,27 +46,34 @@ def nonnegative_array(
     *,
     allow_inf: bool = False,
     cls: type[SwarmEnvError] = SwarmEnvError,
+    copy: bool = True,
 ) -> np.ndarray:
-    """A float64 copy of ``values`` broadcast to ``shape``; entries finite (or +inf) and >= 0."""
+    """A float64 copy of ``values`` broadcast to ``shape``; entries finite (or +inf) and >= 0.
+
+    ``copy=False``: a read-only broadcast view instead, for inputs that are only read.
+    """
     arr = np.asarray(values, dtype=float)
     try:
-        arr = np.broadcast_to(arr, shape).copy()
+        view = np.broadcast_to(arr, shape)
     except ValueError:
         raise field_error(f"{field}.shape", arr.shape, f"{shape} or broadcastable to it", cls) from None
-    ok = (arr >= 0) & (np.isfinite(arr) | (allow_inf & np.isposinf(arr)))
-    if not ok.all():
+    # min >= 0 fails on NaN and on negative numbers, max < inf on infinities: two reductions, no
+    # temporaries; the first bad entry is looked for only when there is one
+    if arr.size and not (arr.min() >= 0 and (allow_inf or arr.max() < np.inf)):
+        ok = (view >= 0) & (np.isfinite(view) | (allow_inf & np.isposinf(view)))
         where = tuple(int(v) for v in np.argwhere(~ok)[0])
         allowed = "a number >= 0 (inf allowed)" if allow_inf else "a finite number >= 0"
-        raise field_error(_entry(field, where), float(arr[where]), allowed, cls)
-    return arr
+        raise field_error(_entry(field, where), float(view[where]), allowed, cls)
+    return view.copy() if copy else view
 
 
-def square_matrix(values: ArrayLike, field: str, cls: type[SwarmEnvError] = SwarmEnvError) -> np.ndarray:
-    """A float64 (N, N) copy of ``values``."""
+def square_matrix(values: ArrayLike, field: str, cls: type[SwarmEnvError] = SwarmEnvError,
+                  *, copy: bool = True) -> np.ndarray:
+    """A float64 (N, N) copy of ``values`` (``copy=False``: ``values`` itself where it is float64)."""
     arr = np.asarray(values, dtype=float)
     if arr.ndim != 2 or arr.shape[0] != arr.shape[1]:
         raise field_error(f"{field}.shape", arr.shape, "a square (N, N) matrix", cls)
-    return arr.copy()
+    return arr.copy() if copy else arr
 
 
 def _entry(field: str, where: tuple[int, ...]) -> str:

@@ -123,9 +123,9 @@ def advance_flow(
     ``airtime_cap`` (N,), optional: the most airtime each radio may use this period (a MAC's attempt
     limit, e.g. `swarm_env.network.mac.backoff_cap`); default 1 everywhere.
     """
-    link_rate = square_matrix(link_rate_bps, "link_rate_bps")
+    link_rate = square_matrix(link_rate_bps, "link_rate_bps", copy=False)
     n = link_rate.shape[0]
-    link_rate = nonnegative_array(link_rate, (n, n), "link_rate_bps")
+    link_rate = nonnegative_array(link_rate, (n, n), "link_rate_bps", copy=False)
     queues_in = np.asarray(queues_bits, dtype=float)
     if queues_in.ndim != 2 or queues_in.shape[1] != n:
         allowed = f"(S, {n}) = (sessions, nodes)"
@@ -144,7 +144,7 @@ def advance_flow(
     active = np.asarray(session_active)
     if active.shape != (s_count,) or active.dtype != bool:
         raise field_error("session_active", active, f"a bool array of shape ({s_count},)", SwarmEnvError)
-    buffer = nonnegative_array(buffer_bits, (s_count, n), "buffer_bits", allow_inf=True)
+    buffer = nonnegative_array(buffer_bits, (s_count, n), "buffer_bits", allow_inf=True, copy=False)
     if isinstance(dt_s, bool) or not isinstance(dt_s, (int, float, np.integer, np.floating)) or not (
         np.isfinite(dt_s) and dt_s > 0
     ):
@@ -169,15 +169,12 @@ def advance_flow(
         nonnegative_array(airtime_cap, (n,), "airtime_cap"), 0.0, 1.0)
 
     # What each queue can do this period: its link, that link's rate, and its weight for the radio.
-    forwards = routable_mask(table, dst)
-    forwards[s_idx, dst] = False
+    forwards = _forwarding_mask(table, dst)
     hop = np.where(forwards, table, 0)
-    rate = np.where(forwards, link_rate[np.arange(n)[None, :], hop], 0.0)  # (S, N) bit/s
+    rate = np.where(forwards, np.take(link_rate.ravel(), hop + np.arange(n) * n), 0.0)  # (S, N) bit/s
     can_send = rate >= MIN_LINK_RATE_BPS
     rate = np.where(can_send, rate, 0.0)
     tau_s = dt_s / n_substeps
-    capacity_bits = rate * tau_s  # per sub-step at full airtime
-    safe_capacity_bits = np.where(can_send, capacity_bits, 1.0)
     offered_now_bps = np.where(active, offered, 0.0)
     injected_bits = offered_now_bps * tau_s  # (S,) per sub-step
     if airtime_rule == "proportional":
@@ -185,32 +182,9 @@ def advance_flow(
         weight = np.where(can_send, offered_now_bps[:, None] / np.where(can_send, rate, 1.0), 0.0)
     else:
         weight = can_send.astype(float)
-    arrival_index = (s_idx[:, None] * n + hop).ravel()
-
-    offered_bits = np.zeros(s_count)
-    delivered = np.zeros(s_count)
-    transmitted = np.zeros((s_count, n))
-    dropped = np.zeros((s_count, n))
-    airtime_sum = np.zeros((s_count, n))
-    for _ in range(n_substeps):
-        queues[s_idx, src] += injected_bits
-        offered_bits += injected_bits
-        need = np.where(can_send, queues / safe_capacity_bits, 0.0)
-        share = weighted_max_min_share(need.T, weight.T, cap).T
-        # A queue granted its whole need empties exactly, so no floating-point dust is left over.
-        # Nothing moves without airtime, even a subnormal backlog whose need rounds to 0.
-        send = np.where(can_send & (share > 0) & (share >= need), queues, share * capacity_bits)
-        queues -= send
-        arrivals = np.bincount(arrival_index, weights=send.ravel(), minlength=s_count * n).reshape(s_count, n)
-        delivered += arrivals[s_idx, dst]
-        arrivals[s_idx, dst] = 0.0
-        queues += arrivals
-        excess = np.maximum(queues - buffer, 0.0)
-        queues = np.where(excess > 0, buffer, queues)
-        dropped += excess
-        transmitted += send
-        airtime_sum += share
-
+    queues, transmitted, dropped, airtime_sum, offered_bits, delivered = _substeps(
+        queues, hop, can_send, rate, tau_s, weight, injected_bits, src, dst, buffer, cap, n_substeps,
+    )
     airtime_by_session = airtime_sum / n_substeps
     link_carried = np.bincount(
         (np.arange(n)[None, :] * n + hop).ravel(), weights=transmitted.ravel(), minlength=n * n
@@ -226,6 +200,122 @@ def advance_flow(
         link_carried_bits=_frozen(link_carried),
         dt_s=float(dt_s),
     )
+
+
+# the last table's forwarding mask: the env calls advance_flow up to three times a period on one table
+_LAST_FORWARDING: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+
+def _forwarding_mask(table: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """(S, N) bool: i forwards session s (the table leads from i to the destination; not the destination)."""
+    global _LAST_FORWARDING
+    last = _LAST_FORWARDING
+    if last is not None and np.array_equal(last[0], table) and np.array_equal(last[1], dst):
+        return last[2]
+    forwards = routable_mask(table, dst)
+    forwards[np.arange(dst.size), dst] = False
+    forwards.setflags(write=False)
+    _LAST_FORWARDING = (table.copy(), dst.copy(), forwards)
+    return forwards
+
+
+def _substeps(queues, hop, can_send, rate, tau_s, weight, injected_bits, src, dst, buffer, cap, n_substeps):
+    """The sub-step loop of `advance_flow` on the queues that can hold bits this period.
+
+    Only (session, node) queues that start non-empty, a session's source and destination, and the
+    queues their links lead to (transitively) can hold bits this period; every other queue stays
+    empty, sends nothing and gets no airtime. So the loop runs on that set ``U`` alone, in (s, i)
+    order, and computes for it exactly what the loop over all (S, N) queues computes: the same
+    operations on the same operands. The radio's water-fill needs sums over a node's sessions; they
+    are taken in session order, like the reduction over the (N, S) view of the full loop (a running
+    sum: the empty queues outside ``U`` add only zeros). A row's largest weight (the water-fill's
+    scale) is taken over all of its queues, in ``U`` or not.
+    """
+    s_count, n = queues.shape
+    s_idx = np.arange(s_count)
+    flat_src, flat_dst = s_idx * n + src, s_idx * n + dst
+    flat_next = (s_idx[:, None] * n + hop).ravel()
+    sends = can_send.ravel()
+    member = (queues > 0).ravel()
+    member[flat_src] = True
+    member[flat_dst] = True
+    frontier = np.flatnonzero(member)
+    while frontier.size:
+        nxt = flat_next[frontier[sends[frontier]]]
+        frontier = np.unique(nxt[~member[nxt]])
+        member[frontier] = True
+    members = np.flatnonzero(member)  # U, in (s, i) order
+    size = members.size
+    position = np.full(s_count * n + 1, size, dtype=np.int64)  # flat index -> position in U (size: none)
+    position[members] = np.arange(size)
+    node = members % n
+    can = sends[members]
+    cap_bits = rate.ravel()[members] * tau_s  # per sub-step at full airtime
+    safe_cap_bits = np.where(can, cap_bits, 1.0)
+    buffer_u = buffer.ravel()[members]
+    # the water-fill's weights, scaled to each node's largest weight over all its sessions
+    w_max = weight.max(axis=0) if s_count else np.zeros(n)
+    weight_u = weight.ravel()[members]
+    scaled = np.divide(weight_u, w_max[node], out=np.zeros(size), where=w_max[node] > 0)
+    target = np.where(can, position[flat_next[members]], size)  # where sent bits arrive (size: nowhere)
+    src_pos, dst_pos = position[flat_src], position[flat_dst]
+    q = queues.ravel()[members]
+    offered_bits = np.zeros(s_count)
+    delivered = np.zeros(s_count)
+    sent_u = np.zeros(size)
+    dropped_u = np.zeros(size)
+    airtime_u = np.zeros(size)
+    for _ in range(n_substeps):
+        q[src_pos] += injected_bits
+        offered_bits += injected_bits
+        need = np.where(can, q / safe_cap_bits, 0.0)
+        share = _entry_max_min_share(need, scaled, node, cap, n, s_count)
+        send = np.where(can & (share > 0) & (share >= need), q, share * cap_bits)
+        q -= send
+        arrivals = np.bincount(target, weights=send, minlength=size + 1)
+        delivered += arrivals[dst_pos]
+        arrivals[dst_pos] = 0.0
+        q += arrivals[:size]
+        excess = np.maximum(q - buffer_u, 0.0)
+        q = np.where(excess > 0, buffer_u, q)
+        dropped_u += excess
+        sent_u += send
+        airtime_u += share
+
+    def full(values: np.ndarray, initial: np.ndarray | None = None) -> np.ndarray:
+        out = np.zeros(s_count * n) if initial is None else initial.ravel().copy()
+        out[members] = values
+        return out.reshape(s_count, n)
+
+    return full(q, queues), full(sent_u), full(dropped_u), full(airtime_u), offered_bits, delivered
+
+
+def _entry_max_min_share(need, scaled, node, cap, n, s_count):
+    """`weighted_max_min_share` of the (N, S) need matrix, for the queues listed in (s, i) order with
+    their nodes: ``scaled`` is each weight over its node's largest (the first water-fill's weights)."""
+    share = _entry_water_fill(need, scaled, node, cap, n, s_count)
+    leftover = np.maximum(cap - np.bincount(node, weights=share, minlength=n), 0.0)
+    residual = need - share
+    # the second pass weighs every queue that still needs airtime equally (scaled: 1)
+    return share + _entry_water_fill(residual, (residual > 0).astype(float), node, leftover, n, s_count)
+
+
+def _entry_water_fill(need, w, node, capacity, n, s_count):
+    """`_water_fill` on the listed queues; per-node sums run in session order (``np.bincount``)."""
+    share = np.zeros_like(need)
+    open_ = (w > 0) & (need > 0)
+    remaining = np.array(capacity, dtype=float, copy=True)
+    for _ in range(s_count + 1):
+        wsum = np.bincount(node, weights=np.where(open_, w, 0.0), minlength=n)
+        fits = open_ & (need * wsum[node] <= remaining[node] * w)
+        if not fits.any():
+            break
+        share = np.where(fits, need, share)
+        remaining = np.maximum(remaining - np.bincount(node, weights=np.where(fits, need, 0.0), minlength=n), 0.0)
+        open_ &= ~fits
+    wsum = np.bincount(node, weights=np.where(open_, w, 0.0), minlength=n)[node]
+    fraction = np.divide(w, wsum, out=np.zeros_like(w), where=open_ & (wsum > 0))
+    return np.where(open_, remaining[node] * fraction, share)
 
 
 def weighted_max_min_share(need: ArrayLike, weight: ArrayLike, capacity: ArrayLike = 1.0) -> np.ndarray:

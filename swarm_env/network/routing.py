@@ -255,9 +255,11 @@ def routable_mask(next_hop: ArrayLike, destinations: ArrayLike) -> np.ndarray:
     dead = n  # an extra absorbing state for "no next hop"
     succ = np.concatenate([np.where(table < 0, dead, table), np.full((s_count, 1), dead)], axis=1)
     succ[np.arange(s_count), dst] = dst
+    # jump in the flat (S, N + 1) array: entry s·(N + 1) + i holds session s's successor of i
+    flat = (succ + (np.arange(s_count) * (n + 1))[:, None]).ravel()
     for _ in range(max(1, math.ceil(math.log2(n + 1)))):
-        succ = np.take_along_axis(succ, succ, axis=1)
-    return succ[:, :n] == dst[:, None]
+        flat = flat[flat]
+    return (flat.reshape(s_count, n + 1)[:, :n] - (np.arange(s_count) * (n + 1))[:, None]) == dst[:, None]
 
 
 # --------------------------------------------------------------------------- helpers
