@@ -57,9 +57,9 @@ def neighbor_slots(gain: np.ndarray, num_slots: int) -> np.ndarray:
     (by received gain, what its radio measures) and lists them in index order.
     """
     n = gain.shape[0]
-    others = np.array([[j for j in range(n) if j != i] for i in range(n)], dtype=np.int64).reshape(n, n - 1)
-    if num_slots >= n - 1:
-        return others
+    if num_slots >= n - 1:  # row i: 0..i-1, i+1..n-1
+        others = np.arange(n - 1, dtype=np.int64)[None, :]
+        return others + (others >= np.arange(n)[:, None])
     received = gain.T.copy()  # [i, j]: gain from j to i
     np.fill_diagonal(received, -np.inf)
     strongest = np.argpartition(-received, num_slots - 1, axis=1)[:, :num_slots]

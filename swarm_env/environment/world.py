@@ -26,6 +26,8 @@ Who is on the air depends on the scenario's MAC (``channel.mac``, MATH.md §2):
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from swarm_env.environment.actions import MOTION_HOVER, MOTION_POSITION, MOTION_VELOCITY, Commands
@@ -45,7 +47,7 @@ from swarm_env.network import (
 )
 from swarm_env.network.channels import scenario_sub_bands
 from swarm_env.network.mac import backoff_cap
-from swarm_env.radio.collisions import expected_link_goodput_bps
+from swarm_env.radio.collisions import expected_goodput_from_terms, link_interference_terms_w, link_signal_w
 from swarm_env.radio.gmsk import gmsk_goodput_bps
 from swarm_env.radio.model import RadioModel
 from swarm_env.radio.noise import noise_w as effective_noise_w
@@ -57,6 +59,21 @@ from swarm_env.units import dbm_to_w
 FLOW_SUBSTEPS = 3
 AIRTIME_FIXED_POINT_PASSES = 3
 AIRTIME_TOLERANCE = 0.01  # stop the passes once the airtimes move less than this
+
+
+@dataclass
+class _GoodputPlan:
+    """What `SwarmWorld._link_goodput` computes once per radio evaluation and routing table."""
+
+    radio_state: object
+    paths: tuple
+    failed: np.ndarray
+    goodput: np.ndarray  # (N, N), route links rewritten by every call
+    links: np.ndarray  # (L, 2) the routes' links, sorted
+    terms: np.ndarray  # (L, N) interference terms while each node transmits
+    signal_w: np.ndarray  # (L,)
+    dead: np.ndarray  # (L,) links with a failed end
+    possible: np.ndarray  # (N,) each transmitter's interference-free goodput over its route links
 
 
 class SwarmWorld:
@@ -107,6 +124,7 @@ class SwarmWorld:
         self.collision_success = np.ones(self.n)
         self._paths_of: np.ndarray | None = None  # the next-hop table self._paths was traced from
         self._paths: tuple[tuple[int, ...] | None, ...] = ()
+        self._plan: _GoodputPlan | None = None
         self.fading_rng = np.random.default_rng(fading_seq)
         self.measure_rng = np.random.default_rng(measure_seq)
         state = self.flight.reset(self._start_positions(np.random.default_rng(placement_seq)),
@@ -301,28 +319,48 @@ class SwarmWorld:
     def _link_goodput(self, activity: np.ndarray) -> np.ndarray:
         """The goodput matrix the data plane uses: collision-averaged on the links of every route
         (a stopped session's route still drains its queued bits). Also records, per transmitter, the
-        fraction of its interference-free goodput its links kept (the MAC's collision measure)."""
-        goodput = np.array(self.radio_state.goodput_bps, dtype=float)
-        goodput[self.failed, :] = 0.0
-        goodput[:, self.failed] = 0.0
-        links = sorted({(int(path[h]), int(path[h + 1])) for path in self.paths() if path
-                        for h in range(len(path) - 1)})
+        fraction of its interference-free goodput its links kept (the MAC's collision measure).
+
+        What does not depend on ``activity`` (the routes' links, their interference terms and
+        signals, the matrix off the route links) is worked out once per radio evaluation; the airtime
+        passes of a period then only rewrite the route links of that one matrix."""
+        plan = self._goodput_plan()
+        goodput = plan.goodput
         self.collision_success = np.ones(self.n)
-        if links:
-            arr = np.array(links, dtype=np.int64)
-            rs = self.radio_state
-            tx, rx = arr[:, 0], arr[:, 1]
-            expected = expected_link_goodput_bps(
-                rs.gain, self.tx_power_w, activity, self.channel, arr, rs.noise_w, self.scenario.channel,
-            )
-            expected[self.failed[tx] | self.failed[rx]] = 0.0
+        if plan.links.shape[0]:
+            tx, rx = plan.links[:, 0], plan.links[:, 1]
+            expected = expected_goodput_from_terms(plan.terms, plan.signal_w, activity, self.radio_state.noise_w,
+                                                   self.scenario.channel)
+            expected[plan.dead] = 0.0
             goodput[tx, rx] = expected
-            alone = gmsk_goodput_bps(np.asarray(rs.gain, dtype=float)[tx, rx] * self.tx_power_w[tx] / rs.noise_w,
-                                     self.scenario.channel)
             kept = np.bincount(tx, weights=expected, minlength=self.n)
-            possible = np.bincount(tx, weights=alone, minlength=self.n)
+            possible = plan.possible
             self.collision_success = np.where(possible > 0, kept / np.maximum(possible, 1e-300), 1.0)
         return goodput
+
+    def _goodput_plan(self) -> _GoodputPlan:
+        rs = self.radio_state
+        plan = self._plan
+        if (plan is not None and plan.radio_state is rs and plan.paths is self.paths()
+                and np.array_equal(plan.failed, self.failed)):
+            return plan
+        goodput = np.array(rs.goodput_bps, dtype=float)
+        goodput[self.failed, :] = 0.0
+        goodput[:, self.failed] = 0.0
+        links = np.array(sorted({(int(path[h]), int(path[h + 1])) for path in self.paths() if path
+                                 for h in range(len(path) - 1)}), dtype=np.int64).reshape(-1, 2)
+        tx, rx = links[:, 0], links[:, 1]
+        power = np.asarray(self.tx_power_w, dtype=np.float64)
+        terms = link_interference_terms_w(rs.gain, power, np.asarray(self.channel, dtype=np.int64), links,
+                                          self.scenario.channel)
+        alone = gmsk_goodput_bps(np.asarray(rs.gain)[tx, rx].astype(float) * self.tx_power_w[tx] / rs.noise_w,
+                                 self.scenario.channel)
+        self._plan = _GoodputPlan(
+            radio_state=rs, paths=self.paths(), failed=self.failed.copy(), goodput=goodput, links=links,
+            terms=terms, signal_w=link_signal_w(rs.gain, power, links), dead=self.failed[tx] | self.failed[rx],
+            possible=np.bincount(tx, weights=alone, minlength=self.n),
+        )
+        return self._plan
 
     def _setpoints(self, commands: Commands) -> FlightSetpoints:
         mode = commands.motion_mode.copy()

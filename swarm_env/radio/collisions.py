@@ -34,12 +34,21 @@ def link_interference_terms_w(
     """(L, N) interference power each node j puts on link l = (i, k) *while j transmits* (0 for i, k)."""
     tx, rx = links[:, 0], links[:, 1]
     zeta = channel_leakage_matrix(params.num_channels, params.adjacent_channel_leakage)
-    leak = zeta[channel[None, :], channel[tx][:, None]]  # (L, N): ζ(c_j, c_i)
-    terms = leak * np.asarray(gain, dtype=np.float64)[:, rx].T * tx_power_w[None, :]
+    leak = zeta[channel, :].T[channel[tx]]  # (L, N): ζ(c_j, c_i), one row per transmitter's channel
+    # the gains into each receiver, converted after the gather (float32 → float64 is exact)
+    into_rx = np.ascontiguousarray(np.asarray(gain)[:, rx].T, dtype=np.float64)
+    terms = leak * into_rx * tx_power_w[None, :]
     rows = np.arange(len(links))
     terms[rows, tx] = 0.0
     terms[rows, rx] = 0.0
     return terms
+
+
+def link_signal_w(gain: np.ndarray, tx_power_w: np.ndarray, links: np.ndarray) -> np.ndarray:
+    """(L,) received signal power of each link (i, k): G_ik · p_i."""
+    links = np.asarray(links, dtype=np.int64).reshape(-1, 2)
+    return np.asarray(gain)[links[:, 0], links[:, 1]].astype(np.float64) * np.asarray(
+        tx_power_w, dtype=np.float64)[links[:, 0]]
 
 
 def route_link_goodput(params: ChannelParams, gain: np.ndarray, tx_power_w: np.ndarray, on_air: np.ndarray,
@@ -70,19 +79,35 @@ def expected_link_goodput_bps(
     links = np.asarray(links, dtype=np.int64).reshape(-1, 2)
     if links.shape[0] == 0:
         return np.zeros(0)
+    power = np.asarray(tx_power_w, dtype=np.float64)
+    terms = link_interference_terms_w(gain, power, np.asarray(channel, dtype=np.int64), links, params)
+    return expected_goodput_from_terms(terms, link_signal_w(gain, power, links), activity, noise_w, params,
+                                       max_enumerated)
+
+
+def expected_goodput_from_terms(
+    terms: np.ndarray,
+    signal_w: np.ndarray,
+    activity: np.ndarray,
+    noise_w: float,
+    params: ChannelParams,
+    max_enumerated: int = DEFAULT_MAX_ENUMERATED,
+) -> np.ndarray:
+    """`expected_link_goodput_bps` from the links' `link_interference_terms_w` and `link_signal_w`,
+    for callers that evaluate one set of links at several activities (the env's airtime passes)."""
+    if terms.shape[0] == 0:
+        return np.zeros(0)
     act = np.clip(np.asarray(activity, dtype=np.float64), 0.0, 1.0)
     if params.interferers == "all":
         act = np.ones_like(act)
-    power = np.asarray(tx_power_w, dtype=np.float64)
-    terms = link_interference_terms_w(gain, power, np.asarray(channel, dtype=np.int64), links, params)
-    signal = np.asarray(gain, dtype=np.float64)[links[:, 0], links[:, 1]] * power[links[:, 0]]
+    signal = signal_w
     # the strongest *expected* interferers are enumerated; the rest enter at their mean power. Radios
     # that are on or off all period (the FDM world) have one state: their mean power is exact.
     on_or_off = bool(np.all((act == 0.0) | (act == 1.0)))
     m = 0 if on_or_off else int(min(max_enumerated, max(terms.shape[1] - 2, 0)))
     weighted = terms * act[None, :]
-    order = np.argsort(-weighted, axis=1)[:, :m]  # (L, m)
-    rows = np.arange(len(links))[:, None]
+    order = strongest_columns(weighted, m)  # (L, m)
+    rows = np.arange(terms.shape[0])[:, None]
     top_power = terms[rows, order]  # (L, m) power while on
     top_act = act[order]  # (L, m)
     rest_mean = weighted.sum(axis=1) - weighted[rows, order].sum(axis=1)
@@ -91,3 +116,50 @@ def expected_link_goodput_bps(
     prob = np.prod(np.where(states[None, :, :] > 0, top_act[:, None, :], 1.0 - top_act[:, None, :]), axis=2)
     goodput = gmsk_goodput_bps(signal[:, None] / interference, params)
     return np.sum(prob * goodput, axis=1)
+
+
+_GROUPS = 16  # column groups of the threshold search in strongest_columns
+
+
+def strongest_columns(values: np.ndarray, m: int) -> np.ndarray:
+    """``np.argsort(-values, axis=1)[:, :m]`` for finite values >= 0, without sorting whole rows.
+
+    Where a row's m + 1 largest values are distinct (or its m largest are, and the rest are 0),
+    those m columns in descending order are what any sort returns; they are found among the values
+    at or above the (m + 1)-th largest of the row's group maxima (at least m + 1 values reach it).
+    Other rows (ties, fewer than m non-zero values) are sorted with ``np.argsort`` itself, so that
+    its tie order is kept.
+    """
+    rows, cols = values.shape
+    if m == 0:
+        return np.zeros((rows, 0), dtype=np.intp)
+    per_group = cols // _GROUPS
+    k = m + 1
+    if per_group < k or rows == 0:
+        return np.argsort(-values, axis=1)[:, :m]
+    # group g holds the columns g·per_group … (g + 1)·per_group − 1 … of the interleaved layout:
+    # the maximum over axis 1 is an element-wise maximum of contiguous slices
+    group_max = values[:, : _GROUPS * per_group].reshape(rows, per_group, _GROUPS).max(axis=1)
+    level = np.partition(group_max, _GROUPS - k, axis=1)[:, _GROUPS - k] if k <= _GROUPS else np.zeros(rows)
+    level = np.maximum(level, np.nextafter(0.0, 1.0))  # only positive values are candidates
+    flat = np.flatnonzero(values >= level[:, None])
+    r, c = np.divmod(flat, cols)
+    v = values.ravel()[flat]
+    by_row = np.lexsort((-v, r))  # each row's candidates, largest first
+    r, c, v = r[by_row], c[by_row], v[by_row]
+    count = np.bincount(r, minlength=rows)
+    first = np.cumsum(count) - count
+    rank = np.arange(r.size) - first[r]
+    top = np.zeros((rows, k))  # the k largest candidates (0 past a row's candidates)
+    top_col = np.zeros((rows, k), dtype=np.intp)
+    keep = rank < k
+    top[r[keep], rank[keep]] = v[keep]
+    top_col[r[keep], rank[keep]] = c[keep]
+    # unique and in order when the top m are strictly decreasing and above the (m + 1)-th (which is
+    # the row's true (m + 1)-th largest when the row has k candidates, and 0 or less otherwise)
+    distinct = np.all(top[:, : m] > top[:, 1:k], axis=1)
+    out = top_col[:, :m]
+    ties = np.flatnonzero(~distinct)
+    if ties.size:
+        out[ties] = np.argsort(-values[ties], axis=1)[:, :m]
+    return out
