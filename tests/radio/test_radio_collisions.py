@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from swarm_env.radio.collisions import expected_link_goodput_bps
+from swarm_env.radio.collisions import expected_link_goodput_bps, strongest_columns
 from swarm_env.radio.gmsk import gmsk_goodput_bps
 from swarm_env.radio.params import ChannelParams
 
@@ -75,3 +75,22 @@ def test_with_nothing_enumerated_it_is_goodput_at_the_mean_interference():
                                     max_enumerated=0)
     mean_i = sum(act[j] * g[j, 1] * power[j] for j in (2, 3, 4))
     assert out[0] == pytest.approx(float(gmsk_goodput_bps(np.array(g[0, 1] * power[0] / (noise + mean_i)), PARAMS)))
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_strongest_columns_equal_argsort(seed):
+    # wide rows (the fast path), with exact ties, mostly-zero rows and rows with fewer than m values
+    rng = np.random.default_rng(seed)
+    for case in range(6):
+        rows, cols, m = int(rng.integers(1, 60)), int(rng.integers(100, 700)), int(rng.integers(0, 9))
+        values = rng.random((rows, cols)) * 10.0 ** rng.uniform(-18.0, 0.0, (rows, cols))
+        if case == 1:
+            values[rng.random((rows, cols)) < 0.98] = 0.0
+        elif case == 2:
+            values = np.round(values * 3) / 3
+        elif case == 3:
+            values[:, rng.integers(0, cols, 4)] = values.max()
+        elif case == 4:
+            values[rng.random((rows, cols)) < 0.995] = 0.0
+            values[0] = 0.0
+        np.testing.assert_array_equal(strongest_columns(values, m), np.argsort(-values, axis=1)[:, :m])
