@@ -83,8 +83,11 @@ class MessageChannel:
     def inbox(self) -> Inbox:
         age = np.where(self._valid, self._step - self._sent_step, -1)
         valid = self._valid.copy()
-        if self.max_age_steps is not None:
+        if self.max_age_steps is None:
+            # stored values are zero wherever nothing was ever received: a plain copy
+            values = self._values.copy()
+        else:
             valid &= age <= self.max_age_steps
             age = np.where(valid, age, -1)
-        values = np.where(valid[..., None], self._values, 0.0).astype(np.float32)
+            values = np.where(valid[..., None], self._values, np.float32(0.0))
         return Inbox(values=values, valid=valid, age_steps=age)

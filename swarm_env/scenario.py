@@ -12,6 +12,7 @@ import math
 from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -164,7 +165,8 @@ class Scenario:
         validate_scenario(self)
 
     # --- convenient views -------------------------------------------------------------------
-    @property
+    # (cached on the frozen instance: the env asks for session endpoints every period)
+    @cached_property
     def node_ids(self) -> tuple[str, ...]:
         return tuple(n.id for n in self.nodes)
 
@@ -172,10 +174,17 @@ class Scenario:
     def num_nodes(self) -> int:
         return len(self.nodes)
 
+    @cached_property
+    def _node_index(self) -> dict[str, int]:
+        index: dict[str, int] = {}
+        for i, node_id in enumerate(self.node_ids):
+            index.setdefault(node_id, i)  # the first, as tuple.index finds it
+        return index
+
     def index_of(self, node_id: str) -> int:
         try:
-            return self.node_ids.index(node_id)
-        except ValueError:
+            return self._node_index[node_id]
+        except (KeyError, TypeError):
             raise field_error("node id", node_id, self.node_ids) from None
 
     def initial_positions_m(self) -> np.ndarray:

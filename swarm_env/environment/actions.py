@@ -128,7 +128,8 @@ def gather_commands(
     if not isinstance(actions, Mapping):
         raise field_error("actions", type(actions).__name__, "a mapping agent -> action", ActionError)
     required = agents if required is None else required
-    unknown = [a for a in actions if a not in agents]
+    agent_set = set(agents)
+    unknown = [a for a in actions if a not in agent_set]
     if unknown:
         raise field_error("actions", unknown[0], f"live agents {required}", ActionError)
     missing = [a for a in required if a not in actions]
@@ -159,19 +160,20 @@ def gather_commands(
             low, high = bounds[key]
             stacked = np.clip(stacked, low, high)
         fields[key] = stacked
-    checked = [{key: fields[key][i] for key in fields} for i in range(len(agents))]
     n = len(agents)
-    next_hop = np.stack([c["next_hop"] for c in checked], axis=1)  # (S, N)
-    # N means "none"; naming oneself is in the space too and means the same
+    # the stacked fields, row i = agent i; N means "none" and naming oneself is in the space too and
+    # means the same
+    next_hop = fields["next_hop"].T  # (S, N)
     next_hop = np.where((next_hop >= n) | (next_hop == np.arange(n)[None, :]), -1, next_hop)
     sessions = np.arange(len(source_index))
+    source_index = np.asarray(source_index, dtype=np.int64)
     return Commands(
-        motion_mode=np.array([c["motion_mode"] for c in checked], dtype=np.int64).reshape(n),
-        velocity_mps=np.stack([c["velocity_mps"] for c in checked]).astype(float),
-        position_m=np.stack([c["position_m"] for c in checked]).astype(float),
-        tx_power_dbm=np.array([c["tx_power_dbm"][0] for c in checked], dtype=float),
+        motion_mode=fields["motion_mode"].astype(np.int64).reshape(n),
+        velocity_mps=fields["velocity_mps"].astype(float),
+        position_m=fields["position_m"].astype(float),
+        tx_power_dbm=fields["tx_power_dbm"][:, 0].astype(float),
         next_hop=next_hop.astype(np.int64),
-        set_rate=np.array([checked[source_index[s]]["set_rate"][s] for s in sessions], dtype=bool),
-        source_rate_bps=np.array([checked[source_index[s]]["source_rate_bps"][s] for s in sessions], dtype=float),
-        messages=np.stack([c["message"] for c in checked]).astype(np.float32),
+        set_rate=fields["set_rate"][source_index, sessions].astype(bool),
+        source_rate_bps=fields["source_rate_bps"][source_index, sessions].astype(float),
+        messages=fields["message"].astype(np.float32),
     )

@@ -81,10 +81,12 @@ class SwarmParallelEnv(ParallelEnv):
             return {}, {}, {}, {}, {}
         world = self._world
         failed_now = [a for a in self.agents if world.failed[self._index[a]]]
-        required = [a for a in self.agents if a not in failed_now]
+        failed_set = set(failed_now)
+        required = [a for a in self.agents if a not in failed_set]
+        required_set = set(required)
         # every node has a row in the command arrays: failed or departed nodes keep still
-        full = {a: self.keep_action(a) for a in self.possible_agents if a not in required}
-        full.update({a: v for a, v in actions.items() if a not in failed_now})
+        full = {a: self.keep_action(a) for a in self.possible_agents if a not in required_set}
+        full.update({a: v for a, v in actions.items() if a not in failed_set})
         commands = gather_commands(full, self.possible_agents, self._action_spaces, world.sources,
                                    self.config.action_out_of_bounds, self._action_bounds,
                                    required=required)
@@ -96,10 +98,10 @@ class SwarmParallelEnv(ParallelEnv):
         obs = self._observations()
         rewards = {a: float(rewards_arr[self._index[a]]) for a in self.agents}
         truncated = world.step_count >= self.max_periods
-        terminations = {a: a in failed_now for a in self.agents}
+        terminations = {a: a in failed_set for a in self.agents}
         truncations = dict.fromkeys(self.agents, truncated)
-        infos = {a: ({"failed": True} if a in failed_now else {}) for a in self.agents}
-        self.agents = [] if truncated else [a for a in self.agents if a not in failed_now]
+        infos = {a: ({"failed": True} if a in failed_set else {}) for a in self.agents}
+        self.agents = [] if truncated else [a for a in self.agents if a not in failed_set]
         if self.render_mode == "human":
             self.render()
         return obs, rewards, terminations, truncations, infos

@@ -40,7 +40,6 @@ from swarm_env.messages import MessageChannel
 from swarm_env.network import (
     AimdParams,
     advance_flow,
-    hop_indices,
     min_hop_routes,
     next_source_rates,
     trace_path,
@@ -299,8 +298,13 @@ class SwarmWorld:
         return airtime
 
     def _channels(self) -> np.ndarray:
-        self.hop_index = hop_indices(self.next_hop, self.sources, self.destinations)
-        return scenario_sub_bands(self.scenario, self.next_hop, self.requested_sub_band)
+        # hop_indices from the traced paths (the same trace), so the table is followed once
+        index = np.full(self.next_hop.shape, -1, dtype=np.int64)
+        for s, path in enumerate(self.paths()):
+            if path is not None:
+                index[s, list(path)] = np.arange(len(path))
+        self.hop_index = index
+        return scenario_sub_bands(self.scenario, self.next_hop, self.requested_sub_band, hop_index=index)
 
     def _evaluate_radio(self) -> None:
         self.channel = self._channels()

@@ -39,11 +39,13 @@ def guaranteed_sub_bands(num_sessions: int) -> int:
 
 
 def out_links(
-    next_hop: ArrayLike, sources: ArrayLike, destinations: ArrayLike
+    next_hop: ArrayLike, sources: ArrayLike, destinations: ArrayLike, *, hop_index: ArrayLike | None = None
 ) -> dict[int, list[tuple[int, int, int]]]:
-    """transmitter -> [(session, hop index, receiver)] over the sessions' working paths, in session order."""
+    """transmitter -> [(session, hop index, receiver)] over the sessions' working paths, in session order.
+
+    ``hop_index``: the table's `hop_indices`, where the caller has them already."""
     table = np.asarray(next_hop)
-    hops = hop_indices(table, sources, destinations)
+    hops = hop_indices(table, sources, destinations) if hop_index is None else np.asarray(hop_index)
     links: dict[int, list[tuple[int, int, int]]] = {}
     dst = np.asarray(destinations)
     for s in range(hops.shape[0]):
@@ -63,6 +65,7 @@ def assign_sub_bands(
     *,
     pinned: Mapping[tuple[int, int], int] | None = None,
     requested: ArrayLike | None = None,
+    hop_index: ArrayLike | None = None,
 ) -> np.ndarray:
     """(N,) int sub-band of every node under the plan in the module docstring.
 
@@ -77,7 +80,7 @@ def assign_sub_bands(
         return band
     pinned = dict(pinned or {})
     wish = np.full(n, -1, dtype=np.int64) if requested is None else np.asarray(requested, dtype=np.int64)
-    links = out_links(table, sources, destinations)
+    links = out_links(table, sources, destinations, hop_index=hop_index)
     fixed: set[int] = set()
     order: list[tuple[int, int, int, int]] = []  # (not pinned, session, hop, node)
     for i, outs in links.items():
@@ -126,7 +129,8 @@ def in_link_conflicts(
     return found
 
 
-def fdm_channels(next_hop: ArrayLike, sources: ArrayLike, destinations: ArrayLike, num_channels: int) -> np.ndarray:
+def fdm_channels(next_hop: ArrayLike, sources: ArrayLike, destinations: ArrayLike, num_channels: int, *,
+                 hop_index: ArrayLike | None = None) -> np.ndarray:
     """The earlier plan, hop index of the first session mod K, without conflict resolution.
 
     Degenerate (it can give two in-links of one receiver one sub-band, MATH.md §2); still what the
@@ -137,7 +141,7 @@ def fdm_channels(next_hop: ArrayLike, sources: ArrayLike, destinations: ArrayLik
     channel = np.zeros(n, dtype=np.int64)
     if num_channels == 1:
         return channel
-    hops = hop_indices(table, sources, destinations)
+    hops = hop_indices(table, sources, destinations) if hop_index is None else np.asarray(hop_index)
     assigned = np.zeros(n, dtype=bool)
     for s in range(hops.shape[0]):
         on = (hops[s] >= 0) & ~assigned
@@ -146,13 +150,15 @@ def fdm_channels(next_hop: ArrayLike, sources: ArrayLike, destinations: ArrayLik
     return channel
 
 
-def scenario_sub_bands(scenario: Scenario, next_hop: ArrayLike, requested: ArrayLike | None = None) -> np.ndarray:
+def scenario_sub_bands(scenario: Scenario, next_hop: ArrayLike, requested: ArrayLike | None = None, *,
+                       hop_index: ArrayLike | None = None) -> np.ndarray:
     """The sub-bands the world gives every node of ``scenario`` on the routes ``next_hop``: the plan
     of the module docstring in the FDM world, the earlier hop-index rule under random access. The
-    env, the controllers' models and the reference all call this, so they agree."""
+    env, the controllers' models and the reference all call this, so they agree. ``hop_index``: the
+    table's `hop_indices`, where the caller has them already."""
     sources, destinations = scenario.session_endpoints()
     k = scenario.channel.num_channels
     if scenario.channel.mac != "fdm":
-        return fdm_channels(next_hop, sources, destinations, k)
+        return fdm_channels(next_hop, sources, destinations, k, hop_index=hop_index)
     return assign_sub_bands(next_hop, sources, destinations, k, pinned=scenario.pinned_sub_bands(),
-                            requested=requested)
+                            requested=requested, hop_index=hop_index)
