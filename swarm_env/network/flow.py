@@ -186,9 +186,12 @@ def advance_flow(
         queues, hop, can_send, rate, tau_s, weight, injected_bits, src, dst, buffer, cap, n_substeps,
     )
     airtime_by_session = airtime_sum / n_substeps
-    link_carried = np.bincount(
-        (np.arange(n)[None, :] * n + hop).ravel(), weights=transmitted.ravel(), minlength=n * n
-    ).reshape(n, n)
+    # the links' totals, summed in session order as np.bincount over all (S, N) queues would: the
+    # queues that sent nothing add only zeros (np.zeros leaves the untouched pages unallocated)
+    sent = np.flatnonzero(transmitted)
+    link_carried = np.zeros(n * n)
+    np.add.at(link_carried, (sent % n) * n + hop.ravel()[sent], transmitted.ravel()[sent])
+    link_carried = link_carried.reshape(n, n)
     return FlowStepResult(
         queues_bits=_frozen(queues),
         offered_bits=_frozen(offered_bits),
@@ -257,8 +260,13 @@ def _substeps(queues, hop, can_send, rate, tau_s, weight, injected_bits, src, ds
     w_max = weight.max(axis=0) if s_count else np.zeros(n)
     weight_u = weight.ravel()[members]
     scaled = np.divide(weight_u, w_max[node], out=np.zeros(size), where=w_max[node] > 0)
-    target = np.where(can, position[flat_next[members]], size)  # where sent bits arrive (size: nowhere)
     src_pos, dst_pos = position[flat_src], position[flat_dst]
+    # where sent bits arrive: their queue, a sink per session at its destination (what the
+    # destination absorbs, summed in the same order), or nowhere (bin ``size``: queues that cannot send)
+    session = members // n
+    target = np.where(can, position[flat_next[members]], size)
+    into_destination = can & (target == dst_pos[session])
+    target[into_destination] = size + 1 + session[into_destination]
     q = queues.ravel()[members]
     offered_bits = np.zeros(s_count)
     delivered = np.zeros(s_count)
@@ -270,14 +278,14 @@ def _substeps(queues, hop, can_send, rate, tau_s, weight, injected_bits, src, ds
         offered_bits += injected_bits
         need = np.where(can, q / safe_cap_bits, 0.0)
         share = _entry_max_min_share(need, scaled, node, cap, n, s_count)
-        send = np.where(can & (share > 0) & (share >= need), q, share * cap_bits)
+        # (a queue that cannot send gets no airtime: share > 0 implies can)
+        send = np.where((share > 0) & (share >= need), q, share * cap_bits)
         q -= send
-        arrivals = np.bincount(target, weights=send, minlength=size + 1)
-        delivered += arrivals[dst_pos]
-        arrivals[dst_pos] = 0.0
+        arrivals = np.bincount(target, weights=send, minlength=size + 1 + s_count)
+        delivered += arrivals[size + 1:]
         q += arrivals[:size]
         excess = np.maximum(q - buffer_u, 0.0)
-        q = np.where(excess > 0, buffer_u, q)
+        q = np.minimum(q, buffer_u)  # = buffer where excess > 0
         dropped_u += excess
         sent_u += send
         airtime_u += share
@@ -294,10 +302,15 @@ def _entry_max_min_share(need, scaled, node, cap, n, s_count):
     """`weighted_max_min_share` of the (N, S) need matrix, for the queues listed in (s, i) order with
     their nodes: ``scaled`` is each weight over its node's largest (the first water-fill's weights)."""
     share = _entry_water_fill(need, scaled, node, cap, n, s_count)
-    leftover = np.maximum(cap - np.bincount(node, weights=share, minlength=n), 0.0)
     residual = need - share
+    wants = residual > 0
+    if not wants.any():  # the second pass would hand out nothing: adding its zeros changes nothing
+        return share
+    leftover = np.maximum(cap - np.bincount(node, weights=share, minlength=n), 0.0)
+    if not (leftover[node[wants]] > 0).any():  # no airtime left where it is wanted: zeros again
+        return share
     # the second pass weighs every queue that still needs airtime equally (scaled: 1)
-    return share + _entry_water_fill(residual, (residual > 0).astype(float), node, leftover, n, s_count)
+    return share + _entry_water_fill(residual, wants.astype(float), node, leftover, n, s_count)
 
 
 def _entry_water_fill(need, w, node, capacity, n, s_count):
@@ -311,8 +324,10 @@ def _entry_water_fill(need, w, node, capacity, n, s_count):
         if not fits.any():
             break
         share = np.where(fits, need, share)
+        open_ ^= fits  # fits lie in open_
+        if not open_.any():  # all served in full: a next round and the proportional split find nothing
+            return share
         remaining = np.maximum(remaining - np.bincount(node, weights=np.where(fits, need, 0.0), minlength=n), 0.0)
-        open_ &= ~fits
     wsum = np.bincount(node, weights=np.where(open_, w, 0.0), minlength=n)[node]
     fraction = np.divide(w, wsum, out=np.zeros_like(w), where=open_ & (wsum > 0))
     return np.where(open_, remaining[node] * fraction, share)

@@ -49,13 +49,14 @@ def validate_next_hop(
             f"{field}.shape", arr.shape, f"({num_sessions}, {num_nodes}) = (sessions, nodes)", ActionError
         )
     table = integral_array(arr, field, ActionError)
-    out_of_range = np.argwhere((table < NO_HOP) | (table >= num_nodes))
-    if out_of_range.size:
+    if table.size and not (table.min() >= NO_HOP and table.max() < num_nodes):
+        out_of_range = np.argwhere((table < NO_HOP) | (table >= num_nodes))
         s, i = (int(v) for v in out_of_range[0])
         allowed = f"-1 (no next hop) or a node index 0..{num_nodes - 1}"
         raise field_error(f"{field}[{s}, {i}]", int(table[s, i]), allowed, ActionError)
-    self_loops = np.argwhere(table == np.arange(num_nodes)[None, :])
-    if self_loops.size:
+    self_loop = table == np.arange(num_nodes)[None, :]
+    if self_loop.any():
+        self_loops = np.argwhere(self_loop)
         s, i = (int(v) for v in self_loops[0])
         allowed = f"-1 or a node index 0..{num_nodes - 1} other than {i} itself"
         raise field_error(f"{field}[{s}, {i}]", int(table[s, i]), allowed, ActionError)
