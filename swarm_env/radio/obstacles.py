@@ -184,28 +184,23 @@ def _sorted_unique_pairs(
 # box) without touching the pairs every box rejects.
 
 _LOW, _INSIDE, _HIGH = 0, 1, 2
-_COMBOS_PER_CHUNK = 1 << 16
+_COMBOS_PER_CHUNK = 1 << 13  # combos per pass of the decision: its arrays stay in cache
 
 
-def _region_codes() -> np.ndarray:
-    """(27, 3) per-axis codes of each region id r = cx + 3·cy + 9·cz."""
-    r = np.arange(27)
-    return np.stack([r % 3, (r // 3) % 3, r // 9], axis=1)
-
-
-def _compatible_regions() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Region pairs (g <= h) that no axis rejects, and which axes they need (not both inside)."""
-    codes = _region_codes()
-    g, h = np.triu_indices(27)
-    cg, ch = codes[g], codes[h]
-    rejected = ((cg == ch) & (cg != _INSIDE)).any(axis=1)
-    needs_axis = ~((cg == _INSIDE) & (ch == _INSIDE))
-    keep = ~rejected
-    return g[keep], h[keep], needs_axis[keep]
-
-
-_PAIR_G, _PAIR_H, _PAIR_AXES = _compatible_regions()
-_INSIDE_REGION = 13  # all three axes inside the box
+# Node pairs are sorted by five codes per box: the three axes (exact, as above) and the two
+# diagonals u = x + y and v = x − y of the horizontal plane, whose slabs are the box's supports
+# lo_x + lo_y < u < hi_x + hi_y and lo_x − hi_y < v < hi_x − lo_y. A node is L (or R) on a diagonal
+# only when it lies beyond the support by a margin μ = 1e-9·max(1, largest |coordinate|): a pair with
+# both nodes beyond one support is then separated from the box by at least μ/√2 (up to rounding far
+# below μ), which keeps the reference's clipped interval empty by a gap in t of μ/(√2·(1 + √3)·|d|₁)
+# ≥ 1e-10, far above its rounding (< 1e-15). So the diagonals only reject pairs the reference
+# rejects too; they cut the bounding-box candidates of a flat swarm about in half. The decision
+# itself uses the axes only.
+_DIRECTIONS = 5
+_REGIONS = 3**_DIRECTIONS
+_DIAGONAL_MARGIN = 1e-9
+_REGION_CODES = np.stack([(np.arange(_REGIONS) // 3**k) % 3 for k in range(_DIRECTIONS)], axis=1)
+_INSIDE_REGION = int(np.sum(3 ** np.arange(_DIRECTIONS)))  # every code inside
 
 
 def _slab_codes(points: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -324,24 +319,40 @@ def _pair_candidates_hits(pos: np.ndarray, moved: np.ndarray, lo: np.ndarray, hi
     pos_flat = [np.tile(pos[:, k], num_boxes) for k in range(3)]
     entry_flat = [entry_num[:, :, k].ravel() for k in range(3)]
     bound_flat = [bounds[:, :, k].ravel() for k in range(3)]
-    region = (codes[:, :, 0] + 3 * codes[:, :, 1] + 9 * codes[:, :, 2]).astype(np.int64)  # (M, N)
-    # within a box, nodes sorted by region, moved ones first in each region
+    margin = _DIAGONAL_MARGIN * max(1.0, float(np.max(np.abs(pos), initial=0.0)),
+                                    float(np.max(np.abs(lo))), float(np.max(np.abs(hi))))
+    u, v = pos[:, 0] + pos[:, 1], pos[:, 0] - pos[:, 1]
+    region = codes[:, :, 0] + 3 * codes[:, :, 1] + 9 * codes[:, :, 2]
+    for k, (coord, low, high) in enumerate(((u, lo[:, 0] + lo[:, 1], hi[:, 0] + hi[:, 1]),
+                                            (v, lo[:, 0] - hi[:, 1], hi[:, 0] - lo[:, 1])), start=3):
+        diagonal = (coord[None, :] > (low - margin)[:, None]).astype(np.int64)
+        diagonal += coord[None, :] >= (high + margin)[:, None]
+        region = region + 3**k * diagonal
+    # within a box, nodes sorted by region, moved ones first in each region, by index within
     key = 2 * region + (~moved)[None, :]
     order = np.argsort(key, axis=1, kind="stable")
     order_flat = (order + (np.arange(num_boxes) * n)[:, None]).ravel()
-    counts = np.bincount((key + 54 * np.arange(num_boxes)[:, None]).ravel(), minlength=54 * num_boxes)
-    counts = counts.reshape(num_boxes, 54)
-    offsets = np.concatenate([np.zeros((num_boxes, 1), dtype=np.int64), np.cumsum(counts, axis=1)[:, :-1]], axis=1)
-    offsets += (np.arange(num_boxes) * n)[:, None]
+    counts = np.bincount((key + 2 * _REGIONS * np.arange(num_boxes)[:, None]).ravel(),
+                         minlength=2 * _REGIONS * num_boxes).reshape(num_boxes, 2 * _REGIONS)
+    offsets = np.cumsum(counts, axis=1) - counts + (np.arange(num_boxes) * n)[:, None]
     # an axis no node leaves (every code inside) never decides for that box
     box_axes = (codes != _INSIDE).any(axis=1)  # (M, 3)
+    # the pairs (g <= h) of each box's occupied regions that no direction rejects
+    occupied = (counts[:, 0::2] + counts[:, 1::2]) > 0  # (M, regions)
+    width = int(occupied.sum(axis=1).max())
+    ranked = np.argsort(~occupied, axis=1, kind="stable")[:, :width]  # occupied regions first
+    present = np.take_along_axis(occupied, ranked, axis=1)
+    a, b = np.triu_indices(width)
+    boxes = np.repeat(np.arange(num_boxes), a.size)
+    gg, hh = ranked[:, a].ravel(), ranked[:, b].ravel()
+    ok = (present[:, a] & present[:, b]).ravel()
+    cg, ch = _REGION_CODES[gg], _REGION_CODES[hh]
+    ok &= ~((cg == ch) & (cg != _INSIDE)).any(axis=1)
+    boxes, gg, hh, cg, ch = boxes[ok], gg[ok], hh[ok], cg[ok], ch[ok]
+    axes = ~((cg[:, :3] == _INSIDE) & (ch[:, :3] == _INSIDE)) & box_axes[boxes]
     # sub-blocks (rows × columns of the region-sorted order) that hold every candidate pair once:
     # g < h: moved(g) × all(h) and static(g) × moved(h); g = h (inside the box): moved × static,
     # and moved × moved (upper triangle, below)
-    g, h, pair_axes = _PAIR_G, _PAIR_H, _PAIR_AXES
-    boxes = np.repeat(np.arange(num_boxes), g.size)
-    gg, hh = np.tile(g, num_boxes), np.tile(h, num_boxes)
-    axes = np.tile(pair_axes, (num_boxes, 1)) & box_axes[boxes]
     c_mov_g, c_sta_g = counts[boxes, 2 * gg], counts[boxes, 2 * gg + 1]
     c_mov_h, c_sta_h = counts[boxes, 2 * hh], counts[boxes, 2 * hh + 1]
     o_mov_g, o_mov_h = offsets[boxes, 2 * gg], offsets[boxes, 2 * hh]
@@ -349,42 +360,40 @@ def _pair_candidates_hits(pos: np.ndarray, moved: np.ndarray, lo: np.ndarray, hi
     row_start = np.concatenate([o_mov_g, o_mov_g + c_mov_g])
     row_count = np.concatenate([c_mov_g, c_sta_g])
     col_start = np.concatenate([np.where(distinct, o_mov_h, o_mov_h + c_mov_h), o_mov_h])
-    col_count = np.concatenate([np.where(distinct, c_mov_h + c_sta_h, c_sta_h), c_mov_h])
-    col_count[row_count.size // 2:] *= distinct  # static(g) × moved(g) is moved × static again
+    col_count = np.concatenate([np.where(distinct, c_mov_h + c_sta_h, c_sta_h), c_mov_h * distinct])
     sub_axes = np.concatenate([axes, axes])
-    sub_box = np.concatenate([boxes, boxes])
     live = (row_count * col_count) > 0
     # moved × moved inside a box: the upper triangle of each box's inside group
     inside = np.flatnonzero(counts[:, 2 * _INSIDE_REGION] >= 2)
-    tri_i, tri_j, tri_m = [], [], []
+    tri_i, tri_j = [], []
     for m in inside.tolist():
         start, count = offsets[m, 2 * _INSIDE_REGION], counts[m, 2 * _INSIDE_REGION]
-        u, v = np.triu_indices(int(count), k=1)
-        tri_i.append(order_flat[start + u])
-        tri_j.append(order_flat[start + v])
-        tri_m.append(np.full(u.size, m))
+        p, q = np.triu_indices(int(count), k=1)
+        tri_i.append(order_flat[start + p])
+        tri_j.append(order_flat[start + q])
     if tri_i:
         ti, tj = np.concatenate(tri_i), np.concatenate(tri_j)
-        yield from _decide(np.minimum(ti, tj), np.maximum(ti, tj), np.concatenate(tri_m), np.ones(3, dtype=bool),
-                           pos_flat, entry_flat, bound_flat, n)
+        yield _decide(np.minimum(ti, tj), np.maximum(ti, tj), np.ones(3, dtype=bool), pos_flat, entry_flat,
+                      bound_flat, n)
     # one pass per set of deciding axes (typically one or two sets), chunked by rows
+    if not live.any():
+        return
     axis_sets, axis_set_of = np.unique(sub_axes[live], axis=0, return_inverse=True)
     live_idx = np.flatnonzero(live)
     for set_id, axis_set in enumerate(axis_sets):
         idx = live_idx[axis_set_of.reshape(-1) == set_id]
         yield from _enumerate_and_decide(row_start[idx], row_count[idx], col_start[idx], col_count[idx],
-                                         sub_box[idx], axis_set, order_flat, pos_flat, entry_flat, bound_flat, n)
+                                         axis_set, order_flat, pos_flat, entry_flat, bound_flat, n)
 
 
-def _enumerate_and_decide(row_start, row_count, col_start, col_count, sub_box, axis_set, order_flat,
-                          pos_flat, entry_flat, bound_flat, n):
+def _enumerate_and_decide(row_start, row_count, col_start, col_count, axis_set, order_flat, pos_flat,
+                          entry_flat, bound_flat, n):
     # one entry per row of every sub-block: its node and its columns
     row_sub = np.repeat(np.arange(row_start.size), row_count)
     first_row = np.cumsum(row_count) - row_count
     row_node = order_flat[row_start[row_sub] + np.arange(row_sub.size) - first_row[row_sub]]
     row_cols = col_count[row_sub]
     row_col_start = col_start[row_sub]
-    row_box = sub_box[row_sub]
     combos_before = np.concatenate([[0], np.cumsum(row_cols)])
     begin = 0
     while begin < row_sub.size:
@@ -395,20 +404,21 @@ def _enumerate_and_decide(row_start, row_count, col_start, col_count, sub_box, a
         total = int(combos_before[stop] - combos_before[begin])
         node_i = np.repeat(row_node[begin:stop], cols)
         node_j = order_flat[np.repeat(row_col_start[begin:stop] - first, cols) + np.arange(total)]
-        yield from _decide(np.minimum(node_i, node_j), np.maximum(node_i, node_j),
-                           np.repeat(row_box[begin:stop], cols), axis_set, pos_flat, entry_flat, bound_flat, n)
+        yield _decide(np.minimum(node_i, node_j), np.maximum(node_i, node_j), axis_set, pos_flat, entry_flat,
+                      bound_flat, n)
         begin = stop
 
 
-def _decide(s, e, box, axis_set, pos_flat, entry_flat, bound_flat, n):
+def _decide(s, e, axis_set, pos_flat, entry_flat, bound_flat, n):
+    """(i, j, box) of the candidate pairs (flat ids m·N + node, start s < end e) that cross."""
     axes = np.flatnonzero(axis_set).tolist()
-    if not axes:  # both endpoints inside the box on every axis
-        hit = np.ones(s.shape[0], dtype=bool)
-    else:
-        hit = _clip_decisions([pos_flat[k][s] for k in axes], [entry_flat[k][s] for k in axes],
-                              [bound_flat[k][e] for k in axes], [pos_flat[k][e] for k in axes])
-    s, e = s[hit], e[hit]
-    yield s - box[hit] * n, e - box[hit] * n, box[hit]
+    if axes:
+        hit = np.flatnonzero(_clip_decisions([pos_flat[k][s] for k in axes], [entry_flat[k][s] for k in axes],
+                                             [bound_flat[k][e] for k in axes], [pos_flat[k][e] for k in axes]))
+        s, e = s[hit], e[hit]
+    # else both endpoints lie inside the box on every axis: all cross
+    box = s // n
+    return s - box * n, e - box * n, box
 
 
 class PyBulletObstacleScene:
