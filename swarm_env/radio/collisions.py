@@ -113,12 +113,25 @@ def expected_goodput_from_terms(
     rest_mean = weighted.sum(axis=1) - weighted[rows, order].sum(axis=1)
     states = ((np.arange(2**m)[:, None] >> np.arange(m)[None, :]) & 1).astype(np.float64)  # (2^m, m)
     interference = noise_w + rest_mean[:, None] + top_power @ states.T  # (L, 2^m)
-    prob = np.prod(np.where(states[None, :, :] > 0, top_act[:, None, :], 1.0 - top_act[:, None, :]), axis=2)
+    prob = _state_probabilities(top_act, states > 0)
     goodput = gmsk_goodput_bps(signal[:, None] / interference, params)
     return np.sum(prob * goodput, axis=1)
 
 
+def _state_probabilities(top_act: np.ndarray, on: np.ndarray) -> np.ndarray:
+    """(L, 2^m) probability of each on/off state of the m enumerated interferers: the product over
+    them, left to right as ``np.prod`` over that axis takes it, of a_j (on) or 1 − a_j (off)."""
+    if top_act.shape[1] == 0:
+        return np.ones((top_act.shape[0], 1))
+    off = 1.0 - top_act
+    prob = np.where(on[None, :, 0], top_act[:, None, 0], off[:, None, 0])
+    for b in range(1, top_act.shape[1]):
+        prob *= np.where(on[None, :, b], top_act[:, None, b], off[:, None, b])
+    return prob
+
+
 _GROUPS = 16  # column groups of the threshold search in strongest_columns
+_MAX_CANDIDATES = 64  # rows with more candidates than this are sorted whole
 
 
 def strongest_columns(values: np.ndarray, m: int) -> np.ndarray:
@@ -127,8 +140,8 @@ def strongest_columns(values: np.ndarray, m: int) -> np.ndarray:
     Where a row's m + 1 largest values are distinct (or its m largest are, and the rest are 0),
     those m columns in descending order are what any sort returns; they are found among the values
     at or above the (m + 1)-th largest of the row's group maxima (at least m + 1 values reach it).
-    Other rows (ties, fewer than m non-zero values) are sorted with ``np.argsort`` itself, so that
-    its tie order is kept.
+    Other rows (ties, fewer than m non-zero values, many candidates) are sorted with ``np.argsort``
+    itself, so that its tie order is kept.
     """
     rows, cols = values.shape
     if m == 0:
@@ -142,22 +155,23 @@ def strongest_columns(values: np.ndarray, m: int) -> np.ndarray:
     group_max = values[:, : _GROUPS * per_group].reshape(rows, per_group, _GROUPS).max(axis=1)
     level = np.partition(group_max, _GROUPS - k, axis=1)[:, _GROUPS - k] if k <= _GROUPS else np.zeros(rows)
     level = np.maximum(level, np.nextafter(0.0, 1.0))  # only positive values are candidates
-    flat = np.flatnonzero(values >= level[:, None])
+    flat = np.flatnonzero(values >= level[:, None])  # row by row
     r, c = np.divmod(flat, cols)
-    v = values.ravel()[flat]
-    by_row = np.lexsort((-v, r))  # each row's candidates, largest first
-    r, c, v = r[by_row], c[by_row], v[by_row]
     count = np.bincount(r, minlength=rows)
-    first = np.cumsum(count) - count
-    rank = np.arange(r.size) - first[r]
-    top = np.zeros((rows, k))  # the k largest candidates (0 past a row's candidates)
-    top_col = np.zeros((rows, k), dtype=np.intp)
-    keep = rank < k
-    top[r[keep], rank[keep]] = v[keep]
-    top_col[r[keep], rank[keep]] = c[keep]
+    rank = np.arange(r.size) - (np.cumsum(count) - count)[r]
+    # each row's candidates side by side (−1 pads: below every value), sorted largest first
+    width = max(k, min(int(count.max(initial=0)), _MAX_CANDIDATES))
+    fits = rank < width
+    padded = np.full((rows, width), -1.0)
+    padded_col = np.zeros((rows, width), dtype=np.intp)
+    padded[r[fits], rank[fits]] = values.ravel()[flat[fits]]
+    padded_col[r[fits], rank[fits]] = c[fits]
+    order = np.argsort(-padded, axis=1)[:, :k]
+    top = np.maximum(np.take_along_axis(padded, order, axis=1), 0.0)  # the k largest (0 past a row's)
+    top_col = np.take_along_axis(padded_col, order, axis=1)
     # unique and in order when the top m are strictly decreasing and above the (m + 1)-th (which is
     # the row's true (m + 1)-th largest when the row has k candidates, and 0 or less otherwise)
-    distinct = np.all(top[:, : m] > top[:, 1:k], axis=1)
+    distinct = np.all(top[:, : m] > top[:, 1:k], axis=1) & (count <= width)
     out = top_col[:, :m]
     ties = np.flatnonzero(~distinct)
     if ties.size:

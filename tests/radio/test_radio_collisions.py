@@ -94,3 +94,48 @@ def test_strongest_columns_equal_argsort(seed):
             values[rng.random((rows, cols)) < 0.995] = 0.0
             values[0] = 0.0
         np.testing.assert_array_equal(strongest_columns(values, m), np.argsort(-values, axis=1)[:, :m])
+
+
+def _reference_expected_goodput(gain, power, activity, channel, links, noise_w, params, m_max=6):
+    """The expectation written plainly: full interference terms, argsort, np.prod over the states."""
+    from swarm_env.radio.sinr import channel_leakage_matrix
+
+    tx, rx = links[:, 0], links[:, 1]
+    zeta = channel_leakage_matrix(params.num_channels, params.adjacent_channel_leakage)
+    g = np.asarray(gain, dtype=np.float64)
+    terms = zeta[channel[None, :], channel[tx][:, None]] * g[:, rx].T * power[None, :]
+    rows = np.arange(len(links))
+    terms[rows, tx] = 0.0
+    terms[rows, rx] = 0.0
+    act = np.clip(activity, 0.0, 1.0)
+    m = 0 if np.all((act == 0) | (act == 1)) else min(m_max, terms.shape[1] - 2)
+    weighted = terms * act[None, :]
+    order = np.argsort(-weighted, axis=1)[:, :m]
+    top_power, top_act = terms[rows[:, None], order], act[order]
+    rest = weighted.sum(axis=1) - weighted[rows[:, None], order].sum(axis=1)
+    states = ((np.arange(2**m)[:, None] >> np.arange(m)[None, :]) & 1).astype(np.float64)
+    interference = noise_w + rest[:, None] + top_power @ states.T
+    prob = np.prod(np.where(states[None, :, :] > 0, top_act[:, None, :], 1.0 - top_act[:, None, :]), axis=2)
+    signal = g[tx, rx] * power[tx]
+    return np.sum(prob * gmsk_goodput_bps(signal[:, None] / interference, params), axis=1)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_expected_goodput_equals_the_plain_expectation_bit_for_bit(seed):
+    # 150 nodes (wide rows: the fast strongest-interferer search), float32 gains as the radio model
+    # gives them, some radios on or off all period, some silent, three channels
+    rng = np.random.default_rng(seed)
+    n = 150
+    pos = rng.uniform(0.0, 120.0, (n, 2))
+    d = np.linalg.norm(pos[:, None] - pos[None, :], axis=2) + np.eye(n)
+    gain = (1e-4 / d**2 * rng.uniform(0.5, 2.0, (n, n))).astype(np.float32)
+    np.fill_diagonal(gain, 0.0)
+    power = rng.uniform(1e-5, 1e-2, n)
+    activity = rng.choice([0.0, 1.0, 0.3, 0.05, 0.9], n) * (rng.random(n) < [0.9, 0.3, 0.6, 0.1][seed])
+    activity[rng.random(n) < 0.1] = rng.random()  # a few shared values: exact ties
+    channel = rng.integers(0, 3, n)
+    links = np.array([(i, (i + 1 + int(rng.integers(0, n - 1))) % n) for i in range(0, n, 2)], dtype=np.int64)
+    params = ChannelParams(num_channels=3)
+    got = expected_link_goodput_bps(gain, power, activity, channel, links, 1e-13, params)
+    want = _reference_expected_goodput(gain, power, activity, channel, links, 1e-13, params)
+    np.testing.assert_array_equal(got, want)
