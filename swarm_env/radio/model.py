@@ -34,6 +34,7 @@ from swarm_env.radio.gmsk import gmsk_goodput_bps
 from swarm_env.radio.noise import noise_w
 from swarm_env.radio.obstacles import (
     PairLossCache,
+    PyBulletObstacleScene,
     SlabObstacleScene,
     resolve_obstacle_losses_db,
     validate_boxes,
@@ -50,6 +51,7 @@ from swarm_env.radio.sinr import (
     sinr_from_interference,
 )
 
+NLOS_BACKENDS = ("slab", "pybullet")
 # below this many nodes the N² work is too small to be worth handing to threads
 _MIN_NODES_FOR_THREADS = 192
 
@@ -76,6 +78,9 @@ class RadioModel:
 
     ``num_threads`` (keyword): the N² element-wise work is split into row blocks run on this many
     threads (numpy releases the GIL); default min(2, CPU count). Small swarms always run inline.
+    ``nlos`` (keyword): ``"slab"`` (default), the exact slab test of :class:`SlabObstacleScene`, or
+    ``"pybullet"``, the batched ray tests this model used before (within ~1 mm of a box surface they
+    may decide otherwise; kept for comparisons such as ``python -m swarm_env.benchmark --large``).
     """
 
     def __init__(
@@ -86,8 +91,11 @@ class RadioModel:
         obstacle_loss_db: ArrayLike,
         *,
         num_threads: int | None = None,
+        nlos: str = "slab",
     ) -> None:
         params.validate()
+        if nlos not in NLOS_BACKENDS:
+            raise ValueError(f"nlos: got {nlos!r}; allowed: {', '.join(NLOS_BACKENDS)}")
         self.params = params
         box_min, box_max, box_loss = validate_boxes(obstacles_min_m, obstacles_max_m, obstacle_loss_db)
         self.obstacles_min_m = box_min
@@ -97,10 +105,10 @@ class RadioModel:
         self.gap_linear = fit_gap(params).gap_linear
         self._base_gain = 10.0 ** (-distance_independent_loss_db(params) / 10.0)
         self._zeta = channel_leakage_matrix(params.num_channels, params.adjacent_channel_leakage)
-        self._scene: SlabObstacleScene | None = None
+        self._scene: SlabObstacleScene | PyBulletObstacleScene | None = None
         self._nlos: PairLossCache | None = None
         if box_min.shape[0]:
-            self._scene = SlabObstacleScene(box_min, box_max)
+            self._scene = (SlabObstacleScene if nlos == "slab" else PyBulletObstacleScene)(box_min, box_max)
             self._nlos = PairLossCache(self._scene, self.obstacle_loss_db)
         if num_threads is None:
             num_threads = min(2, os.cpu_count() or 1)
