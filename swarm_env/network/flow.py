@@ -189,8 +189,9 @@ def advance_flow(
     # the links' totals, summed in session order as np.bincount over all (S, N) queues would: the
     # queues that sent nothing add only zeros (np.zeros leaves the untouched pages unallocated)
     sent = np.flatnonzero(transmitted)
+    links, which = np.unique((sent % n) * n + hop.ravel()[sent], return_inverse=True)
     link_carried = np.zeros(n * n)
-    np.add.at(link_carried, (sent % n) * n + hop.ravel()[sent], transmitted.ravel()[sent])
+    link_carried[links] = np.bincount(which.reshape(-1), weights=transmitted.ravel()[sent], minlength=links.size)
     link_carried = link_carried.reshape(n, n)
     return FlowStepResult(
         queues_bits=_frozen(queues),
