@@ -5,7 +5,8 @@ reference solver. It composes the pure functions of the sibling modules (path lo
 shadowing/fading, noise, SINR, GMSK, capacity) and adds what only a stateful object can do:
 
 * frozen shadowing drawn at :meth:`reset`;
-* a private pybullet client with the static boxes, and a per-pair NLOS cache so that pairs whose
+* the static boxes in an exact slab-test scene (:class:`SlabObstacleScene`, the same crossings as
+  the reference :func:`segment_box_crossings_slab`), and a per-pair NLOS cache so that pairs whose
   endpoints did not move (by more than 1 mm, see :class:`PairLossCache`) are not re-cast;
 * a cache of the deterministic gain matrix, reused while no node moves (hold mode).
 
@@ -34,6 +35,7 @@ from swarm_env.radio.noise import noise_w
 from swarm_env.radio.obstacles import (
     PairLossCache,
     PyBulletObstacleScene,
+    SlabObstacleScene,
     resolve_obstacle_losses_db,
     validate_boxes,
 )
@@ -49,6 +51,7 @@ from swarm_env.radio.sinr import (
     sinr_from_interference,
 )
 
+NLOS_BACKENDS = ("slab", "pybullet")
 # below this many nodes the N² work is too small to be worth handing to threads
 _MIN_NODES_FOR_THREADS = 192
 
@@ -75,6 +78,9 @@ class RadioModel:
 
     ``num_threads`` (keyword): the N² element-wise work is split into row blocks run on this many
     threads (numpy releases the GIL); default min(2, CPU count). Small swarms always run inline.
+    ``nlos`` (keyword): ``"slab"`` (default), the exact slab test of :class:`SlabObstacleScene`, or
+    ``"pybullet"``, the batched ray tests this model used before (within ~1 mm of a box surface they
+    may decide otherwise; kept for comparisons such as ``python -m swarm_env.benchmark --large``).
     """
 
     def __init__(
@@ -85,8 +91,11 @@ class RadioModel:
         obstacle_loss_db: ArrayLike,
         *,
         num_threads: int | None = None,
+        nlos: str = "slab",
     ) -> None:
         params.validate()
+        if nlos not in NLOS_BACKENDS:
+            raise ValueError(f"nlos: got {nlos!r}; allowed: {', '.join(NLOS_BACKENDS)}")
         self.params = params
         box_min, box_max, box_loss = validate_boxes(obstacles_min_m, obstacles_max_m, obstacle_loss_db)
         self.obstacles_min_m = box_min
@@ -96,10 +105,10 @@ class RadioModel:
         self.gap_linear = fit_gap(params).gap_linear
         self._base_gain = 10.0 ** (-distance_independent_loss_db(params) / 10.0)
         self._zeta = channel_leakage_matrix(params.num_channels, params.adjacent_channel_leakage)
-        self._scene: PyBulletObstacleScene | None = None
+        self._scene: SlabObstacleScene | PyBulletObstacleScene | None = None
         self._nlos: PairLossCache | None = None
         if box_min.shape[0]:
-            self._scene = PyBulletObstacleScene(box_min, box_max)
+            self._scene = (SlabObstacleScene if nlos == "slab" else PyBulletObstacleScene)(box_min, box_max)
             self._nlos = PairLossCache(self._scene, self.obstacle_loss_db)
         if num_threads is None:
             num_threads = min(2, os.cpu_count() or 1)
@@ -131,7 +140,7 @@ class RadioModel:
         self._gain_cache = None
 
     def close(self) -> None:
-        """Release the private pybullet client and the worker threads."""
+        """Release the obstacle scene and the worker threads."""
         if self._scene is not None:
             self._scene.close()
         if self._pool is not None:
@@ -150,7 +159,7 @@ class RadioModel:
 
     @property
     def rays_cast(self) -> int:
-        """Total rays cast so far (0 without obstacles); lets callers see the cache working."""
+        """Total line-of-sight segments tested so far (0 without obstacles); lets callers see the cache working."""
         return 0 if self._scene is None else self._scene.rays_cast
 
     # ------------------------------------------------------------------ row blocks
