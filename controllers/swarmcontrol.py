@@ -114,6 +114,9 @@ ROUTE_HOLD_STEPS = 5  # at most one switch per session every 5 periods
 # change is measured by the network before the next one ("phases", random access: a node in every
 # ROUTE_HOLD_STEPS-th or BAND_HOLD_STEPS-th period, neighbors in different phases)
 DISCRETE_SCHEDULES = ("phases", "turns")
+# next-hop candidates: "hops", neighbors one hop closer; "distance", also any neighbor whose advertised
+# route distance is below this node's own (DUAL's feasibility condition), so longer routes qualify
+LOOP_RULES = ("hops", "distance")
 TURN_STEPS = 2
 MOTION_GAIN_M2 = 5.0  # step length = gain × |∇L|/Σψ (1/m), capped at v_max·Δt
 MOTION_MARGIN_M = 1.0  # free nodes stay in the room box shrunk by 1 m
@@ -127,7 +130,11 @@ class SwarmControlPolicy:
     scheme = "swarmcontrol"
 
     def __init__(self, directive: Directive | None = None, scenario: Scenario | str | None = None,
-                 compile_seed: int = 0, discrete_schedule: str | None = None, **solver_options: Any) -> None:
+                 compile_seed: int = 0, discrete_schedule: str | None = None, loop_rule: str = "hops",
+                 **solver_options: Any) -> None:
+        if loop_rule not in LOOP_RULES:
+            raise ValueError(f"loop_rule: got {loop_rule!r}; allowed: {', '.join(LOOP_RULES)}")
+        self.loop_rule = loop_rule
         if discrete_schedule is not None and discrete_schedule not in DISCRETE_SCHEDULES:
             raise ValueError(f"discrete_schedule: got {discrete_schedule!r}; allowed: {', '.join(DISCRETE_SCHEDULES)}")
         self.discrete_schedule = discrete_schedule
@@ -155,6 +162,7 @@ class SwarmControlPolicy:
         self._failures = 0
         self._last_switch = np.full(spec.num_sessions, 0)
         self._rerouted_at = -1
+        self._advertised: np.ndarray | None = None  # D_i^s this node advertised last period
         self._schedule = self.discrete_schedule or ("turns" if spec.channel.mac == "fdm" else "phases")
         self._band: int | None = None  # the sub-band asked for once the MAC step has switched
         self._decode_sinr = float(sinr_for_packet_error_rate(DECODE_PER, spec.channel))
@@ -467,8 +475,10 @@ class SwarmControlPolicy:
                 if downstream < 0.0:
                     continue
                 # loop freedom: besides the current next hop, only neighbors one hop closer to the
-                # destination (hop counts over the heard neighbors, flooded in the messages)
-                if k != current and not (0.0 <= heard[k][s] < hop_count[s]):
+                # destination (hop counts over the heard neighbors, flooded in the messages), or, with
+                # the "distance" rule, neighbors whose advertised distance is below this node's own
+                # last one (DUAL's feasibility condition: such a neighbor cannot route through it)
+                if k != current and not self._feasible(s, k, heard, hop_count, downstream):
                     continue
                 values[k] = float(airtime_s[slot]) + downstream
             if not values:
@@ -485,7 +495,17 @@ class SwarmControlPolicy:
                 self._last_switch[s] = self._step
                 self._rerouted_at = self._step
             distance[s] = own_delay.get(s, 0.0) + values[chosen]
+        self._advertised = distance.copy()
         return hops, distance, hop_count
+
+    def _feasible(self, session: int, k: int, heard: dict[int, np.ndarray], hop_count: np.ndarray,
+                  downstream: float) -> bool:
+        """May neighbor k become this node's next hop for ``session`` without forming a loop?"""
+        closer = bool(0.0 <= heard[k][session] < hop_count[session])
+        if self.loop_rule == "hops":
+            return closer
+        mine = float(self._advertised[session]) if self._advertised is not None else -1.0
+        return closer or (mine > 0.0 and float(downstream) < mine)
 
     def _my_turn(self) -> bool:
         """This node's turn to change a discrete choice under the "turns" schedule."""

@@ -1,0 +1,70 @@
+"""SwarmControl in the FDM world: one discrete change at a time, the MAC layer's band requests, the
+loop rules for next-hop candidates — checked on protocol events and hand-set state."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import controllers
+import swarm_env
+from controllers.swarmcontrol import TURN_STEPS, SwarmControlPolicy
+
+
+def _run(name: str, periods: int, **options):
+    sc = swarm_env.scenarios.get(name)
+    env = swarm_env.parallel_env(sc, physics="kinematic", max_periods=periods, message_size=64)
+    policies = controllers.make_policies("swarmcontrol", env, scenario=sc, **options)
+    trace = controllers.run_episode(env, policies, seed=0)
+    env.close()
+    return sc, trace
+
+
+def test_discrete_choices_change_one_node_at_a_time_on_its_turn():
+    sc, trace = _run("s3_fdm", 40)
+    n = sc.num_nodes
+    changed_any = 0
+    for t in range(1, len(trace.actions)):
+        before, now = trace.actions[t - 1], trace.actions[t]
+        movers = [a for a in now if not np.array_equal(now[a]["next_hop"], before[a]["next_hop"])
+                  or int(now[a]["sub_band"]) != int(before[a]["sub_band"])]
+        assert len(movers) <= 1, (t, movers)
+        for a in movers:  # only at that node's turn
+            assert t % TURN_STEPS == 0 and (t // TURN_STEPS) % n == sc.index_of(a), (t, a)
+        changed_any += len(movers)
+    assert changed_any > 0  # the run did make discrete changes
+
+
+def test_the_mac_layer_asks_for_bands_and_the_plan_never_shares_an_in_link_band():
+    sc, trace = _run("s1_fdm", 30)
+    asked = {int(act["sub_band"]) for step in trace.actions for act in step.values()}
+    assert asked - {sc.channel.num_channels}  # some node asked for a band, not only the rule
+    for snap in trace.snapshots:
+        receivers: dict[int, list[int]] = {}
+        for path in snap.paths:
+            for a, b in zip(path[:-1], path[1:], strict=True) if path else ():
+                receivers.setdefault(b, []).append(a)
+        for txs in receivers.values():
+            bands = [int(snap.channel[i]) for i in set(txs)]
+            assert len(bands) == len(set(bands))
+
+
+@pytest.mark.parametrize(("rule", "expected"), [("hops", False), ("distance", True)])
+def test_a_farther_neighbor_qualifies_only_under_the_distance_rule(rule, expected):
+    policy = SwarmControlPolicy(scenario="s1_fdm", loop_rule=rule)
+    policy._advertised = np.array([0.5, -1.0])
+    heard = {3: np.array([3.0, 1.0])}  # neighbor 3: three hops from session 0's destination
+    hop_count = np.array([2.0, 2.0])  # this node: two hops
+    # neighbor 3 advertises 0.3 s < this node's 0.5 s: DUAL's feasibility condition holds
+    assert policy._feasible(0, 3, heard, hop_count, downstream=0.3) is expected
+    # a neighbor whose distance is not below this node's is never feasible that way
+    assert policy._feasible(0, 3, heard, hop_count, downstream=0.5) is False
+    # one hop closer always qualifies
+    assert policy._feasible(1, 3, heard, hop_count, downstream=9.0) is True
+
+
+def test_unknown_schedule_and_loop_rule_are_refused():
+    with pytest.raises(ValueError, match="discrete_schedule: got 'often'"):
+        SwarmControlPolicy(scenario="s1_fdm", discrete_schedule="often")
+    with pytest.raises(ValueError, match="loop_rule: got 'any'"):
+        SwarmControlPolicy(scenario="s1_fdm", loop_rule="any")
