@@ -3,6 +3,8 @@ loop rules for next-hop candidates — checked on protocol events and hand-set s
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -42,7 +44,7 @@ def test_the_mac_layer_asks_for_bands_and_the_plan_never_shares_an_in_link_band(
     for snap in trace.snapshots:
         receivers: dict[int, list[int]] = {}
         for path in snap.paths:
-            for a, b in zip(path[:-1], path[1:], strict=True) if path else ():
+            for a, b in itertools.pairwise(path) if path else ():
                 receivers.setdefault(b, []).append(a)
         for txs in receivers.values():
             bands = [int(snap.channel[i]) for i in set(txs)]
