@@ -96,6 +96,11 @@ DEFAULT_DIRECTIVE = Directive(objective="max_log_rate", layers=("physical", "net
 # max_log_rate programs on the env price links by their measured backlog (decomposition.solvers.log_rate:
 # the queue recursion is the dual update with the true capacity); sources smooth their rate steps.
 BACKLOG_PRICE_OPTIONS = {"prices": "backlog", "rate_smoothing": 0.5}
+# the FDM world: sources keep 8 packets queued on their path, not 2. With 2 the equilibrium queueing
+# delay at a shared relay (0.13 s at 125 kbit/s) is too short for prices that arrive two periods late:
+# the rates cycle through 2.5x the capacity and back (toy_fdm, fixed routes: 102 of 125 kbit/s); with 8
+# (0.5 s) the loop settles (122.8). Random access keeps 2, which its tests and figures were measured on
+FDM_BACKLOG_TARGET_BITS = 8 * 8192.0
 
 
 def default_directive(scenario: Scenario) -> Directive:
@@ -176,7 +181,8 @@ class SwarmControlPolicy:
         node = program.instantiate(self.agent)
         options = dict(self.solver_options)
         if directive.objective == "max_log_rate":
-            options = {**BACKLOG_PRICE_OPTIONS, **options}
+            fdm = {"backlog_target_bits": FDM_BACKLOG_TARGET_BITS} if spec.channel.mac == "fdm" else {}
+            options = {**BACKLOG_PRICE_OPTIONS, **fdm, **options}
         if options.get("prices") == "model":  # the env stamps no prices into packets: path prices travel
             options.setdefault("dynamics", "relaxed")  # hop by hop, where the relaxed dynamics are stable
         solver = node.solver(**options)

@@ -70,3 +70,24 @@ def test_unknown_schedule_and_loop_rule_are_refused():
         SwarmControlPolicy(scenario="s1_fdm", discrete_schedule="often")
     with pytest.raises(ValueError, match="loop_rule: got 'any'"):
         SwarmControlPolicy(scenario="s1_fdm", loop_rule="any")
+
+
+def test_on_fixed_routes_the_rates_settle_at_the_shared_relays_proportional_fair_point():
+    """toy_fdm, routes kept (directive without the network layer): both sessions cross relay C, whose
+    one radio is the bottleneck. The best rates for the goodputs the world delivers (an independent
+    exact solve, `rate_region.best_rates`) split C's airtime; SwarmControl's last 20 periods deliver
+    each session at least 95 % of them (with 2 packets kept queued the rates cycled, 102 of 125)."""
+    from decomposition.directive import Directive
+    from swarm_env.network.rate_region import best_rates
+
+    directive = Directive(objective="max_log_rate", layers=("mac", "physical", "transport"))
+    sc, trace = _run("toy_fdm", 80, directive=directive)
+    last = trace.snapshots[-1]
+    paths = [tuple(p) for p in last.paths]
+    goodput = {(a, b): float(last.goodput_bps[a, b]) for p in paths for a, b in itertools.pairwise(p)}
+    lo = np.array([s.min_rate_bps for s in sc.sessions])
+    hi = np.array([s.max_rate_bps for s in sc.sessions])
+    _, optimum = best_rates(paths, goodput, lo, hi, "log_rate")
+    delivered = trace.throughput_bps()[-20:].mean(axis=0)
+    assert optimum == pytest.approx([125e3, 125e3], rel=0.01)
+    assert np.all(delivered >= 0.95 * optimum), (delivered, optimum)
