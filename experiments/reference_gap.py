@@ -46,7 +46,7 @@ def references(scenario_names: Sequence[str], seeds: Sequence[int], motion: bool
                progress: Any = None) -> dict[str, dict[str, Any]]:
     """The reference figures per "scenario/seed" for the FDM scenarios among ``scenario_names``,
     read from the cache when present."""
-    from decomposition.reference.true_world import true_world_reference
+    from decomposition.reference.true_world import NoCandidateRouteError, true_world_reference
     from swarm_env import scenarios
     from swarm_env.files import atomic_write_text
 
@@ -61,9 +61,14 @@ def references(scenario_names: Sequence[str], seeds: Sequence[int], motion: bool
             key = f"{name}/{seed}"
             if key in cache and cache[key].get("motion") == flies:
                 continue
-            hold = true_world_reference(sc, seed)
-            moved = true_world_reference(sc, seed, motion=True) if flies else hold
-            total = true_world_reference(sc, seed, objective="sum_rate", motion=flies)
+            try:
+                hold = true_world_reference(sc, seed)
+                moved = true_world_reference(sc, seed, motion=True) if flies else hold
+                total = true_world_reference(sc, seed, objective="sum_rate", motion=flies)
+            except NoCandidateRouteError as exc:  # this draw's shadowing leaves a session without a route
+                cache[key] = {"motion": flies, "unavailable": str(exc)}
+                atomic_write_text(cache_path, json.dumps(cache, indent=1))
+                continue
             cache[key] = {
                 "motion": flies,
                 "hold_utility": floored_log_rate(hold.throughput_bps),
@@ -85,7 +90,8 @@ def gap_rows(scenario_names: Sequence[str], controllers: Sequence[str], groups: 
     rows = []
     for name in scenario_names:
         runs_of = {c: {int(s["seed"]): s for s in groups.get((name, c), [])} for c in controllers}
-        seeds = sorted({seed for c in controllers for seed in runs_of[c] if f"{name}/{seed}" in refs})
+        seeds = sorted({seed for c in controllers for seed in runs_of[c]
+                        if "utility" in refs.get(f"{name}/{seed}", {})})
         if not seeds:
             continue
         ref_u = [refs[f"{name}/{s}"]["utility"] for s in seeds]

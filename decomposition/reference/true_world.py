@@ -47,6 +47,10 @@ OBJECTIVES = ("log_rate", "sum_rate")
 MOTION_ROUTES = 4  # candidate routes per session at each relay layout the motion search tries
 
 
+class NoCandidateRouteError(ValueError):
+    """A session has no candidate route on this draw (every route has a link out of range)."""
+
+
 @dataclass(frozen=True)
 class Configuration:
     """One static configuration: a route, the band and power of every node, the source rates."""
@@ -109,7 +113,7 @@ def true_world_reference(
         raise ValueError(f"average_last: got {average_last}; allowed: 1 .. periods ({periods})")
     cal = calibrate(scenario, seed, max_routes=max_routes)
     if not cal.combos:
-        raise ValueError(f"scenario {scenario.name!r}, seed {seed}: some session has no candidate route")
+        raise NoCandidateRouteError(f"scenario {scenario.name!r}, seed {seed}: some session has no candidate route")
     search = _Search(scenario, cal.gain, cal.noise_w, objective, tuple(power_steps_db), passes)
     found = [search.best_for(combo.paths) for combo in cal.combos]
     evaluations = search.evaluations

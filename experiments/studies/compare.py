@@ -103,8 +103,11 @@ def _reference_section(sweep: Sweep, groups: dict[tuple, list], out_dir: Path) -
     rows = reference_gap.gap_rows(fdm, sweep.controllers, groups, refs, SC)
     if not rows:
         return []
+    missing = [f"{key} ({ref['unavailable']})" for key, ref in sorted(refs.items())
+               if "unavailable" in ref and key.split("/")[0] in fdm and int(key.split("/")[1]) in sweep.seeds]
+    note = ([f"No reference, those seeds left out of this table: {'; '.join(missing)}.", ""] if missing else [])
     return ["## Gap to the true-world reference (FDM scenarios; same seeds, paired)", "",
-            markdown_table(reference_gap.HEADER, rows), "", *reference_gap.explanation(motion)]
+            markdown_table(reference_gap.HEADER, rows), "", *note, *reference_gap.explanation(motion)]
 
 
 def report(records: list[dict[str, Any]], sweep: Sweep, args: argparse.Namespace, out_dir: Path,

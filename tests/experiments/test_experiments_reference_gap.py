@@ -44,3 +44,29 @@ def test_sum_rate_starves_a_dead_session_and_serves_the_other():
     assert total == pytest.approx(200e3)
     value, _ = best_rates(paths, goodput, lo, hi, "log_rate")
     assert value == -math.inf
+
+
+def test_a_seed_without_a_candidate_route_is_left_out_and_named(tmp_path, monkeypatch):
+    """A draw whose shadowing leaves a session without any candidate route has no reference: it is
+    cached as unavailable (not a crash), and the gap table uses only the seeds that have one."""
+    import json
+
+    from decomposition.reference import true_world
+    from experiments import reference_gap
+
+    real = true_world.true_world_reference
+
+    def fake(scenario, seed, **options):
+        if seed == 1:
+            raise true_world.NoCandidateRouteError(f"scenario {scenario.name!r}, seed 1: no route")
+        return real(scenario, seed, **options)
+
+    monkeypatch.setattr(true_world, "true_world_reference", fake)
+    refs = reference_gap.references(["toy_fdm"], [0, 1], False, tmp_path)
+    assert "utility" in refs["toy_fdm/0"] and "unavailable" in refs["toy_fdm/1"]
+    assert json.loads((tmp_path / reference_gap.CACHE_NAME).read_text())["toy_fdm/1"]["unavailable"]
+    runs = {("toy_fdm", "swarmcontrol"): [{"seed": s, "num_sessions": 2, "session0_throughput_bps": 1e5,
+                                           "session1_throughput_bps": 1e5, "min_session_throughput_bps": 1e5,
+                                           "throughput_bps": 2e5} for s in (0, 1)]}
+    rows = reference_gap.gap_rows(["toy_fdm"], ["swarmcontrol"], runs, refs)
+    assert len(rows) == 1 and rows[0][3].startswith("9.21")  # 2·ln(100): seed 0 only
