@@ -26,6 +26,10 @@ class ActionError(SwarmEnvError):
     """An action handed to the environment is invalid."""
 
 
+class LayoutError(SwarmEnvError):
+    """A model's or observation's slot layout does not fit the RL view it is used with."""
+
+
 def field_error(
     field: str,
     value: Any,
