@@ -34,6 +34,20 @@ def parallel_env(scenario: str | Scenario = "s1", physics: str = "pybullet", **o
     return SwarmParallelEnv(scenario, physics=physics, **options)
 
 
+def rl_env(scenario: str | Scenario = "s1", physics: str = "kinematic", **options: Any):
+    """The RL view of `parallel_env`: a PettingZoo `ParallelEnv` with fixed-size entity observations
+    (own state, K neighbour slots, S session slots), an (S, K+1) next-hop ``action_mask``, actions as
+    steps from a neutral action and metrics in ``infos`` (`swarm_env.wrappers.rl`).
+
+    Options: neighbor_slots (8), session_slots (4), mask_violation ("clip" or "raise"),
+    global_info (False), power_step_db (3.0), rate_step_octaves (1.0), and every `parallel_env`
+    option. The physics defaults to the kinematic point mass (fast; pass physics="pybullet").
+    """
+    from swarm_env.wrappers.rl import RLParallelEnv
+
+    return RLParallelEnv(scenario, physics=physics, **options)
+
+
 def env(scenario: str | Scenario = "s1", physics: str = "pybullet", **options: Any):
     """The AEC version of `parallel_env` (through PettingZoo's converter)."""
     from pettingzoo.utils.conversions import parallel_to_aec
@@ -52,5 +66,6 @@ __all__ = [
     "SubBandPlan",
     "env",
     "parallel_env",
+    "rl_env",
     "scenarios",
 ]
