@@ -20,7 +20,7 @@ import argparse
 import itertools
 import math
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -377,9 +377,14 @@ class Criterion:
     detail: str
 
 
+def criteria_names(scenario: Scenario) -> tuple[str, ...]:
+    """The criteria ``scenario`` states it meets: its entry in ``CRITERIA``, else ("multi_hop",)."""
+    return CRITERIA.get(scenario.name, ("multi_hop",))
+
+
 def check_criteria(cal: Calibration, names: Sequence[str] | None = None) -> list[Criterion]:
-    """Check the criteria ``names`` (default: the scenario's entry in ``CRITERIA``) on ``cal``."""
-    wanted = CRITERIA.get(cal.scenario.name, ("multi_hop",)) if names is None else tuple(names)
+    """Check the criteria ``names`` (default: `criteria_names` of the scenario) on ``cal``."""
+    wanted = criteria_names(cal.scenario) if names is None else tuple(names)
     out = []
     for name in wanted:
         check = _CHECKS.get(name)
@@ -549,14 +554,23 @@ _CHECKS = {
 }
 
 
-def seed_counts(scenario: Scenario, seeds: int) -> dict[str, int]:
-    """How many of the shadowing draws 0..seeds-1 meet each criterion (the same for every draw in a
-    room without shadowing)."""
+def criteria_by_seed(scenario: Scenario, seeds: Iterable[int]) -> dict[int, list[Criterion]]:
+    """The criteria on each of the shadowing draws ``seeds`` (in a room without shadowing every draw
+    is the mean geometry, calibrated once)."""
+    seeds = list(seeds)
     if scenario.channel.shadowing_sigma_db == 0:
-        return {c.name: seeds * c.holds for c in check_criteria(calibrate(scenario, None))}
+        mean = check_criteria(calibrate(scenario, None)) if seeds else []
+        return {seed: mean for seed in seeds}
+    return {seed: check_criteria(calibrate(scenario, seed)) for seed in seeds}
+
+
+def seed_counts(scenario: Scenario, seeds: int | Iterable[int]) -> dict[str, int]:
+    """How many of the shadowing draws 0..seeds-1 (or the draws ``seeds`` names) meet each criterion
+    (the same for every draw in a room without shadowing)."""
+    drawn = range(seeds) if isinstance(seeds, int) else seeds
     counts: dict[str, int] = {}
-    for seed in range(seeds):
-        for c in check_criteria(calibrate(scenario, seed)):
+    for criteria in criteria_by_seed(scenario, drawn).values():
+        for c in criteria:
             counts[c.name] = counts.get(c.name, 0) + int(c.holds)
     return counts
 
