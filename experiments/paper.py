@@ -35,3 +35,16 @@ PAPER_RELAY = {
 }
 PAPER_SWITCH = ("under max-log-rate, session-2 nodes raise power and TCP rate after session 1 stops; "
                 "under min-power they raise neither")
+
+# The paper's scenario each registered scenario stands for: the random-access originals
+# (`swarm_env.scenarios.paper`) and their FDM redesigns (`swarm_env.scenarios.fdm_world`). A name not
+# listed stands for none of the paper's, so no claim of the paper applies to it.
+PAPER_SCENARIO = {
+    "s1": "s1", "s2": "s2", "s3": "s3", "s4": "s4", "s5": "s5", "s6": "s6",
+    "s1_fdm": "s1", "s2_fdm": "s2", "s3_fdm": "s3", "s4_fdm": "s4", "s5_fdm": "s5", "s6_fdm": "s6",
+}
+
+
+def paper_scenario(name: str) -> str | None:
+    """The paper's scenario (``"s1"`` … ``"s6"``) that the registered scenario ``name`` stands for, or None."""
+    return PAPER_SCENARIO.get(name)

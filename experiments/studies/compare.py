@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from experiments import plots
-from experiments.paper import PAPER_AVERAGE_GAIN_PERCENT, PAPER_BASELINES, PAPER_GAIN_PERCENT
+from experiments.paper import PAPER_AVERAGE_GAIN_PERCENT, PAPER_BASELINES, PAPER_GAIN_PERCENT, paper_scenario
 from experiments.report import estimate, fmt, group_summaries, markdown_table, mean_steps, pct
 from experiments.spec import RunSpec, UsageError, check_objectives
 from experiments.stats import FAILED_MARK, NEVER_SETTLES_MARK, gain_percent
@@ -60,8 +60,9 @@ def protocol(sweep: Sweep, args: argparse.Namespace) -> list[str]:
 
 
 def second_best(scenario: str, means: dict[str, float]) -> tuple[str | None, float]:
-    """The best non-SwarmControl scheme among the paper's baselines (those that ran), else all others."""
-    pool = [c for c in PAPER_BASELINES.get(scenario, ()) if c in means]
+    """The best non-SwarmControl scheme among the paper's baselines for the scenario ``scenario`` stands for
+    (those that ran), else among all others."""
+    pool = [c for c in PAPER_BASELINES.get(paper_scenario(scenario) or "", ()) if c in means]
     if not pool:
         pool = [c for c in means if c != SC]
     if not pool:
@@ -71,22 +72,27 @@ def second_best(scenario: str, means: dict[str, float]) -> tuple[str | None, flo
 
 
 def gain_rows(sweep: Sweep, groups: dict[tuple, list]) -> list[list[str]]:
+    from swarm_env import scenarios
+
     rows, flight_gains = [], {}
     for sc in sweep.scenarios:
         means = {c: estimate(groups.get((sc, c), []), "throughput_bps").mean for c in sweep.controllers}
         if SC not in means:
             continue
         other, other_mean = second_best(sc, means)
-        paper = PAPER_GAIN_PERCENT.get(sc)
+        stands_for = paper_scenario(sc) or ""
+        paper = PAPER_GAIN_PERCENT.get(stands_for)
         gain = gain_percent(means[SC], other_mean)
-        flight_gains[sc] = gain
+        flight_gains.setdefault((scenarios.get(sc).channel.mac, stands_for), gain)
         rows.append([sc, fmt(means[SC], 1, KBPS, FAILED_MARK),
                      f"{other} ({fmt(other_mean, 1, KBPS, FAILED_MARK)})" if other else "n/a",
                      pct(gain), f"{paper:.0f} %" if paper is not None else "— (not reported)",
-                     ", ".join(PAPER_BASELINES.get(sc, ())) or "—"])
-    if all(sc in flight_gains for sc in FLIGHT_SCENARIOS):
-        mean_gain = sum(flight_gains[sc] for sc in FLIGHT_SCENARIOS) / len(FLIGHT_SCENARIOS)
-        rows.append(["mean of s5, s6", "", "", pct(mean_gain), f"{PAPER_AVERAGE_GAIN_PERCENT:.0f} % (abstract)", ""])
+                     ", ".join(PAPER_BASELINES.get(stands_for, ())) or "—"])
+    for mac in dict.fromkeys(mac for mac, _ in flight_gains):  # one mean per world where s5 and s6 both ran
+        if all((mac, sc) in flight_gains for sc in FLIGHT_SCENARIOS):
+            mean_gain = sum(flight_gains[(mac, sc)] for sc in FLIGHT_SCENARIOS) / len(FLIGHT_SCENARIOS)
+            rows.append([f"mean of s5, s6 ({mac})", "", "", pct(mean_gain),
+                         f"{PAPER_AVERAGE_GAIN_PERCENT:.0f} % (abstract)", ""])
     return rows
 
 
