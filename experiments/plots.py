@@ -233,3 +233,40 @@ def scaling(path: Path, title: str, panels: Mapping[str, Mapping[str, tuple[np.n
     legend_outside(fig)
     fig.suptitle(title)
     return save(fig, path)
+
+
+def scheme_panels(path: Path, title: str, panels: Mapping[str, Mapping[str, Estimate]],
+                  references: Mapping[str, float | None], ylabel: str, reference_label: str = "true-world reference",
+                  ncols: int = 3) -> Path:
+    """One panel per scenario: a bar per scheme with whiskers from its interval, and the scenario's
+    reference (where it has one) as a dashed line across the panel. Scheme names label the bars; the
+    legend (the reference line) sits below the panels, outside them."""
+    keys = list(panels)
+    ncols = max(1, min(ncols, len(keys)))
+    nrows = int(np.ceil(len(keys) / ncols))
+    fig = Figure(figsize=(4.2 * ncols + 0.8, 3.6 * nrows + 1.0), layout="constrained")
+    names = _series_names(panels)
+    for k, key in enumerate(keys):
+        ax = fig.add_subplot(nrows, ncols, k + 1)
+        series = panels[key]
+        x = np.arange(len(series))
+        for i, (name, e) in enumerate(series.items()):
+            mean = e.mean if np.isfinite(e.mean) else 0.0
+            err = [[max(mean - e.low, 0.0) if np.isfinite(e.low) else 0.0],
+                   [max(e.high - mean, 0.0) if np.isfinite(e.high) else 0.0]]
+            ax.bar(x[i], mean, 0.7, yerr=err, capsize=4, color=color_for(name, names.index(name)),
+                   edgecolor="black", linewidth=0.5)
+            if e.n == 0 or not np.isfinite(e.mean):
+                ax.annotate(FAILED_MARK if e.n == 0 else "n/a", (x[i], 0.0), xytext=(0, 3), textcoords="offset points",
+                            rotation=90, ha="center", va="bottom", fontsize=7)
+        ref = references.get(key)
+        if ref is not None and np.isfinite(ref):
+            ax.axhline(ref, color="black", linestyle="--", linewidth=1.2, label=reference_label)
+        ax.axhline(0.0, color="black", linewidth=0.6)
+        ax.set_xticks(x, list(series), rotation=25, ha="right", fontsize=8)
+        ax.set_title(key, fontsize=10)
+        ax.set_ylabel(ylabel)
+        ax.grid(axis="y", alpha=0.3)
+    legend_outside(fig, loc="outside lower center")
+    fig.suptitle(title)
+    return save(fig, path)

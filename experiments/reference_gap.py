@@ -5,11 +5,11 @@ true-world reference (`decomposition.reference.true_world`) gives the best verif
 — holding, and with the free relays allowed to fly first where the scenario has any — and the best
 sum throughput. A scheme's run is scored on the same seed by its per-session throughput over the
 report window: Σ ln(r/1 kbit/s) with each rate floored at ``RATE_FLOOR_BPS`` (a starved session
-counts as ln(0.001) instead of −∞, so means and intervals exist; the floor is stated in the table),
-δ = exp((U_ref − U)/S) − 1 (the geometric-mean rate shortfall, MATH.md §3.5), and the paired
-difference U_scheme − U_SwarmControl per seed with a bootstrap interval of its mean. References are
-cached in the output folder (``references.json``, written atomically), so a resumed sweep does not
-search again.
+counts as ln(0.001) instead of −∞, so means and intervals exist; the floor is stated in the report)
+and δ = exp((U_ref − U)/S) − 1 (the geometric-mean rate shortfall, MATH.md §3.5). `experiments.ranking`
+ranks the schemes on Σ ln r and three more metrics, each beside the reference and paired with
+SwarmControl by seed. References are cached in the output folder (``references.json``, written
+atomically), so a resumed sweep does not search again.
 """
 
 from __future__ import annotations
@@ -21,8 +21,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-from experiments.stats import bootstrap_ci
 
 RATE_FLOOR_BPS = 1.0  # a starved session scores ln(1 bit/s / 1 kbit/s)
 RATE_UNIT_BPS = 1_000.0
@@ -76,68 +74,3 @@ def references(scenario_names: Sequence[str], seeds: Sequence[int], motion: bool
             if progress is not None:
                 progress(key)
     return cache
-
-
-def gap_rows(scenario_names: Sequence[str], controllers: Sequence[str], groups: dict[tuple, list],
-             refs: dict[str, dict[str, Any]], reference_scheme: str = "swarmcontrol") -> list[list[str]]:
-    """One row per (FDM scenario, scheme): U, δ, the minimum session and sum throughput beside the
-    reference's, and the paired difference to ``reference_scheme``."""
-    rows = []
-    for name in scenario_names:
-        runs_of = {c: {int(s["seed"]): s for s in groups.get((name, c), [])} for c in controllers}
-        seeds = sorted({seed for c in controllers for seed in runs_of[c] if f"{name}/{seed}" in refs})
-        if not seeds:
-            continue
-        ref_u = [refs[f"{name}/{s}"]["utility"] for s in seeds]
-        ref_min = float(np.mean([refs[f"{name}/{s}"]["min_session_bps"] for s in seeds]))
-        ref_sum = float(np.mean([refs[f"{name}/{s}"]["sum_bps"] for s in seeds]))
-        ranked = []
-        for c in controllers:
-            per = [(s, runs_of[c][s]) for s in seeds if s in runs_of[c]]
-            if not per:
-                continue
-            sessions = int(per[0][1].get("num_sessions") or 2)
-            u = [floored_log_rate(_session_rates(run, sessions)) for _, run in per]
-            delta = [shortfall(refs[f"{name}/{s}"]["utility"], ui, sessions) for (s, _), ui in zip(per, u, strict=True)]
-            paired = [floored_log_rate(_session_rates(runs_of[c][s], sessions))
-                      - floored_log_rate(_session_rates(runs_of[reference_scheme][s], sessions))
-                      for s, _ in per if s in runs_of.get(reference_scheme, {})]
-            ranked.append((float(np.mean(u)), c, u, delta, paired, per))
-        ranked.sort(key=lambda item: -item[0])
-        for rank, (_, c, u, delta, paired, per) in enumerate(ranked, start=1):
-            u_est = bootstrap_ci(u)
-            d_est = bootstrap_ci(delta, (-1.0, math.inf))
-            mins = float(np.mean([run["min_session_throughput_bps"] for _, run in per]))
-            sums = float(np.mean([run["throughput_bps"] for _, run in per]))
-            pair = "—" if c == reference_scheme or not paired else bootstrap_ci(paired).format(1, 2)
-            rows.append([name, str(rank), c, u_est.format(1, 2), _pct(d_est), f"{mins / 1e3:.1f} / {ref_min / 1e3:.1f}",
-                         f"{sums / 1e3:.1f} / {ref_sum / 1e3:.1f}", pair,
-                         f"{float(np.mean(ref_u)):.2f}"])
-    return rows
-
-
-def _session_rates(summary: dict[str, Any], sessions: int) -> list[float]:
-    return [float(summary.get(f"session{j}_throughput_bps") or 0.0) for j in range(sessions)]
-
-
-def _pct(est: Any) -> str:
-    if est.n == 0 or not math.isfinite(est.mean):
-        return "n/a (the reference starves a session)"
-    text = f"{100 * est.mean:.0f} %"
-    if est.n >= 2 and math.isfinite(est.low) and math.isfinite(est.high):
-        text += f" [{100 * est.low:.0f}, {100 * est.high:.0f}]"
-    return text
-
-
-HEADER = ["scenario", "rank", "scheme", "Σ ln(r/1 kbit/s) [CI]", "δ vs reference [CI]",
-          "min session: scheme / reference (kbit/s)", "sum: scheme / reference (kbit/s)",
-          "U − U_SC, paired by seed [CI]", "reference Σ ln r"]
-
-
-def explanation(motion: bool) -> list[str]:
-    flown = ("with the free relays allowed to fly first (the better of holding and flying)" if motion
-             else "holding every node where it starts")
-    return [f"The reference is the true-world search of `decomposition.reference.true_world` on the same seed, "
-            f"{flown}; its sum column is the best sum throughput (a different configuration). Rates are floored at "
-            f"{RATE_FLOOR_BPS:.0f} bit/s in Σ ln r, so a starved session costs ln(0.001) = −6.9; "
-            "δ = exp((U_ref − U)/S) − 1. Schemes are ranked by their mean Σ ln r.", ""]

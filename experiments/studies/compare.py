@@ -62,9 +62,9 @@ def protocol(sweep: Sweep, args: argparse.Namespace) -> list[str]:
 def second_best(scenario: str, means: dict[str, float]) -> tuple[str | None, float]:
     """The best non-SwarmControl scheme among the paper's baselines for the scenario ``scenario`` stands for
     (those that ran), else among all others."""
-    pool = [c for c in PAPER_BASELINES.get(paper_scenario(scenario) or "", ()) if c in means]
-    if not pool:
-        pool = [c for c in means if c != SC]
+    from experiments.verdict import baseline_pool
+
+    pool = baseline_pool(paper_scenario(scenario), list(means), SC)
     if not pool:
         return None, float("nan")
     best = max(pool, key=lambda c: means[c] if means[c] == means[c] else -1.0)
@@ -96,21 +96,105 @@ def gain_rows(sweep: Sweep, groups: dict[tuple, list]) -> list[list[str]]:
     return rows
 
 
-def _reference_section(sweep: Sweep, groups: dict[tuple, list], out_dir: Path) -> list[str]:
-    """The gap of every scheme to the true-world reference, for the scenarios in the FDM world."""
-    from experiments import reference_gap
+def _verdict_section(sweep: Sweep, groups: dict[tuple, list], refs: dict, objective: str) -> list[str]:
+    """One verdict per claim of the paper that the run tests, the rule, and what it does not test."""
+    from experiments import verdict
+
+    parts = ["## Verdicts on the paper's claims", ""]
+    if objective != verdict.CLAIM_OBJECTIVE:
+        return [*parts, f"The paper's scheme comparisons ran under {verdict.CLAIM_OBJECTIVE}; this run used "
+                f"{objective}, so no claim is judged.", ""]
+    verdicts = verdict.claim_verdicts(sweep.scenarios, sweep.controllers, groups, refs, SC)
+    parts += [f"- **{v.claim}** (measured on {v.measured_on}): **{v.outcome}** — {v.reason}" for v in verdicts]
+    if not verdicts:
+        parts.append("- none: no scenario of this run stands for one of the paper's scheme comparisons "
+                     "(or SwarmControl did not run)")
+    parts.append("")
+    tested = {paper_scenario(sc) for sc in sweep.scenarios}
+    untested = [f"{p} (+{g:.0f} %)" for p, g in PAPER_GAIN_PERCENT.items() if p not in tested]
+    if not all(p in tested for p in FLIGHT_SCENARIOS):
+        untested.append(f"the abstract's mean of s5 and s6 (+{PAPER_AVERAGE_GAIN_PERCENT:.0f} %)")
+    if untested:
+        parts += [f"Claims this run does not test (their scenarios did not run): {', '.join(untested)}.", ""]
+    why = {True: "the paper compares objectives there, not schemes: `swarmcontrol relay`",
+           False: "it stands for none of the paper's scenarios"}
+    no_claim = [f"{sc} ({why[paper_scenario(sc) is not None]})"
+                for sc in sweep.scenarios if paper_scenario(sc) not in PAPER_GAIN_PERCENT]
+    if no_claim:
+        parts += [f"Scenarios of this run with no scheme-comparison claim: {', '.join(no_claim)}.", ""]
+    return parts + verdict.rule_lines()
+
+
+def _ranking_section(sweep: Sweep, groups: dict[tuple, list], refs: dict, motion: bool) -> list[str]:
+    from experiments import ranking
+
+    parts = ["## Ranking per scenario (four metrics; paired with SwarmControl by seed; gap to the true-world "
+             "reference on FDM scenarios)", "", *ranking.explanation(motion, bool(refs))]
+    for sc in sweep.scenarios:
+        rows = ranking.ranking_rows(sc, sweep.controllers, groups, refs, SC)
+        if rows:
+            parts += [f"### {sc}", "", markdown_table(ranking.HEADER, rows), ""]
+    return parts
+
+
+def _seeds_section(sweep: Sweep, groups: dict[tuple, list], refs: dict) -> list[str]:
+    from experiments import verdict
+
+    needs = verdict.seed_needs(sweep.scenarios, sweep.controllers, groups, refs, SC)
+    if not needs:
+        return []
+    header, top = verdict.max_rows(needs, sweep.controllers)
+    return ["## Seeds needed for a paired comparison with SwarmControl", "",
+            "How many seeds a paired comparison needs so that a true paired difference of 10 % is separated: the "
+            "fewest n >= 3 with 1.96·SD/√n below it (normal approximation, SD of this run's paired differences "
+            "SC − scheme). 10 % of the reference's sum throughput (of the larger of the two schemes' means where "
+            "there is no reference); for Σ ln r 10 % in every session's rate, S·ln 1.1 (δ = 10 %: a difference of "
+            "logs, whatever the reference). The SD comes from this run's seeds, so with few seeds the count is "
+            "itself rough. A session starved on some seeds (its rate floored at 1 bit/s: ln 0.001 = −6.9) swings "
+            "Σ ln r by several units, so its paired SD, and the seeds Σ ln r needs, are set by how often a "
+            "scheme starves a session rather than by its rates (last column).", "",
+            markdown_table(verdict.SEED_NEED_HEADER, verdict.seed_need_rows(needs)), "",
+            "The most seeds any scenario of this run needs (the scenario that needs them):", "",
+            markdown_table(header, top), ""]
+
+
+def _calibration_section(fdm: list[str], sweep: Sweep, out_dir: Path) -> list[str]:
+    from experiments import calibration_report
+
+    entries = calibration_report.calibrations(fdm, sweep.seeds, out_dir)
+    if not entries:
+        return []
+    return ["## Calibration of the FDM scenarios (from gains alone)", "",
+            markdown_table(calibration_report.HEADER, calibration_report.calibration_rows(entries, sweep.seeds)), "",
+            *calibration_report.explanation()]
+
+
+def _decision_sections(sweep: Sweep, groups: dict[tuple, list], args: argparse.Namespace, out_dir: Path,
+                       prefix: str) -> tuple[list[str], list[Path]]:
+    """The verdicts, the ranking on four metrics (with the true-world reference on FDM scenarios), the
+    seeds needed, the FDM scenarios' calibration, and the plot of Σ ln r with the references."""
+    from experiments import ranking, reference_gap
     from swarm_env import scenarios
 
     fdm = [sc for sc in sweep.scenarios if scenarios.get(sc).channel.mac == "fdm"]
-    if not fdm:
-        return []
     motion = not sweep.layers or "motion" in sweep.layers
-    refs = reference_gap.references(fdm, sweep.seeds, motion, out_dir)
-    rows = reference_gap.gap_rows(fdm, sweep.controllers, groups, refs, SC)
-    if not rows:
-        return []
-    return ["## Gap to the true-world reference (FDM scenarios; same seeds, paired)", "",
-            markdown_table(reference_gap.HEADER, rows), "", *reference_gap.explanation(motion)]
+    refs = reference_gap.references(fdm, sweep.seeds, motion, out_dir) if fdm else {}
+    parts = [*_verdict_section(sweep, groups, refs, getattr(args, "objective", "max_log_rate")),
+             *_ranking_section(sweep, groups, refs, motion), *_seeds_section(sweep, groups, refs),
+             *_calibration_section(fdm, sweep, out_dir)]
+    panels = {}
+    for sc in sweep.scenarios:  # the sweep's scheme order in every panel
+        ranked = {line.scheme: line.estimate for line in ranking.rank(ranking.LOG_RATE, sc, sweep.controllers, groups,
+                                                                     refs, SC)}
+        if ranked:
+            panels[sc] = {c: ranked[c] for c in sweep.controllers if c in ranked}
+    references = {sc: (float(sum(v.values()) / len(v)) if (v := ranking.reference_values(refs, sc, ranking.LOG_RATE))
+                       else None) for sc in panels}
+    files = [plots.scheme_panels(
+        out_dir / f"{prefix}_log_rate.png",
+        f"Σ ln(r/1 kbit/s) per scheme (mean, 95 % CI over {len(sweep.seeds)} seed(s); rates floored at 1 bit/s)",
+        panels, references, "Σ ln(r / 1 kbit/s)", "true-world reference (mean over seeds)")] if panels else []
+    return parts, files
 
 
 def report(records: list[dict[str, Any]], sweep: Sweep, args: argparse.Namespace, out_dir: Path,
@@ -129,7 +213,6 @@ def report(records: list[dict[str, Any]], sweep: Sweep, args: argparse.Namespace
         parts += [f"On {', '.join(same)} every seed gave the same run (an interval of zero width): the seed drives "
                   "shadowing, fading and message loss, and these scenarios have none (e.g. the anechoic chamber "
                   "of s5/s6).", ""]
-    parts += _reference_section(sweep, groups, out_dir)
     gains = gain_rows(sweep, groups)
     if gains:
         parts += ["## SwarmControl's gain over the second-best scheme, ours vs the paper's", "",
@@ -137,6 +220,8 @@ def report(records: list[dict[str, Any]], sweep: Sweep, args: argparse.Namespace
                                   "SC gain (paper)", "paper's baselines"], gains), "",
                   "The paper compares SC with BR and NC on s1–s3 and with BR, NC and JOTP on s5/s6; it "
                   "reports no scheme comparison on s4 (second best there: any other scheme that ran).", ""]
+    decision, decision_files = _decision_sections(sweep, groups, args, out_dir, prefix)
+    parts += decision
     detail_rows = []
     for sc in sweep.scenarios:
         for c in sweep.controllers:
@@ -159,7 +244,7 @@ def report(records: list[dict[str, Any]], sweep: Sweep, args: argparse.Namespace
         list(sweep.scenarios),
         {c: [estimate(groups.get((sc, c), []), "throughput_bps", runs) for sc in sweep.scenarios]
          for c in sweep.controllers},
-        "network throughput (kbit/s)", KBPS)]
+        "network throughput (kbit/s)", KBPS), *decision_files]
     by_run = {}
     for r in records:
         by_run.setdefault((r["summary"]["scenario"], r["summary"]["controller"]), []).append(r)

@@ -1,4 +1,4 @@
-"""The report's gap to the true-world reference, on hand-made runs and references."""
+"""The report's ranking and gap to the true-world reference, on hand-made runs and references."""
 
 from __future__ import annotations
 
@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from experiments.reference_gap import floored_log_rate, gap_rows, shortfall
+from experiments import ranking
+from experiments.reference_gap import floored_log_rate, shortfall
 from swarm_env.network.rate_region import best_rates
 
 
@@ -20,19 +21,48 @@ def test_floor_and_shortfall_by_hand():
 
 def _run(seed, r0, r1):
     return {"seed": seed, "num_sessions": 2, "session0_throughput_bps": r0, "session1_throughput_bps": r1,
-            "min_session_throughput_bps": min(r0, r1), "throughput_bps": r0 + r1}
+            "min_session_throughput_bps": min(r0, r1), "throughput_bps": r0 + r1,
+            "jain_fairness": (r0 + r1) ** 2 / (2 * (r0**2 + r1**2))}
 
 
 def test_rows_rank_schemes_and_pair_them_by_seed():
     groups = {("x", "swarmcontrol"): [_run(0, 100e3, 100e3), _run(1, 50e3, 50e3)],
               ("x", "best_response"): [_run(0, 200e3, 200e3), _run(1, 100e3, 100e3)]}
     refs = {f"x/{s}": {"utility": 2 * math.log(200), "min_session_bps": 200e3, "sum_bps": 400e3} for s in (0, 1)}
-    rows = gap_rows(["x"], ["swarmcontrol", "best_response"], groups, refs)
-    assert [r[2] for r in rows] == ["best_response", "swarmcontrol"]  # ranked by mean Σ ln r
-    # best_response vs SC on each seed: 2·ln 2 higher, exactly
-    assert rows[0][7].startswith(f"{2 * math.log(2):.2f}")
+    lines = ranking.rank(ranking.LOG_RATE, "x", ["swarmcontrol", "best_response"], groups, refs, "swarmcontrol")
+    assert [(r.rank, r.scheme) for r in lines] == [(1, "best_response"), (2, "swarmcontrol")]  # by mean Σ ln r
+    # SC vs best_response on each seed: 2·ln 2 lower, exactly
+    assert lines[0].paired.differences == pytest.approx((-2 * math.log(2),) * 2)
+    assert lines[1].paired is None
     # SC's shortfall: 100 % on seed 0, 300 % on seed 1 -> mean 200 %
-    assert rows[1][4].startswith("200 %")
+    assert lines[1].gap.mean == pytest.approx(2.0)
+    rows = ranking.ranking_rows("x", ["swarmcontrol", "best_response"], groups, refs, "swarmcontrol")
+    by = {(r[0], r[2]): r for r in rows}
+    assert by[(ranking.LOG_RATE.label, "swarmcontrol")][5].startswith("200 %")
+    assert by[(ranking.LOG_RATE.label, "best_response")][6].startswith(f"{-2 * math.log(2):.2f}")
+    # sum throughput: SC gets 200 and 100 kbit/s of the reference's 400 -> shortfall 50 % and 75 %
+    assert by[(ranking.SUM.label, "swarmcontrol")][4:6] == ["400.0", "62 % [50, 75]"]
+    assert by[(ranking.SUM.label, "best_response")][6].startswith("-150.0 [-200.0, -100.0]")
+    assert by[(ranking.JAIN.label, "swarmcontrol")][1] == "1"  # equal shown means share a rank
+    assert by[(ranking.JAIN.label, "best_response")][1] == "1"
+    assert by[(ranking.JAIN.label, "swarmcontrol")][5] == "— (no reference)"
+
+
+def test_a_scenario_outside_the_fdm_world_is_ranked_without_a_reference():
+    groups = {("y", "swarmcontrol"): [_run(0, 100e3, 0.0)], ("y", "no_control"): [_run(0, 10e3, 10e3)]}
+    rows = ranking.ranking_rows("y", ["swarmcontrol", "no_control"], groups, {}, "swarmcontrol")
+    log_rate = [r for r in rows if r[0] == ranking.LOG_RATE.label]
+    # a starved session is floored at 1 bit/s: ln 100 + ln 0.001 against 2·ln 10
+    assert [r[2] for r in log_rate] == ["no_control", "swarmcontrol"]
+    assert log_rate[1][3] == f"{math.log(100) + math.log(0.001):.2f}"
+    assert all(r[4] == "—" and r[5] in ("—", "— (no reference)") for r in rows)
+
+
+def test_the_margin_to_separate_is_ten_percent():
+    assert ranking.separation_margin(ranking.SUM, 2, 400e3, [1.0, 2.0]) == pytest.approx(40e3)
+    assert ranking.separation_margin(ranking.SUM, 2, None, [100e3, 50e3]) == pytest.approx(10e3)
+    # Σ ln r: every session 10 % faster, whatever the reference
+    assert ranking.separation_margin(ranking.LOG_RATE, 3, 9.0, []) == pytest.approx(3 * math.log(1.1))
 
 
 def test_sum_rate_starves_a_dead_session_and_serves_the_other():
