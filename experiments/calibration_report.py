@@ -40,7 +40,10 @@ def calibrations(scenario_names: Sequence[str], seeds: Sequence[int], out_dir: P
             entry = {"criteria": wanted, "shadowing": sc.channel.shadowing_sigma_db > 0,
                      "mean": [{"name": c.name, "holds": c.holds, "detail": c.detail} for c in mean], "seeds": {}}
         missing = [s for s in seeds if str(s) not in entry["seeds"]]
-        if missing:
+        if missing and not entry["shadowing"]:  # every draw is the mean geometry (as `criteria_by_seed` has it)
+            for seed in missing:
+                entry["seeds"][str(seed)] = {c["name"]: c["holds"] for c in entry["mean"]}
+        elif missing:
             for seed, criteria in criteria_by_seed(sc, missing).items():
                 entry["seeds"][str(seed)] = {c.name: c.holds for c in criteria}
         if entry is not cache.get(name) or missing:

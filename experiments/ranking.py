@@ -142,6 +142,10 @@ class Paired:
     estimate: Estimate
     sd: float  # sample standard deviation (n − 1); NaN for fewer than 2 seeds
 
+    def format(self, metric: Metric) -> str:
+        """'mean [low, high] (n seeds)' in the metric's units."""
+        return f"{self.estimate.format(metric.scale, metric.digits)} ({seeds_text(len(self.seeds))})"
+
 
 def paired(values: dict[str, dict[int, float]], scheme: str, reference_scheme: str) -> Paired | None:
     """``reference_scheme`` − ``scheme`` seed by seed (finite values only); None where they share no seed."""
@@ -193,6 +197,10 @@ def rank(metric: Metric, scenario: str, controllers: Sequence[str], groups: dict
     return out
 
 
+def seeds_text(n: int) -> str:
+    return f"{n} seed{'' if n == 1 else 's'}"
+
+
 def _gap_text(metric: Metric, est: Estimate | None) -> str:
     if metric.reference_key is None:
         return "— (no reference)"
@@ -209,7 +217,7 @@ def _gap_text(metric: Metric, est: Estimate | None) -> str:
 def _percent(fraction: float) -> str:
     """A fraction in percent: whole numbers, or two significant digits past 10⁴ % (a starved session's δ)."""
     value = 100 * fraction
-    return f"{value:.0f}" if abs(value) < 1e4 else f"{value:.1e}"
+    return f"{round(value) + 0:.0f}" if abs(value) < 1e4 else f"{value:.1e}"  # + 0: no "-0"
 
 
 def ranking_rows(scenario: str, controllers: Sequence[str], groups: dict[tuple, list],
@@ -219,7 +227,7 @@ def ranking_rows(scenario: str, controllers: Sequence[str], groups: dict[tuple, 
     for metric in METRICS:
         for line in rank(metric, scenario, controllers, groups, refs, reference_scheme):
             pair = ("—" if line.paired is None else
-                    f"{line.paired.estimate.format(metric.scale, metric.digits)} ({len(line.paired.seeds)} seeds)")
+                    line.paired.format(metric))
             rows.append([metric.label, str(line.rank), line.scheme, metric.format(line.estimate),
                          "—" if line.reference is None else metric.number(line.reference),
                          _gap_text(metric, line.gap), pair])

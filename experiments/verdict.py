@@ -132,7 +132,7 @@ def judge(comparisons: Sequence[Comparison], gain: float, paper_gain: float, sec
                          f"±{metric.number(c.margin)}{unit}; {need}")
         settled = [f"{_STANDING_WORDS[c.standing]} {c.label}" for c in comparisons if c.standing != UNRESOLVED]
         rest = f" (against the others: {', '.join(settled)})" if settled else ""
-        return f"{UNDECIDED} with {seeds} seeds", "; ".join(parts) + rest
+        return f"{UNDECIDED} with {ranking.seeds_text(seeds)}", "; ".join(parts) + rest
     ahead = ", ".join(f"{c.label} ({_diff(c, metric)})" for c in by[AHEAD])
     if outcome == REPRODUCED:
         return outcome, f"SC is ahead of every baseline with every paired interval above 0 ({ahead}); {gain_part}"
@@ -300,7 +300,7 @@ def seed_need_rows(needs: Sequence[SeedNeed]) -> list[list[str]]:
     for n in needs:
         unit = f" {n.metric.unit}" if n.metric.unit else ""
         rows.append([n.scenario, n.metric.label, n.scheme,
-                     f"{n.paired.estimate.format(n.metric.scale, n.metric.digits)} ({len(n.paired.seeds)} seeds)",
+                     n.paired.format(n.metric),
                      n.metric.number(n.paired.sd), f"{n.metric.number(n.margin)}{unit}",
                      str(n.seeds) if n.seeds is not None else "n/a (one seed: no SD)", _starved_text(n)])
     return rows

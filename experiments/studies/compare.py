@@ -150,9 +150,10 @@ def _seeds_section(sweep: Sweep, groups: dict[tuple, list], refs: dict) -> list[
             "SC − scheme). 10 % of the reference's sum throughput (of the larger of the two schemes' means where "
             "there is no reference); for Σ ln r 10 % in every session's rate, S·ln 1.1 (δ = 10 %: a difference of "
             "logs, whatever the reference). The SD comes from this run's seeds, so with few seeds the count is "
-            "itself rough. A session starved on some seeds (its rate floored at 1 bit/s: ln 0.001 = −6.9) swings "
-            "Σ ln r by several units, so its paired SD, and the seeds Σ ln r needs, are set by how often a "
-            "scheme starves a session rather than by its rates (last column).", "",
+            "itself rough. A session starved on some seeds (its rate floored at 1 bit/s: ln 0.001 = −6.9; last "
+            "column) or nearly starved (1 kbit/s instead of 125 costs ln 125 = 4.8) swings Σ ln r by several "
+            "units, so its paired SD, and the seeds Σ ln r needs, are set by how often a scheme (nearly) starves "
+            "a session rather than by the rates it gives.", "",
             markdown_table(verdict.SEED_NEED_HEADER, verdict.seed_need_rows(needs)), "",
             "The most seeds any scenario of this run needs (the scenario that needs them):", "",
             markdown_table(header, top), ""]
