@@ -72,3 +72,40 @@ def test_switch_relay_flight_scale_end_to_end(tmp_path):
         (8, "best_response"), (8, "no_control"), (12, "best_response"), (12, "no_control")]
     assert all(float(r["act_s_per_step"]) > 0 for r in runs)
     _pngs_ok(tmp_path / "sc", ["scale.png"])
+
+
+def test_compare_on_an_fdm_scenario_writes_the_report_that_decides(tmp_path, monkeypatch):
+    out = tmp_path / "fdm"
+    # hold mode (no motion layer): the reference searches only holding configurations, which keeps this fast
+    argv = ["compare", "--scenarios", "toy_fdm", "--controllers", "swarmcontrol", "best_response", "--seeds", "2",
+            "--periods", "4", "--window", "2", "--layers", "physical", "network", "transport", "mac",
+            "--workers", "1", "--no-progress", "--out", str(out)]
+    assert cli.main(argv) == cli.EXIT_OK
+    report = (out / "REPORT.md").read_text()
+    for heading in ("## Verdicts on the paper's claims", "## Ranking per scenario", "### toy_fdm",
+                    "## Seeds needed for a paired comparison with SwarmControl",
+                    "## Calibration of the FDM scenarios (from gains alone)"):
+        assert heading in report, heading
+    assert "toy_fdm (it stands for none of the paper's scenarios)" in report  # no claim to judge on the toy
+    assert "Rule (`experiments.verdict`)" in report
+    ranked = [line for line in report.splitlines()
+              if line.startswith("| Σ ln(r/1 kbit/s) |") and line.split("|")[2].strip().isdigit()]
+    assert {line.split("|")[3].strip() for line in ranked} == {"swarmcontrol", "best_response"}
+    assert "| toy_fdm | `multi_hop` | holds |" in report and "2 of 2" in report
+    assert "| toy_fdm | sum throughput (kbit/s) | best_response |" in report  # a seeds-needed row
+    _pngs_ok(out, ["compare_log_rate.png"])
+    assert "`compare_log_rate.png`" in report and "holding every node where it starts" in report
+    cached = {name: (out / name).read_text() for name in ("references.json", "calibration.json")}
+
+    # --resume: the references and the calibration come from the folder, not from a new search
+    from decomposition.reference import true_world
+    from swarm_env.scenarios import calibration
+
+    def boom(*args, **kwargs):
+        raise AssertionError("recomputed on --resume")
+
+    monkeypatch.setattr(true_world, "true_world_reference", boom)
+    monkeypatch.setattr(calibration, "calibrate", boom)
+    assert cli.main([*argv, "--resume"]) == cli.EXIT_OK
+    assert (out / "REPORT.md").read_text().count("### toy_fdm") == 1
+    assert {name: (out / name).read_text() for name in cached} == cached
