@@ -118,3 +118,22 @@ def test_bounds_that_clash_with_the_scenario(toy):
 def test_min_power_needs_the_minimum_sinr(toy):
     (msg,) = _problems(Directive("min_power", ["physical"]), toy)
     assert msg.startswith("constraints.min_sinr_db: got '<missing>'")
+
+
+def test_compiling_one_directive_for_one_scenario_twice_gives_the_same_program():
+    """Every node of a swarm compiles its directive at reset: the program is built once per
+    (scenario object, directive, seed) and shared; any difference compiles anew."""
+    import swarm_env
+    from decomposition.compile import clear_symbolic_caches, compile_directive
+    from decomposition.directive import Directive
+
+    sc = swarm_env.scenarios.get("s3")
+    d = Directive(objective="max_log_rate", layers=("physical", "transport"))
+    first = compile_directive(d, sc)
+    assert compile_directive(Directive(objective="max_log_rate", layers=("physical", "transport")), sc) is first
+    assert compile_directive(d, sc, seed=1) is not first
+    assert compile_directive(Directive(objective="max_log_rate", layers=("physical", "network", "transport")),
+                             sc) is not first
+    assert compile_directive(d, sc.with_changes(name="s3b")) is not first  # another scenario object
+    clear_symbolic_caches()
+    assert compile_directive(d, sc) is not first
