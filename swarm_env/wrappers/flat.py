@@ -25,9 +25,10 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from swarm_env.environment.parallel import SwarmParallelEnv
+from swarm_env.wrappers.inner import InnerEnvPassThrough
 
 
-class FlatParallelEnv(ParallelEnv):
+class FlatParallelEnv(InnerEnvPassThrough, ParallelEnv):
     """Wraps a `SwarmParallelEnv` with flat, normalized, identical per-agent Box spaces."""
 
     def __init__(self, env: SwarmParallelEnv) -> None:
@@ -127,14 +128,3 @@ class FlatParallelEnv(ParallelEnv):
         obs, rewards, terms, truncs, infos = self.env.step(decoded)
         return {a: self.flatten_observation(a, o) for a, o in obs.items()}, rewards, terms, truncs, infos
 
-    def render(self) -> np.ndarray | None:
-        return self.env.render()
-
-    def close(self) -> None:
-        self.env.close()
-
-    def state(self) -> np.ndarray:
-        return self.env.state()
-
-    def snapshot(self):
-        return self.env.snapshot()

@@ -56,6 +56,7 @@ from swarm_env.environment.parallel import SwarmParallelEnv
 from swarm_env.environment.rewards import RATE_FLOOR_BPS, RATE_REFERENCE_BPS
 from swarm_env.errors import ActionError, ScenarioError, field_error
 from swarm_env.scenario import Scenario
+from swarm_env.wrappers.inner import InnerEnvPassThrough
 from swarm_env.wrappers.rl_layout import RLLayout
 
 RL_DEFAULTS: dict[str, Any] = {
@@ -181,7 +182,7 @@ def _stack(obs: Mapping[str, dict], agents: list[str], group: str, key: str) -> 
     return np.stack([np.asarray(obs[a][group][key]) for a in agents])
 
 
-class RLParallelEnv(ParallelEnv):
+class RLParallelEnv(InnerEnvPassThrough, ParallelEnv):
     """The RL view of a `SwarmParallelEnv` (see the module docstring and `swarm_env.wrappers.rl_layout`)."""
 
     metadata: ClassVar[dict[str, Any]] = {
@@ -272,19 +273,6 @@ class RLParallelEnv(ParallelEnv):
         dict_actions = {a: self.dict_action(a, act) for a, act in actions.items()}
         obs, rewards, terminations, truncations, infos = self.env.step(dict_actions)
         return self._encode(obs), rewards, terminations, truncations, self._infos(infos, list(obs))
-
-    def render(self) -> np.ndarray | None:
-        return self.env.render()
-
-    def close(self) -> None:
-        self.env.close()
-
-    def state(self) -> np.ndarray:
-        return self.env.state()
-
-    def snapshot(self):
-        """The Dict env's true state (for logging and tests; policies must never see it)."""
-        return self.env.snapshot()
 
     def fail_node(self, agent: str) -> None:
         """Knock a node out from the next step on (`SwarmParallelEnv.fail_node`)."""
