@@ -49,7 +49,6 @@ class BandChoice:
 
 def band_values(
     *,
-    me: int,
     power_w: float,
     current_band: int,
     receivers: Sequence[int],

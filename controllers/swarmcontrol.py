@@ -325,7 +325,7 @@ class SwarmControlPolicy:
                     busy.setdefault(j, set()).add(int(np.rint(ch)))
                     others.append((j, int(np.rint(ch)), float(m), float(room)))
         value, decodes, allowed = band_values(
-            me=me, power_w=inputs.tx_power_w, current_band=current, receivers=receivers,
+            power_w=inputs.tx_power_w, current_band=current, receivers=receivers,
             gain_to=inputs.neighbor_gain, received_w={j: np.asarray(msg[lay.received], dtype=float)
                                                       for j, msg in inbox.items()},
             own_weight=own_weight, other_links=others, busy=busy, zeta=self.codec.zeta,

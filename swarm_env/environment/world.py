@@ -69,7 +69,8 @@ class _GoodputPlan:
     """What `SwarmWorld._link_goodput` computes once per radio evaluation and routing table."""
 
     radio_state: object
-    paths: tuple
+    routes: np.ndarray  # the routing table and queues it was built for (identity)
+    queues: np.ndarray
     failed: np.ndarray
     goodput: np.ndarray  # (N, N), route links rewritten by every call
     links: np.ndarray  # (L, 2) the routes' links, sorted
@@ -368,10 +369,12 @@ class SwarmWorld:
     def _goodput_plan(self) -> _GoodputPlan:
         rs = self.radio_state
         plan = self._plan
-        links = self._served_links()
-        if (plan is not None and plan.radio_state is rs and np.array_equal(plan.links, links)
-                and np.array_equal(plan.failed, self.failed)):
+        # the served links follow from the routing table and (random access) the queues, which the
+        # world replaces rather than edits: within one period's airtime passes the plan stands
+        if (plan is not None and plan.radio_state is rs and plan.routes is self.next_hop
+                and plan.queues is self.queues_bits and np.array_equal(plan.failed, self.failed)):
             return plan
+        links = self._served_links()
         goodput = np.array(rs.goodput_bps, dtype=float)
         goodput[self.failed, :] = 0.0
         goodput[:, self.failed] = 0.0
@@ -382,7 +385,8 @@ class SwarmWorld:
         alone = gmsk_goodput_bps(np.asarray(rs.gain)[tx, rx].astype(float) * self.tx_power_w[tx] / rs.noise_w,
                                  self.scenario.channel)
         self._plan = _GoodputPlan(
-            radio_state=rs, paths=self.paths(), failed=self.failed.copy(), goodput=goodput, links=links,
+            radio_state=rs, routes=self.next_hop, queues=self.queues_bits, failed=self.failed.copy(),
+            goodput=goodput, links=links,
             terms=terms, signal_w=link_signal_w(rs.gain, power, links), dead=self.failed[tx] | self.failed[rx],
             possible=np.bincount(tx, weights=alone, minlength=self.n),
         )

@@ -15,7 +15,7 @@ ZETA = np.array([[1.0, 1e-3, 0.0], [1e-3, 1.0, 1e-3], [0.0, 1e-3, 1.0]])
 
 def _values(received, other_links=(), busy=None, psi=2.0):
     # node 0 at 10 mW sends to node 1 (gain 1e-8: signal 1e-10 W) on band 0; node 2 is a neighbor
-    return band_values(me=0, power_w=1e-2, current_band=0, receivers=[1], gain_to={1: 1e-8, 2: 1e-9},
+    return band_values(power_w=1e-2, current_band=0, receivers=[1], gain_to={1: 1e-8, 2: 1e-9},
                        received_w={1: np.asarray(received)}, own_weight={1: psi}, other_links=list(other_links),
                        busy=busy or {}, zeta=ZETA, noise_w=NOISE, decode_sinr=10 ** 1.07)
 
