@@ -4,13 +4,18 @@ A band is a discrete variable, so, like the next hop, it is chosen by comparing 
 linearized Lagrangian over the choices instead of by a gradient step (MATH.md §4's power update uses
 the same prices). For transmitter i at power p_i, with receivers k (its next hops) and band f:
 
-    value(f) = Σ_k ψ_ik · ln( G_ik·p_i / I_k(f) )  −  Σ_{l heard, tx(l) ≠ i} m_l · ζ(f, f_l) · G_{i, rx(l)} · p_i
+    value(f) = Σ_k ψ_ik · ln( G_ik·p_i / I_k(f) )  −  Σ_{l heard, tx(l) ≠ i} ψ_l · ln( (I_l + Δ_l(f)) / I_l )
+
+    Δ_l(f) = (ζ(f, f_l) − ζ(f_i, f_l)) · G_{i, rx(l)} · p_i
 
 * I_k(f): what k receives on band f (noise included) as k published it (``received`` of its
   message), less i's own contribution where i is on the air near f now; on the current band the
   SINR k fed back replaces the estimate (the published powers cover only what k hears);
-* ψ_ik: the power weight k publishes for the link i → k; m_l: the interference price of every
-  link l its neighbors receive (their in-link slots), with its band f_l;
+* ψ_ik: the power weight k publishes for the link i → k; ψ_l and the interference price m_l = ψ_l/I_l
+  of every link l its neighbors receive (their in-link slots), with its band f_l: the harm is the
+  exact change of that link's ψ_l·ln SINR_l, not its linearization m_l·ζ·G·p_i (which, for an
+  interferer that would multiply I_l, overstates the harm by orders of magnitude and drowns the
+  node's own SINR);
 * a band on which another transmitter already sends into one of i's receivers is ruled out (the
   channel plan would move i off it anyway).
 
@@ -55,7 +60,7 @@ def band_values(
     gain_to: Mapping[int, float],
     received_w: Mapping[int, np.ndarray],
     own_weight: Mapping[int, float],
-    other_links: Sequence[tuple[int, int, float]],
+    other_links: Sequence[tuple[int, int, float, float, float]],
     busy: Mapping[int, set[int]],
     zeta: np.ndarray,
     noise_w: float,
@@ -65,8 +70,8 @@ def band_values(
     """Per band: (value, links decoding — own +1, neighbors' broken −1 each —, allowed) as in the
     module docstring.
 
-    ``other_links``: (receiver, band, m_l, T_l) of the links other transmitters send to i's neighbors
-    (T_l ≤ 0: the link does not decode now, nothing to break);
+    ``other_links``: (receiver, band, m_l, T_l, ψ_l) of the links other transmitters send to i's
+    neighbors (T_l ≤ 0: the link does not decode now, nothing to break);
     ``busy``: receiver -> the bands its other in-links use; ``measured_sinr``: receiver -> the SINR
     it fed back for the link on the current band, which replaces the estimate there (the published
     powers only cover the transmitters the receiver hears).
@@ -93,14 +98,15 @@ def band_values(
             if 0 <= f < k_count:
                 allowed[f] = False
     score = decodes.astype(float)
-    for rx, band_l, price, room in other_links:
+    for rx, band_l, price, room, psi in other_links:
         g = float(gain_to.get(rx, 0.0))
         if g <= 0.0 or not 0 <= band_l < k_count:
             continue
-        if price > 0.0:
-            value -= price * zeta[:, band_l] * g * power_w
-        if room > 0.0:  # what i would add there beyond what it adds now
-            extra = (zeta[:, band_l] - zeta[current_band, band_l]) * g * power_w
+        extra = (zeta[:, band_l] - zeta[current_band, band_l]) * g * power_w  # beyond what i adds now
+        if price > 0.0 and psi > 0.0:
+            interference = psi / price
+            value -= psi * np.log(np.maximum(interference + extra, noise_w) / interference)
+        if room > 0.0:
             score -= (extra > room).astype(float)
     return value, score, allowed
 

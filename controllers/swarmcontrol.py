@@ -307,38 +307,56 @@ class SwarmControlPolicy:
         """The MAC-layer step (`controllers.sub_bands`) where the directive opts in the MAC layer, else
         the channel plan's rule (value K)."""
         k_count = self.spec.channel.num_channels
-        if not self.directive.optimizes("mac") or k_count == 1 or not receivers or inputs.tx_power_w <= 0.0:
+        if not self._chooses_bands(inputs) or not receivers:
             return self._band if self._band is not None else k_count
-        lay, me = self.codec.layout, self.spec.index
-        current = int(np.clip(round(float(np.asarray(observation["L1_physical"]["sub_band"]).ravel()[0])), 0,
-                              k_count - 1))
-        own_weight: dict[int, float] = {}
-        busy: dict[int, set[int]] = {}
-        others: list[tuple[int, int, float, float]] = []
-        for j, msg in inbox.items():
-            for tx, ch, _lam, psi, m, room, _w in lay.slots(msg):
-                if tx < 0:
-                    continue
-                if round(tx) == me:
-                    own_weight[j] = max(float(psi), 0.0)
-                else:
-                    busy.setdefault(j, set()).add(int(np.rint(ch)))
-                    others.append((j, int(np.rint(ch)), float(m), float(room)))
-        value, decodes, allowed = band_values(
-            power_w=inputs.tx_power_w, current_band=current, receivers=receivers,
-            gain_to=inputs.neighbor_gain, received_w={j: np.asarray(msg[lay.received], dtype=float)
-                                                      for j, msg in inbox.items()},
-            own_weight=own_weight, other_links=others, busy=busy, zeta=self.codec.zeta,
-            noise_w=inputs.noise_w, decode_sinr=self._decode_sinr,
-            measured_sinr={link.rx: float(link.sinr) for link in inputs.out_links})
+        context = self._band_context(observation, inputs, inbox)
+        value, decodes, allowed = band_values(receivers=receivers, **context)
         # under "turns" one change per turn: a node that re-routed keeps its band this time
         in_phase = (self._my_turn() and self._rerouted_at != self._step if self._schedule == "turns"
-                    else (self._step + me) % BAND_HOLD_STEPS == 0)
-        choice = choose_band(current, value, decodes, allowed, sum(own_weight.get(k, 0.0) for k in receivers),
-                             in_phase)
+                    else (self._step + self.spec.index) % BAND_HOLD_STEPS == 0)
+        own_weight = self._own_weights(inbox)
+        choice = choose_band(context["current_band"], value, decodes, allowed,
+                             sum(own_weight.get(k, 0.0) for k in receivers), in_phase)
         if choice.switched or self._band is not None:
             self._band = choice.band
         return self._band if self._band is not None else k_count
+
+    def _chooses_bands(self, inputs: NodeInputs) -> bool:
+        return (self.directive.optimizes("mac") and self.spec.channel.num_channels > 1
+                and inputs.tx_power_w > 0.0)
+
+    def _own_weights(self, inbox: dict[int, np.ndarray]) -> dict[int, float]:
+        """receiver -> the power weight ψ it publishes for this node's link into it."""
+        weights: dict[int, float] = {}
+        for j, msg in inbox.items():
+            for tx, *_rest in self.codec.layout.slots(msg):
+                if tx >= 0 and round(tx) == self.spec.index:
+                    weights[j] = max(float(_rest[2]), 0.0)
+        return weights
+
+    def _band_context(self, observation: Observation, inputs: NodeInputs,
+                      inbox: dict[int, np.ndarray]) -> dict[str, Any]:
+        """Everything `band_values` needs but the receivers: the node's band, power and gains, what its
+        neighbors publish (received power per band, their in-links' prices and rooms)."""
+        lay, me = self.codec.layout, self.spec.index
+        k_count = self.spec.channel.num_channels
+        current = int(np.clip(round(float(np.asarray(observation["L1_physical"]["sub_band"]).ravel()[0])), 0,
+                              k_count - 1))
+        busy: dict[int, set[int]] = {}
+        others: list[tuple[int, int, float, float, float]] = []
+        for j, msg in inbox.items():
+            for tx, ch, _lam, psi, m, room, _w in lay.slots(msg):
+                if tx < 0 or round(tx) == me:
+                    continue
+                busy.setdefault(j, set()).add(int(np.rint(ch)))
+                others.append((j, int(np.rint(ch)), float(m), float(room), float(psi)))
+        return {
+            "power_w": inputs.tx_power_w, "current_band": current, "gain_to": inputs.neighbor_gain,
+            "received_w": {j: np.asarray(msg[lay.received], dtype=float) for j, msg in inbox.items()},
+            "own_weight": self._own_weights(inbox), "other_links": others, "busy": busy, "zeta": self.codec.zeta,
+            "noise_w": inputs.noise_w, "decode_sinr": self._decode_sinr,
+            "measured_sinr": {link.rx: float(link.sinr) for link in inputs.out_links},
+        }
 
     def _motion(self, observation: Observation, inputs: NodeInputs, inbox: dict[int, np.ndarray],
                 message: np.ndarray) -> np.ndarray | None:
