@@ -13,6 +13,11 @@ model file beside the network (`FlatMeta`, a JSON member ``swarmcontrol_rl.json`
 * decodes with ``FlatParallelEnv.decode_action`` itself, run on a spaces-only view of the agent's
   spec (decoding needs only the agent's action space and the layout).
 
+A MAPPO/IPPO checkpoint (``.pt``, `experiments.rl.mappo`) acts in the RL view instead:
+``RLPolicy(model="run/model.pt")`` returns a `controllers.mappo_policy.MappoPolicy`, so
+``make_policies("rl", env, model=path)`` and ``swarmcontrol compare --controllers rl --model PATH``
+take either kind of model.
+
 Nothing here imports torch until a model is loaded, so ``import controllers`` stays torch-free.
 """
 
@@ -160,6 +165,15 @@ class RLPolicy:
     """
 
     scheme = "rl"
+
+    def __new__(cls, model: str | Path | Any = None, meta: Any = None, device: str = "cpu") -> Any:
+        from controllers.mappo_policy import MappoMeta, MappoPolicy, is_mappo_model
+
+        if isinstance(model, str | Path) and is_mappo_model(model):
+            return MappoPolicy(model)
+        if isinstance(meta, MappoMeta):
+            return MappoPolicy(model, meta=meta)
+        return super().__new__(cls)
 
     def __init__(self, model: str | Path | Any, meta: FlatMeta | None = None, device: str = "cpu") -> None:
         if isinstance(model, str | Path):

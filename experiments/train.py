@@ -1,7 +1,9 @@
 """Train an RL policy for the SwarmControl env: ``python -m experiments.train --scenario toy --timesteps 20000``.
 
 ``--engine sb3`` (default) trains one shared SB3 policy (PPO by default, any SB3 algorithm by name)
-over SuperSuit vector envs; ``--engine rllib`` trains RLlib PPO through ``ParallelPettingZooEnv``.
+over SuperSuit vector envs of the flat view; ``--algo mappo|ippo --view rl --from-scratch`` trains
+the torch MAPPO/IPPO baseline on the RL view (`experiments.rl.mappo`); ``--engine rllib`` trains
+RLlib PPO through ``ParallelPettingZooEnv``. ``--device cpu|cuda`` is honoured by SB3 and MAPPO.
 ``--resume`` continues the run in ``--out`` from its newest checkpoint, with the saved config
 (``--timesteps`` may raise the target). See docs/rl.md.
 """
@@ -17,8 +19,9 @@ DEFAULTS = {
     "scenario": "toy", "objective": "max_log_rate", "physics": "kinematic", "periods": 60, "message_size": None,
     "algo": "PPO", "timesteps": 20_000, "seed": 0, "out": "runs/rl", "num_envs": 2, "num_cpus": 1,
     "eval_every": 0, "eval_seeds": "100,101,102", "checkpoint_every": 0, "bc_episodes": 0, "bc_epochs": 100,
-    "algo_kwargs": "{}", "env_options": "{}", "torch_threads": 1, "iterations": 2,
+    "algo_kwargs": "{}", "env_options": "{}", "torch_threads": 1, "iterations": 2, "device": "cpu",
 }
+MAPPO_ALGOS = ("mappo", "ippo")
 
 
 BASELINES = ("swarmcontrol", "jotp", "best_response")  # the message-passing schemes evaluated beside the model
@@ -34,7 +37,12 @@ def parser() -> argparse.ArgumentParser:
     add("--periods", type=int, help=f"control periods per episode (default {DEFAULTS['periods']})")
     add("--message-size", type=int, help="floats per message (default: 32, or more if SwarmControl/JOTP need it)")
     add("--env-options", help='JSON of other swarm_env.parallel_env options, e.g. \'{"reward_split": "local"}\'')
-    add("--algo", help="SB3 algorithm by name: PPO (default), A2C, SAC, TD3, DDPG, or sb3-contrib's")
+    add("--algo", help="SB3 algorithm by name: PPO (default), A2C, SAC, TD3, DDPG, or sb3-contrib's; "
+                       "or mappo / ippo (the RL view, experiments.rl.mappo)")
+    add("--view", choices=("flat", "rl"), help="flat (SB3, default) or rl (swarm_env.rl_env; --algo mappo|ippo)")
+    add("--from-scratch", action="store_true", help="no behaviour cloning (MAPPO/IPPO always start from scratch)")
+    add("--device", help="torch device of the learner: cpu (default), cuda, cuda:<i>")
+    add("--max-minutes", type=float, help="MAPPO/IPPO: stop (resumable) after this much training wall time")
     add("--algo-kwargs", help='JSON of extra algorithm options, e.g. \'{"learning_rate": 1e-4}\'')
     add("--timesteps", type=int, help="total SB3 timesteps = agent-steps (default 20000)")
     add("--iterations", type=int, help="RLlib training iterations (--engine rllib; default 2)")
@@ -95,7 +103,7 @@ def _config(args: argparse.Namespace):
                        num_cpus=_value(args, "num_cpus"), eval_every=_value(args, "eval_every"), eval_seeds=seeds,
                        checkpoint_every=_value(args, "checkpoint_every"), bc_episodes=_value(args, "bc_episodes"),
                        bc_epochs=_value(args, "bc_epochs"), algo_kwargs=algo_kwargs,
-                       torch_threads=_value(args, "torch_threads"))
+                       torch_threads=_value(args, "torch_threads"), device=_value(args, "device"))
 
 
 def _resumed_config(args: argparse.Namespace):
@@ -105,14 +113,73 @@ def _resumed_config(args: argparse.Namespace):
     if not path.is_file():
         raise ValueError(f"--resume: no {path}; allowed: an --out folder of an earlier run")
     config = TrainConfig.from_dict(json.loads(path.read_text()))
-    changes = {k: getattr(args, k) for k in ("timesteps", "eval_every", "checkpoint_every", "num_cpus")
+    changes = {k: getattr(args, k) for k in ("timesteps", "eval_every", "checkpoint_every", "num_cpus", "device")
                if getattr(args, k) is not None}
     return TrainConfig.from_dict({**config.to_dict(), **changes, "env": config.env.to_dict()})
+
+
+def _mappo_timesteps(args: argparse.Namespace) -> int:
+    """--timesteps; with --max-minutes and no --timesteps the budget is the wall time alone."""
+    if args.timesteps is None and args.max_minutes:
+        return 10**12
+    return int(_value(args, "timesteps"))
+
+
+def _mappo_config(args: argparse.Namespace):
+    from experiments.rl.mappo import MappoConfig
+
+    if args.view == "flat":
+        raise ValueError(f"--view: got 'flat'; allowed: rl with --algo {args.algo} "
+                         "(MAPPO/IPPO act in swarm_env.rl_env)")
+    if args.bc_episodes:
+        raise ValueError(f"--bc-episodes: got {args.bc_episodes}; allowed: 0 with --algo {args.algo} (from scratch)")
+    out = Path(_value(args, "out"))
+    if args.resume:
+        path = out / "config.json"
+        if not path.is_file():
+            raise ValueError(f"--resume: no {path}; allowed: an --out folder of an earlier run")
+        raw = json.loads(path.read_text())
+        for key in ("timesteps", "eval_every", "checkpoint_every"):
+            if getattr(args, key) is not None:
+                raw[key] = getattr(args, key)
+        if args.max_minutes is not None:
+            raw["max_wall_s"] = 60.0 * args.max_minutes
+        if args.device is not None:
+            raw["device"] = args.device
+        return MappoConfig.from_dict(raw)
+    rl_options = _json_object(args, "env_options")
+    if args.message_size is not None:
+        rl_options["message_size"] = args.message_size
+    try:
+        seeds = tuple(int(s) for s in str(args.eval_seeds or "100,101,102,103,104").split(",") if s.strip())
+    except ValueError:
+        raise ValueError(f"--eval-seeds: got {args.eval_seeds!r}; allowed: comma-separated integers") from None
+    raw = {"algo": args.algo.lower(), "scenario": _value(args, "scenario"), "physics": _value(args, "physics"),
+           "max_periods": _value(args, "periods"), "objective": _value(args, "objective"), "rl_options": rl_options,
+           "timesteps": _mappo_timesteps(args), "seed": _value(args, "seed"), "out": str(out),
+           "device": _value(args, "device"), "eval_seeds": seeds, "max_wall_s": 60.0 * (args.max_minutes or 0.0),
+           "torch_threads": _value(args, "torch_threads")}
+    raw.update({k: getattr(args, k) for k in ("eval_every", "checkpoint_every") if getattr(args, k) is not None})
+    kwargs = _json_object(args, "algo_kwargs")
+    for key in kwargs:
+        if key in raw:
+            raise ValueError(f"algo_kwargs.{key}: set by its own option; allowed: the MAPPO hyperparameters "
+                             "(learning_rate, num_envs, epochs, ...), not the run's options")
+    return MappoConfig.from_dict({**raw, **kwargs}, "algo_kwargs")
 
 
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     try:
+        if str(args.algo or "").lower() in MAPPO_ALGOS:
+            from experiments.rl.mappo import train as train_mappo
+
+            summary = train_mappo(_mappo_config(args), resume=args.resume, progress=not args.quiet)
+            print(json.dumps(summary, indent=2))
+            return 0
+        if args.view == "rl":
+            raise ValueError(f"--view: got 'rl' with --algo {args.algo or DEFAULTS['algo']}; allowed: --algo mappo "
+                             "or ippo (the SB3 path trains on the flat view: --view flat)")
         if args.engine == "rllib":
             from experiments.rl.rllib_train import train_rllib
 

@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from controllers.rl_policy import FlatMeta, algorithm_class, save_model
+from experiments.rl.device import check_device
 from experiments.rl.envs import EnvSpec, make_vec_env
 from swarm_env.files import atomic_write_text
 
@@ -51,6 +52,7 @@ class TrainConfig:
     bc_teacher: str = "swarmcontrol"
     algo_kwargs: dict[str, Any] = field(default_factory=dict)
     torch_threads: int = 1
+    device: str = "cpu"
 
     def __post_init__(self) -> None:
         for name in ("timesteps", "num_envs", "num_cpus", "torch_threads", "bc_epochs"):
@@ -103,7 +105,9 @@ class TrainResult:
 def build_model(config: TrainConfig, vec_env: Any) -> Any:
     """A fresh SB3 model of ``config.algo`` on ``vec_env`` (its logger is set by `configure_logging`)."""
     cls = algorithm_class(config.algo)
-    return cls("MlpPolicy", vec_env, seed=config.seed, verbose=0, device="cpu", **config.algo_options())
+    options = config.algo_options()
+    device = check_device(str(options.pop("device", config.device)))  # --algo-kwargs '{"device": ...}' too
+    return cls("MlpPolicy", vec_env, seed=config.seed, verbose=0, device=device, **options)
 
 
 def configure_logging(model: Any, config: TrainConfig, reset_num_timesteps: bool) -> None:
@@ -177,7 +181,7 @@ def train(config: TrainConfig, resume: bool = False, progress: bool = True) -> T
     start = latest_checkpoint(out) if resume else None
     try:
         if start is not None:
-            model = algorithm_class(config.algo).load(str(start), env=vec_env, device="cpu")
+            model = algorithm_class(config.algo).load(str(start), env=vec_env, device=check_device(config.device))
             replay = start.with_suffix(".replay.pkl")
             if replay.is_file() and hasattr(model, "load_replay_buffer"):
                 model.load_replay_buffer(str(replay))
