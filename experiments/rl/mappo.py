@@ -16,7 +16,8 @@ Output folder::
     config.json                   the MappoConfig
     curve.csv                     per update: timesteps, wall_s, mean episode return, losses, and
                                   eval_geo_mean_kbps (exp(U/S) on the eval seeds) where evaluated
-    checkpoints/model_<t>.pt      resumable checkpoints (actor, critic, optimizer, statistics, rng)
+    checkpoints/model_<t>.pt      resumable checkpoints (actor, critic, optimizer, statistics, rng);
+                                  model_0.pt is the untrained policy
     model.pt                      the final model (``make_policies("rl", env, model=...)``)
     summary.json                  timesteps, wall time, final evaluation
 
@@ -339,6 +340,7 @@ def train(config: MappoConfig, resume: bool = False, progress: bool = True) -> d
             rows.append({"update": 0, "timesteps": 0, "env_steps": 0, "wall_s": 0.0,
                          "eval_geo_mean_kbps": float(np.mean(trainer.evaluate()))})
             next_eval = config.eval_every
+            trainer.save(out / "checkpoints" / "model_0.pt")  # the untrained (neutral) policy, for the report
         try:
             while trainer.timesteps < config.timesteps and not (0 < config.max_wall_s <= trainer.wall_s):
                 stats = trainer.update()

@@ -1,14 +1,19 @@
 """The MAPPO report: baselines and trained models scored by exp(U/S) on evaluation seeds, a table and plots.
 
     python -m experiments.rl.mappo_report baselines --scenarios toy s3 --root runs/mappo
-    python -m experiments.rl.mappo_report table --root runs/mappo [--transfer toy:s3] [--plot]
+    python -m experiments.rl.mappo_report table --root runs/mappo --transfer toy:s3 --plot --write docs/rl
 
 ``baselines`` runs SwarmControl, Best Response, JOTP and No Control on the evaluation seeds (as
 ``swarmcontrol compare`` does) and caches them in ``<root>/baselines.json`` (atomically; scenarios
-already there are kept). ``table`` scores every run folder ``<root>/<scenario>_<algo>/model.pt``
-on its scenario's seeds (cached in the run folder's ``final_eval.json``), prints a Markdown table
-of mean exp(U/S) with a 95 % t interval and the per-seed values, and with ``--plot`` draws each
-run's learning curve (``curve.csv``) with the baselines as horizontal lines (``curve.png``).
+already there are kept). ``table`` runs the missing baselines, scores every run folder
+``<root>/<name>/model.pt`` (and its untrained ``checkpoints/model_0.pt``) on its scenario's seeds and
+on the ``--transfer`` scenarios (cached in the run folder's ``final_eval.json``), and prints a
+Markdown table: mean exp(U/S) with a 95 % t interval, the per-seed values, the share of
+SwarmControl's mean and the paired per-seed difference to SwarmControl (same seeds) with its 95 %
+interval. ``--plot`` draws each run's learning curve (``curve.csv``: the trainer's evaluations, on
+the run's own ``eval_seeds``, which the table's seeds should not include) with the baselines as
+horizontal lines; ``--write DIR`` also writes ``mappo_table.md``, ``mappo_results.json`` and the
+curves there (the docs' figures).
 """
 
 from __future__ import annotations
@@ -50,24 +55,34 @@ def baselines(root: Path, scenarios: list[str], seeds: tuple[int, ...] = EVAL_SE
     return cache
 
 
-def model_scores(run: Path, scenario: str, seeds: tuple[int, ...] = EVAL_SEEDS) -> list[float]:
-    """exp(U/S) per seed of ``run/model.pt`` on ``scenario`` (cached in ``run/final_eval.json``)."""
+def model_scores(run: Path, scenario: str, seeds: tuple[int, ...] = EVAL_SEEDS, model: str = "model.pt"
+                 ) -> list[float]:
+    """exp(U/S) per seed of ``run/<model>`` on ``scenario`` (cached in ``run/final_eval.json``)."""
     path = run / "final_eval.json"
     cache = _read(path)
-    model = run / "model.pt"
-    stamp = model.stat().st_mtime
-    hit = cache.get(scenario)
+    file = run / model
+    stamp = file.stat().st_mtime
+    key = f"{scenario}:{model}"
+    hit = cache.get(key)
     if hit and hit.get("seeds") == list(seeds) and hit.get("model_mtime") == stamp:
         return hit["geo_mean_kbps"]
-    values = scheme_geo_means(EnvOptions(scenario), "rl", seeds, model=str(model))
-    cache[scenario] = {"seeds": list(seeds), "geo_mean_kbps": values, "model_mtime": stamp}
+    values = scheme_geo_means(EnvOptions(scenario), "rl", seeds, model=str(file))
+    cache[key] = {"seeds": list(seeds), "geo_mean_kbps": values, "model_mtime": stamp}
     atomic_write_text(path, json.dumps(cache, indent=2))
     return values
 
 
 def _cell(values: list[float]) -> str:
     mean, half = ci95(values)
-    return f"{mean:.2f} ± {half:.2f}"
+    return f"{mean:.2f} ± {half:.2f}" if half == half else f"{mean:.2f}"
+
+
+def _paired(values: list[float], ref: list[float] | None) -> tuple[str, str]:
+    """(% of the reference's mean, the paired per-seed difference mean ± 95 % CI) against ``ref``."""
+    if not ref or len(ref) != len(values):
+        return "", ""
+    share = f"{100 * sum(values) / sum(ref):.0f} %"
+    return share, _cell([v - r for v, r in zip(values, ref, strict=True)])
 
 
 def runs_of(root: Path) -> list[tuple[str, str, Path]]:
@@ -80,62 +95,100 @@ def runs_of(root: Path) -> list[tuple[str, str, Path]]:
     return out
 
 
-def table(root: Path, transfers: list[tuple[str, str]], plot: bool) -> str:
-    """The Markdown table (module docstring); draws the plots with ``plot``."""
-    base = _read(root / "baselines.json")
+def results(root: Path, transfers: list[tuple[str, str]], seeds: tuple[int, ...] = EVAL_SEEDS
+            ) -> list[dict[str, Any]]:
+    """One record per (scenario, scheme): per-seed exp(U/S), and the run it came from for a model."""
+    base = baselines(root, sorted({sc for sc, _, _ in runs_of(root)} | {b for _, b in transfers}), seeds)
     runs = runs_of(root)
-    lines = ["| scenario | scheme | exp(U/S) kbit/s, mean ± 95 % CI | per seed (100–104) | % of SwarmControl | "
-             "training |", "| --- | --- | ---: | --- | ---: | --- |"]
-    scenarios = sorted({sc for sc, _, _ in runs} | {b for _, b in transfers})
-    for sc in scenarios:
-        ref = base.get(sc, {}).get("swarmcontrol", {}).get("geo_mean_kbps")
-        rows: list[tuple[str, list[float], str]] = []
+    out: list[dict[str, Any]] = []
+    for sc in sorted(base):
         for scheme in BASELINE_SCHEMES:
-            if scheme in base.get(sc, {}):
-                rows.append((LABELS[scheme], base[sc][scheme]["geo_mean_kbps"], ""))
+            if scheme in base[sc]:
+                values = base[sc][scheme]["geo_mean_kbps"]
+                out.append({"scenario": sc, "scheme": LABELS[scheme], "geo_mean_kbps": values})
         for run_sc, algo, folder in runs:
+            if run_sc != sc and (run_sc, sc) not in transfers:
+                continue
             summary = _read(folder / "summary.json")
-            trained = f"{summary['timesteps']:,} timesteps, {summary['wall_s'] / 60:.1f} min"
-            if run_sc == sc:
-                rows.append((f"{algo.upper()} (trained on {run_sc})", model_scores(folder, sc), trained))
-            elif (run_sc, sc) in transfers:
-                rows.append((f"{algo.upper()} (trained on {run_sc}, unchanged)", model_scores(folder, sc), trained))
-        for label, values, trained in rows:
-            share = f"{100 * sum(values) / sum(ref):.0f} %" if ref else ""
-            seeds = ", ".join(f"{v:.2f}" for v in values)
-            lines.append(f"| {sc} | {label} | {_cell(values)} | {seeds} | {share} | {trained} |")
-    if plot:
-        for run_sc, algo, folder in runs:
-            plot_curve(folder, base.get(run_sc, {}), f"{algo.upper()} on {run_sc}")
+            trained = {"run": str(folder), "timesteps": summary["timesteps"], "wall_min": summary["wall_s"] / 60}
+            how = f"trained on {run_sc}" + ("" if run_sc == sc else ", unchanged")
+            out.append({"scenario": sc, "scheme": f"{algo.upper()} ({how})",
+                        "geo_mean_kbps": model_scores(folder, sc, seeds), **trained})
+            if (folder / "checkpoints" / "model_0.pt").is_file():
+                out.append({"scenario": sc, "scheme": f"{algo.upper()} untrained (timestep 0, the neutral action)",
+                            "geo_mean_kbps": model_scores(folder, sc, seeds, "checkpoints/model_0.pt"),
+                            "run": str(folder), "timesteps": 0})
+    return out
+
+
+def table(records: list[dict[str, Any]], seeds: tuple[int, ...] = EVAL_SEEDS) -> str:
+    """The Markdown table of `results`: mean ± 95 % t interval over seeds, and paired against SwarmControl."""
+    lines = [f"| scenario | scheme | exp(U/S) kbit/s, mean ± 95 % CI | per seed ({', '.join(map(str, seeds))}) | "
+             "% of SwarmControl | paired Δ vs SwarmControl, kbit/s | training |",
+             "| --- | --- | ---: | --- | ---: | ---: | --- |"]
+    ref = {r["scenario"]: r["geo_mean_kbps"] for r in records if r["scheme"] == LABELS["swarmcontrol"]}
+    for r in records:
+        values = r["geo_mean_kbps"]
+        share, delta = _paired(values, ref.get(r["scenario"])) if r["scheme"] != LABELS["swarmcontrol"] else ("", "")
+        trained = f"{r['timesteps']:,} timesteps, {r['wall_min']:.1f} min" if "wall_min" in r else ""
+        per_seed = ", ".join(f"{v:.2f}" for v in values)
+        lines.append(f"| {r['scenario']} | {r['scheme']} | {_cell(values)} | {per_seed} | {share} | {delta} | "
+                     f"{trained} |")
     return "\n".join(lines)
 
 
-def plot_curve(run: Path, base: dict[str, Any], title: str) -> Path:
-    """``run/curve.png``: the evaluated exp(U/S) against timesteps, the baselines as horizontal lines."""
+def plot_curve(run: Path, base: dict[str, Any], title: str, out: Path | None = None) -> Path:
+    """The learning curve: the evaluated exp(U/S) (deterministic actor, the run's ``eval_seeds``) and the
+    stochastic rollouts' mean episode return against timesteps, the baselines as horizontal lines."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     with (run / "curve.csv").open() as f:
-        rows = [r for r in csv.DictReader(f) if r["eval_geo_mean_kbps"]]
-    fig, ax = plt.subplots(figsize=(7, 4))
-    ax.plot([int(r["timesteps"]) for r in rows], [float(r["eval_geo_mean_kbps"]) for r in rows], "o-",
-            color="black", label=title)
-    for k, (scheme, entry) in enumerate(base.items()):
-        values = entry["geo_mean_kbps"]
-        ax.axhline(sum(values) / len(values), color=f"C{k}", linestyle="--", label=LABELS.get(scheme, scheme))
-    ax.set_xlabel("timesteps (agent steps)")
-    ax.set_ylabel("exp(U/S), kbit/s (eval seeds 100–104)")
+        rows = list(csv.DictReader(f))
+    seeds = _read(run / "config.json").get("eval_seeds", [])
+    evals = [r for r in rows if r["eval_geo_mean_kbps"]]
+    fig, (ax, ax2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True, height_ratios=(2, 1))
+    ax.plot([int(r["timesteps"]) for r in evals], [float(r["eval_geo_mean_kbps"]) for r in evals], "o-",
+            color="black", label=f"{title} (deterministic, seeds {', '.join(map(str, seeds))})")
+    for k, scheme in enumerate(BASELINE_SCHEMES):
+        if scheme in base:
+            values = base[scheme]["geo_mean_kbps"]
+            ax.axhline(sum(values) / len(values), color=f"C{k}", linestyle="--", label=LABELS[scheme])
+    ax.set_ylabel("exp(U/S), kbit/s")
     ax.set_title(title)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
+    train_rows = [r for r in rows if r["mean_episode_return"]]
+    ax2.plot([int(r["timesteps"]) for r in train_rows], [float(r["mean_episode_return"]) for r in train_rows],
+             color="C7", linewidth=0.8)
+    ax2.set_xlabel("timesteps (agent steps)")
+    ax2.set_ylabel("training return\n(stochastic)")
+    ax2.grid(alpha=0.3)
     fig.tight_layout()
-    out = run / "curve.png"
+    out = out or run / "curve.png"
     with atomic_path(out, suffix=".png") as tmp:
         fig.savefig(tmp, dpi=110)
     plt.close(fig)
     return out
+
+
+def write_docs(folder: Path, root: Path, records: list[dict[str, Any]], text: str) -> None:
+    """``mappo_results.json``, ``mappo_table.md`` and ``mappo_<scenario>_<algo>_curve.png`` in ``folder``."""
+    folder.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(folder / "mappo_results.json", json.dumps(records, indent=2))
+    atomic_write_text(folder / "mappo_table.md", text + "\n")
+    base = _read(root / "baselines.json")
+    for sc, algo, run in runs_of(root):
+        plot_curve(run, base.get(sc, {}), f"{algo.upper()} on {sc}", folder / f"mappo_{sc}_{algo}_curve.png")
+
+
+def _seeds(text: str) -> tuple[int, ...]:
+    try:
+        return tuple(int(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--seeds: got {text!r}; allowed: comma-separated integers") from None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -144,14 +197,17 @@ def main(argv: list[str] | None = None) -> int:
     b = sub.add_parser("baselines", help="run and cache the baselines")
     b.add_argument("--scenarios", nargs="+", required=True)
     b.add_argument("--root", default="runs/mappo")
+    b.add_argument("--seeds", type=_seeds, default=EVAL_SEEDS, help="evaluation seeds (100,101,102,103,104)")
     t = sub.add_parser("table", help="print the table of the runs under --root")
     t.add_argument("--root", default="runs/mappo")
+    t.add_argument("--seeds", type=_seeds, default=EVAL_SEEDS, help="evaluation seeds (100,101,102,103,104)")
     t.add_argument("--transfer", nargs="*", default=[], help="TRAIN:EVAL pairs, e.g. toy:s3")
     t.add_argument("--plot", action="store_true", help="draw curve.png in every run folder")
+    t.add_argument("--write", help="also write the table, the records and the curves into this folder (docs/rl)")
     args = p.parse_args(argv)
     root = Path(args.root)
     if args.command == "baselines":
-        baselines(root, args.scenarios)
+        baselines(root, args.scenarios, args.seeds)
         return 0
     pairs = []
     for item in args.transfer:
@@ -160,7 +216,15 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         a, _, c = item.partition(":")
         pairs.append((a, c))
-    print(table(root, pairs, args.plot))
+    records = results(root, pairs, args.seeds)
+    text = table(records, args.seeds)
+    print(text)
+    if args.plot:
+        base = _read(root / "baselines.json")
+        for sc, algo, run in runs_of(root):
+            plot_curve(run, base.get(sc, {}), f"{algo.upper()} on {sc}")
+    if args.write:
+        write_docs(Path(args.write), root, records, text)
     return 0
 
 

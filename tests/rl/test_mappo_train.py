@@ -46,7 +46,7 @@ def test_a_tiny_run_writes_the_documented_files(run):
         assert (out / name).is_file(), name
     assert latest_checkpoint(out).name == "model_250.pt"
     names = sorted(p.name for p in (out / "checkpoints").glob("*.pt"))
-    assert names == ["model_100.pt", "model_200.pt", "model_250.pt"]  # every 100 timesteps (50 per update), the end
+    assert names == ["model_0.pt", "model_100.pt", "model_200.pt", "model_250.pt"]  # untrained, every 100, the end
     rows = (out / "curve.csv").read_text().splitlines()
     assert len(rows) == 1 + 1 + 5  # header, the untrained policy, one row per update
     assert MappoConfig.from_dict(json.loads((out / "config.json").read_text())) == config

@@ -1,0 +1,44 @@
+"""The MAPPO report's table (paired against SwarmControl on the same seeds) and its learning-curve plot."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from experiments.rl.mappo_report import main, plot_curve, table
+
+
+def test_table_pairs_every_row_with_swarmcontrol_on_the_same_seeds():
+    records = [
+        {"scenario": "toy", "scheme": "SwarmControl", "geo_mean_kbps": [10.0, 20.0, 30.0]},
+        {"scenario": "toy", "scheme": "MAPPO (trained on toy)", "geo_mean_kbps": [9.0, 18.0, 30.0],
+         "timesteps": 1200, "wall_min": 2.5},
+    ]
+    lines = table(records, (100, 101, 102)).splitlines()
+    assert lines[0].startswith("| scenario | scheme |") and "per seed (100, 101, 102)" in lines[0]
+    sc, mappo = lines[2], lines[3]
+    assert "| 20.00 ± " in sc and sc.count("|  |") >= 2  # no share or difference against itself
+    assert "| 95 % |" in mappo  # 57 / 60
+    assert "| -1.00 ± 2.48 |" in mappo  # paired differences -1, -2, 0: mean -1, sd 1, t(2) 4.303 / sqrt(3)
+    assert "1,200 timesteps, 2.5 min" in mappo
+
+
+def test_plot_curve_draws_the_baselines_and_the_curve(tmp_path):
+    pytest.importorskip("matplotlib")
+    run = tmp_path / "toy_mappo"
+    run.mkdir()
+    (run / "config.json").write_text(json.dumps({"eval_seeds": [200, 201]}))
+    (run / "curve.csv").write_text("update,timesteps,mean_episode_return,eval_geo_mean_kbps\n0,0,,5.0\n"
+                                   "1,100,-3.0,\n2,200,4.0,7.5\n")
+    base = {"swarmcontrol": {"geo_mean_kbps": [8.0, 8.0]}, "no_control": {"geo_mean_kbps": [1.0, 2.0]}}
+    out = plot_curve(run, base, "MAPPO on toy")
+    assert out == run / "curve.png" and out.stat().st_size > 10_000
+
+
+def test_bad_transfer_and_seeds_are_refused(tmp_path, capsys):
+    assert main(["table", "--root", str(tmp_path), "--transfer", "toy-s3"]) == 2
+    assert "--transfer: got 'toy-s3'" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["table", "--seeds", "1,x"])
+    assert "--seeds: got '1,x'" in capsys.readouterr().err
