@@ -135,7 +135,8 @@ class MappoPolicy:
         lay = self.meta.layout
         check_compatible(lay, layout_of(spec, lay.neighbor_slots, lay.session_slots))
         opts = self.meta.rl_options
-        self.view = LocalRLView(spec, lay, float(opts["power_step_db"]), float(opts["rate_step_octaves"]))
+        self.view = LocalRLView(spec, lay, float(opts["power_step_db"]), float(opts["rate_step_octaves"]),
+                                str(opts.get("messages", "on")))
 
     def rl_action(self, observation: Observation) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(env continuous action, discrete action, the local mask) for this observation."""

@@ -26,7 +26,8 @@ import numpy as np
 from controllers.base import Action, Observation, PolicySpec, hover_action
 from swarm_env.environment.actions import MOTION_VELOCITY
 from swarm_env.environment.observations import ROLE_ORDER
-from swarm_env.wrappers.rl import RLParallelEnv
+from swarm_env.errors import field_error
+from swarm_env.wrappers.rl import MESSAGE_MODES, RLParallelEnv, outgoing_message
 from swarm_env.wrappers.rl_layout import RLLayout
 
 NON_LOCAL_SESSION_FEATURES = ("has_route", "hops_to_destination")
@@ -79,8 +80,11 @@ class LocalRLView:
     then overwritten by `localize`, so no other node's route reaches the policy.
     """
 
-    def __init__(self, spec: PolicySpec, layout: RLLayout, power_step_db: float, rate_step_octaves: float) -> None:
-        self.spec, self.layout = spec, layout
+    def __init__(self, spec: PolicySpec, layout: RLLayout, power_step_db: float, rate_step_octaves: float,
+                 messages: str = "on") -> None:
+        if messages not in MESSAGE_MODES:
+            raise field_error("messages", messages, MESSAGE_MODES)
+        self.spec, self.layout, self.messages = spec, layout, messages
         self.power_step_db, self.rate_step_octaves = float(power_step_db), float(rate_step_octaves)
         n, i = spec.num_nodes, spec.index
         sources = np.array([s.source for s in spec.sessions], dtype=np.int64)
@@ -164,7 +168,7 @@ class LocalRLView:
         if np.any(velocity != 0.0):
             out["motion_mode"] = MOTION_VELOCITY
             out["velocity_mps"] = (velocity * spec.flight.max_speed_mps).astype(np.float32)
-        out["message"] = cont[c["message"]].astype(np.float32)
+        out["message"] = outgoing_message(cont[c["message"]], self.messages)
         next_hop = np.array(out["next_hop"], dtype=np.int64)
         for j in range(lay.session_slots):
             choice = int(discrete[j])

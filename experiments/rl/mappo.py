@@ -50,7 +50,7 @@ from experiments.rl.mappo_rollout import Rollout, collect, gae
 from swarm_env.files import atomic_path, atomic_write_text
 
 ALGOS = ("mappo", "ippo")
-RL_VIEW_OPTIONS = ("neighbor_slots", "session_slots", "power_step_db", "rate_step_octaves")
+RL_VIEW_OPTIONS = ("neighbor_slots", "session_slots", "power_step_db", "rate_step_octaves", "messages")
 CURVE_FIELDS = ("update", "timesteps", "env_steps", "wall_s", "mean_episode_return", "policy_loss", "value_loss",
                 "entropy", "approx_kl", "clip_fraction", "std_mean", "eval_geo_mean_kbps")
 FLOAT_RANGES = (("learning_rate", 1e-8, 1.0), ("gamma", 0.0, 1.0), ("gae_lambda", 0.0, 1.0), ("clip", 1e-3, 10.0),
@@ -238,7 +238,8 @@ class Trainer:
     def meta(self) -> MappoMeta:
         c = self.config
         opts = {"neighbor_slots": self.layout.neighbor_slots, "session_slots": self.layout.session_slots,
-                "power_step_db": self.envs[0].power_step_db, "rate_step_octaves": self.envs[0].rate_step_octaves}
+                "power_step_db": self.envs[0].power_step_db, "rate_step_octaves": self.envs[0].rate_step_octaves,
+                "messages": self.envs[0].messages}
         return MappoMeta(c.algo, self.layout, opts, c.deadzone, asdict(self.shape), c.scenario, self.timesteps)
 
     def evaluate(self) -> list[float]:

@@ -61,9 +61,12 @@ from swarm_env.wrappers.rl_layout import RLLayout
 
 RL_DEFAULTS: dict[str, Any] = {
     "neighbor_slots": 8, "session_slots": 4, "mask_violation": "clip", "global_info": False,
-    "power_step_db": 3.0, "rate_step_octaves": 1.0,
+    "power_step_db": 3.0, "rate_step_octaves": 1.0, "messages": "on",
 }
 MASK_VIOLATIONS = ("clip", "raise")
+# "zeroed": every node sends an all-zero message whatever its action says (the ablation of learned
+# communication: the observation keeps its layout, nothing travels in it)
+MESSAGE_MODES = ("on", "zeroed")
 DICT_ENV_DEFAULT_NEIGHBORS = EnvConfig.max_neighbors
 
 # physical scales of the features (see swarm_env.wrappers.rl_layout)
@@ -109,6 +112,12 @@ class RLActionSpace(spaces.Dict):
         return {"continuous": None, "discrete": rows}
 
 
+def outgoing_message(requested: np.ndarray, mode: str) -> np.ndarray:
+    """The message a node sends: the action's, or zeros where messages are ``zeroed``."""
+    message = np.asarray(requested, dtype=np.float32)
+    return np.zeros_like(message) if mode == "zeroed" else message.copy()
+
+
 def _split_options(options: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
     """(the RL view's options with defaults, the Dict env's options); an unknown name raises."""
     env_names = {f.name for f in fields(EnvConfig)} | {"max_cycles"}
@@ -128,6 +137,8 @@ def _split_options(options: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str
             raise field_error(key, value, "an integer >= 1")
     if rl["mask_violation"] not in MASK_VIOLATIONS:
         raise field_error("mask_violation", rl["mask_violation"], MASK_VIOLATIONS)
+    if rl["messages"] not in MESSAGE_MODES:
+        raise field_error("messages", rl["messages"], MESSAGE_MODES)
     if not isinstance(rl["global_info"], bool):
         raise field_error("global_info", rl["global_info"], (True, False))
     for key in ("power_step_db", "rate_step_octaves"):
@@ -195,6 +206,7 @@ class RLParallelEnv(InnerEnvPassThrough, ParallelEnv):
         self.neighbor_slots, self.session_slots = int(rl["neighbor_slots"]), int(rl["session_slots"])
         self.mask_violation = rl["mask_violation"]
         self.global_info = bool(rl["global_info"])
+        self.messages = str(rl["messages"])
         self.power_step_db, self.rate_step_octaves = float(rl["power_step_db"]), float(rl["rate_step_octaves"])
         # the Dict env's neighbour table must hold at least K nodes for K slots to fill
         env_options.setdefault("max_neighbors", max(DICT_ENV_DEFAULT_NEIGHBORS, self.neighbor_slots))
@@ -329,7 +341,7 @@ class RLParallelEnv(InnerEnvPassThrough, ParallelEnv):
         if np.any(velocity != 0.0):
             out["motion_mode"] = MOTION_VELOCITY
             out["velocity_mps"] = (velocity * self._max_speed).astype(np.float32)
-        out["message"] = cont[c["message"]].astype(np.float32)
+        out["message"] = outgoing_message(cont[c["message"]], self.messages)
         next_hop = np.array(out["next_hop"], dtype=np.int64)
         for j in range(lay.session_slots):
             choice = int(disc[j])

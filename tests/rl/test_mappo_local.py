@@ -10,13 +10,13 @@ import swarm_env
 from controllers.rl_local import LocalRLView, local_mask, localize
 
 
-@pytest.mark.parametrize("scenario", ["toy", "s3"])
-def test_local_view_from_the_dict_observation_equals_the_localized_rl_view(scenario):
-    env = swarm_env.rl_env(scenario, max_periods=12)
+@pytest.mark.parametrize(("scenario", "messages"), [("toy", "on"), ("s3", "on"), ("toy", "zeroed")])
+def test_local_view_from_the_dict_observation_equals_the_localized_rl_view(scenario, messages):
+    env = swarm_env.rl_env(scenario, max_periods=12, messages=messages)
     obs, _ = env.reset(seed=3)
     env.action_space(env.possible_agents[0]).seed(3)
-    views = {a: LocalRLView(controllers.spec_for(env.env, a), env.layout, env.power_step_db, env.rate_step_octaves)
-             for a in env.possible_agents}
+    views = {a: LocalRLView(controllers.spec_for(env.env, a), env.layout, env.power_step_db, env.rate_step_octaves,
+                            messages) for a in env.possible_agents}
     steps = 0
     while env.agents:
         inner = env.env._observations()  # the Dict observations the RL view was cut from
@@ -35,6 +35,7 @@ def test_local_view_from_the_dict_observation_equals_the_localized_rl_view(scena
             for key in ("next_hop", "tx_power_dbm", "set_rate", "motion_mode", "velocity_mps", "message"):
                 np.testing.assert_allclose(np.asarray(mine[key], dtype=float), np.asarray(theirs[key], dtype=float),
                                            rtol=1e-6, err_msg=f"{key} of {a} at step {steps}")
+            assert messages == "on" or not np.any(mine["message"])
             set_rate = np.asarray(theirs["set_rate"]) > 0
             np.testing.assert_allclose(mine["source_rate_bps"][set_rate], theirs["source_rate_bps"][set_rate])
         obs, *_ = env.step(actions)

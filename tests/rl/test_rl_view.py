@@ -141,6 +141,21 @@ def test_a_unit_message_arrives_at_unit_scale():
     assert obs["A"]["observation"][sl[f"neighbors[{k}].message_valid"]][0] == 1.0
 
 
+def test_zeroed_messages_carry_nothing_whatever_the_action_says():
+    env = _rl("toy", messages="zeroed")
+    env.reset(seed=0)
+    lay, sl = env.layout, env.layout.observation_slices()
+    msg = lay.continuous_slices()["message"]
+    actions = {a: env.neutral_action(a) for a in env.agents}
+    for a in env.agents:
+        actions[a]["continuous"][msg] = 1.0
+    assert not env.dict_action("C", actions["C"])["message"].any()
+    obs, *_ = env.step(actions)
+    k = env.slot_nodes("A").index("C")
+    assert not obs["A"]["observation"][sl[f"neighbors[{k}].message"]].any()
+    assert obs["A"]["observation"][sl[f"neighbors[{k}].message_valid"]][0] == 1.0  # the beacon still arrives
+
+
 def test_features_are_at_physical_scales():
     env = _rl("toy")
     obs, _ = env.reset(seed=0)
@@ -348,6 +363,7 @@ def test_a_failed_node_terminates_and_its_hops_are_masked_out():
     ({"mask_violation": "ignore"}, "mask_violation", "'clip', 'raise'"),
     ({"global_info": "yes"}, "global_info", "True, False"),
     ({"power_step_db": -1.0}, "power_step_db", "> 0"),
+    ({"messages": "off"}, "messages", "'on', 'zeroed'"),
     ({"message_size": -1}, "message_size", "an integer >= 0"),
 ])
 def test_bad_options_raise_one_error_naming_the_option(options, field, text):
