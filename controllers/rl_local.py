@@ -96,7 +96,7 @@ class LocalRLView:
         role[i] = ROLE_ORDER.index(spec.role)
         K, S = layout.neighbor_slots, layout.session_slots
         self._encoder = SimpleNamespace(  # the attributes RLParallelEnv._encode reads, for this node
-            layout=layout, _index={spec.agent: i}, _sources=sources, _destinations=destinations,
+            layout=layout, next_hop_mask="local", _index={spec.agent: i}, _sources=sources, _destinations=destinations,
             _session_ids=tuple(s.id for s in spec.sessions), _n=n, _p_max=own,
             _min_rate=np.array([s.min_rate_bps for s in spec.sessions], dtype=float),
             _raw_bps=float(spec.channel.raw_bit_rate_bps), _packet_bits=float(spec.channel.packet_bits),

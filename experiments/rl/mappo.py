@@ -130,8 +130,11 @@ class MappoConfig:
         return cls(**data)
 
     def make_env(self) -> Any:
+        """The training env: the RL view under the mask a deployed node has (``next_hop_mask="local"``,
+        unless ``rl_options`` says otherwise), so the model meets the same mask as the ``rl`` controller."""
+        options = {"next_hop_mask": "local", **self.rl_options}
         return swarm_env.rl_env(self.scenario, physics=self.physics, max_periods=self.max_periods,
-                                objective=self.objective, **self.rl_options)
+                                objective=self.objective, **options)
 
 
 class Trainer:

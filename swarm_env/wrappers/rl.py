@@ -36,6 +36,12 @@ current route to the session's destination passes through this node). Since only
 move and each moves to a node whose route avoids it, simultaneous masked choices keep the routing
 table loop-free. ``mask_violation="clip"`` (default) turns a ruled-out choice into keep,
 ``"raise"`` raises an `ActionError` that names the agent, the entry and the allowed choices.
+
+``next_hop_mask="local"`` keeps only the rules a node can check from its own Dict observation
+(empty slots, sessions it forwards by its ``hop_index``, neighbours whose beacons it decodes) and
+drops the loop rule, which needs the others' routes: the mask a deployed controller has
+(`controllers.rl_local.local_mask`), so a policy trained under it meets no other mask when it runs
+as the ``rl`` controller. Loops are then the policy's to avoid (a looping session delivers nothing).
 """
 
 from __future__ import annotations
@@ -61,8 +67,9 @@ from swarm_env.wrappers.rl_layout import RLLayout
 
 RL_DEFAULTS: dict[str, Any] = {
     "neighbor_slots": 8, "session_slots": 4, "mask_violation": "clip", "global_info": False,
-    "power_step_db": 3.0, "rate_step_octaves": 1.0, "messages": "on",
+    "power_step_db": 3.0, "rate_step_octaves": 1.0, "messages": "on", "next_hop_mask": "global",
 }
+NEXT_HOP_MASKS = ("global", "local")
 MASK_VIOLATIONS = ("clip", "raise")
 # "zeroed": every node sends an all-zero message whatever its action says (the ablation of learned
 # communication: the observation keeps its layout, nothing travels in it)
@@ -137,6 +144,8 @@ def _split_options(options: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str
             raise field_error(key, value, "an integer >= 1")
     if rl["mask_violation"] not in MASK_VIOLATIONS:
         raise field_error("mask_violation", rl["mask_violation"], MASK_VIOLATIONS)
+    if rl["next_hop_mask"] not in NEXT_HOP_MASKS:
+        raise field_error("next_hop_mask", rl["next_hop_mask"], NEXT_HOP_MASKS)
     if rl["messages"] not in MESSAGE_MODES:
         raise field_error("messages", rl["messages"], MESSAGE_MODES)
     if not isinstance(rl["global_info"], bool):
@@ -207,6 +216,7 @@ class RLParallelEnv(InnerEnvPassThrough, ParallelEnv):
         self.mask_violation = rl["mask_violation"]
         self.global_info = bool(rl["global_info"])
         self.messages = str(rl["messages"])
+        self.next_hop_mask = str(rl["next_hop_mask"])
         self.power_step_db, self.rate_step_octaves = float(rl["power_step_db"]), float(rl["rate_step_octaves"])
         # the Dict env's neighbour table must hold at least K nodes for K slots to fill
         env_options.setdefault("max_neighbors", max(DICT_ENV_DEFAULT_NEIGHBORS, self.neighbor_slots))
@@ -521,12 +531,18 @@ class RLParallelEnv(InnerEnvPassThrough, ParallelEnv):
         slot_nodes[:, :kc] = nodes
         present_n = slot_nodes >= 0
         safe_n = np.where(present_n, slot_nodes, 0)
-        forwards = me_chain >= 0  # (A, S)
-        in_range = w.in_range[idx[:, None], safe_n]  # (A, K): the neighbour decodes me at my full power
-        cand_join = join[safe_s[:, :, None], safe_n[:, None, :]]  # (A, S, K)
-        loop = cand_join <= me_chain[:, :, None]
         reason = np.full((A, S, K), ALLOWED, dtype=np.int8)
-        reason[loop] = LOOP
+        if self.next_hop_mask == "global":
+            forwards = me_chain >= 0  # (A, S)
+            in_range = w.in_range[idx[:, None], safe_n]  # (A, K): the neighbour decodes me at my full power
+            cand_join = join[safe_s[:, :, None], safe_n[:, None, :]]  # (A, S, K)
+            reason[cand_join <= me_chain[:, :, None]] = LOOP
+        else:  # what the node's own observation tells it (controllers.rl_local.local_mask)
+            hop_index = np.where(present_s, per_session(g("L3_network", "hop_index")), -1.0)
+            is_dest = per_session(g("L3_network", "is_destination")) > 0
+            forwards = present_s & (hop_index >= 0) & ~is_dest
+            in_range = np.zeros((A, K), dtype=bool)
+            in_range[:, :kc] = in_range_obs > 0
         reason[~np.broadcast_to(in_range[:, None, :], reason.shape)] = OUT_OF_RANGE
         reason[~np.broadcast_to(forwards[:, :, None], reason.shape)] = NOT_FORWARDING
         reason[~np.broadcast_to(present_s[:, :, None], reason.shape)] = NO_SESSION

@@ -41,3 +41,26 @@ def test_local_view_from_the_dict_observation_equals_the_localized_rl_view(scena
         obs, *_ = env.step(actions)
         steps += 1
     assert steps == 12
+
+
+@pytest.mark.parametrize("scenario", ["toy_fdm", "s3", "s3_fdm"])
+def test_the_local_next_hop_mask_of_the_view_is_the_mask_a_controller_computes(scenario):
+    env = swarm_env.rl_env(scenario, max_periods=15, next_hop_mask="local")
+    obs, _ = env.reset(seed=5)
+    env.action_space(env.possible_agents[0]).seed(5)
+    views = {a: LocalRLView(controllers.spec_for(env.env, a), env.layout, env.power_step_db, env.rate_step_octaves)
+             for a in env.possible_agents}
+    allowed_hops = 0
+    while env.agents:
+        inner = env.env._observations()
+        for a in env.agents:
+            _, mask = views[a].observe(inner[a])
+            np.testing.assert_array_equal(obs[a]["action_mask"], mask)
+            allowed_hops += int(mask[:, :-1].sum())
+        actions = {a: env.action_space(a).sample(mask=obs[a]["action_mask"]) for a in env.agents}
+        for a, act in actions.items():  # every masked-in choice is carried out, none is clipped to keep
+            views[a].observe(inner[a])
+            mine = views[a].dict_action(inner[a], act["continuous"], act["discrete"], obs[a]["action_mask"])
+            np.testing.assert_array_equal(mine["next_hop"], env.dict_action(a, act)["next_hop"])
+        obs, *_ = env.step(actions)
+    assert allowed_hops > 0
