@@ -16,7 +16,9 @@ model file beside the network (`FlatMeta`, a JSON member ``swarmcontrol_rl.json`
 A MAPPO/IPPO checkpoint (``.pt``, `experiments.rl.mappo`) acts in the RL view instead:
 ``RLPolicy(model="run/model.pt")`` returns a `controllers.mappo_policy.MappoPolicy`, so
 ``make_policies("rl", env, model=path)`` and ``swarmcontrol compare --controllers rl --model PATH``
-take either kind of model.
+take either kind of model. An RLlib run or checkpoint folder (`experiments.rl.rllib_train`) acts in the
+flat view like an SB3 model: `controllers.rllib_policy` rebuilds its exported actor in plain torch
+(no ray needed) and this class flattens and decodes around it.
 
 Nothing here imports torch until a model is loaded, so ``import controllers`` stays torch-free.
 """
@@ -70,6 +72,21 @@ class FlatMeta:
             scenario=getattr(flat_env.env.scenario, "name", ""), env_options=dict(env_options or {}),
         )
 
+    @classmethod
+    def from_dict(cls, raw: dict[str, Any], where: str = "meta") -> FlatMeta:
+        """The meta stored as ``asdict(meta)``; a missing or unknown field raises naming it (``where.field``)."""
+        fields = cls.__dataclass_fields__
+        for key in raw:
+            if key not in fields:
+                raise ValueError(f"{where}.{key}: unknown field; allowed: {', '.join(fields)}")
+        for key in ("algo", "obs_low", "obs_span", "act_dim", "num_nodes", "num_sessions", "message_size"):
+            if key not in raw:
+                raise ValueError(f"{where}.{key}: missing; allowed: a meta written by FlatMeta.of")
+        if len(raw["obs_low"]) != len(raw["obs_span"]):
+            raise ValueError(f"{where}.obs_span: {len(raw['obs_span'])} values; allowed: {len(raw['obs_low'])}, "
+                             "one per obs_low")
+        return cls(**{**raw, "obs_low": tuple(raw["obs_low"]), "obs_span": tuple(raw["obs_span"])})
+
     @property
     def obs_dim(self) -> int:
         return len(self.obs_low)
@@ -109,8 +126,12 @@ def save_model(model: Any, path: str | Path, meta: FlatMeta) -> Path:
 
 
 def load_meta(path: str | Path) -> FlatMeta:
-    """The `FlatMeta` stored in a model zip written by `save_model`."""
+    """The `FlatMeta` stored in a model zip written by `save_model` (or beside an RLlib checkpoint)."""
     path = Path(path)
+    if path.is_dir():
+        from controllers.rllib_policy import load_rllib
+
+        return load_rllib(path)[1]
     if not path.is_file():
         raise FileNotFoundError(f"model: no file {str(path)!r}; allowed: a zip written by controllers.rl_policy."
                                 "save_model (e.g. by `python -m experiments.train`)")
@@ -119,16 +140,22 @@ def load_meta(path: str | Path) -> FlatMeta:
             raise ValueError(f"model: {str(path)!r} has no {META_MEMBER}; allowed: a zip written by "
                              "controllers.rl_policy.save_model (a bare SB3 zip lacks the observation bounds)")
         raw = json.loads(archive.read(META_MEMBER))
-    raw["obs_low"], raw["obs_span"] = tuple(raw["obs_low"]), tuple(raw["obs_span"])
-    return FlatMeta(**raw)
+    return FlatMeta.from_dict(raw, f"model {META_MEMBER}")
 
 
 _CACHE: dict[tuple[str, float], tuple[Any, FlatMeta]] = {}
 
 
 def load_model(path: str | Path, device: str = "cpu") -> tuple[Any, FlatMeta]:
-    """Load a model zip (cached by path and modification time: every agent shares one network)."""
+    """Load a model zip (cached by path and modification time: every agent shares one network).
+
+    A folder is an RLlib run or checkpoint (`controllers.rllib_policy.load_rllib`, no ray needed).
+    """
     path = Path(path).resolve()
+    if path.is_dir():
+        from controllers.rllib_policy import load_rllib
+
+        return load_rllib(path)
     meta = load_meta(path)
     key = (str(path), path.stat().st_mtime)
     if key not in _CACHE:
@@ -160,8 +187,9 @@ def action_decoder(spec: PolicySpec) -> FlatParallelEnv:
 class RLPolicy:
     """One agent driven by a saved SB3 model (see the module docstring).
 
-    ``model`` is the path of a zip written by `save_model`, or a loaded SB3 model together with its
-    ``meta``. Inference is deterministic: the same observation always gives the same action.
+    ``model`` is the path of a zip written by `save_model` (or an RLlib run/checkpoint folder), or a
+    loaded SB3 model together with its ``meta``. Inference is deterministic: the same observation
+    always gives the same action.
     """
 
     scheme = "rl"

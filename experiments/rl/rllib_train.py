@@ -16,7 +16,9 @@ from typing import Any
 
 from tqdm import tqdm
 
+from controllers.rllib_policy import CHECKPOINT_DIR
 from experiments.rl.envs import EnvSpec
+from experiments.rl.rllib_export import export_module, flat_meta
 
 ENV_NAME = "swarmcontrol_flat"
 POLICY_ID = "shared"
@@ -87,7 +89,8 @@ def train_rllib(env_spec: EnvSpec, iterations: int = 2, seed: int = 0, out: str 
     """Run ``iterations`` RLlib PPO iterations on a local Ray instance (or the cluster at ``address``).
 
     Returns per iteration the env steps sampled and the mean episode return where RLlib reports one;
-    with ``out`` also saves a checkpoint there and writes ``rllib.json``.
+    with ``out`` also saves a checkpoint there (``out/rllib_checkpoint``, with the actor exported for
+    the ``rl`` controller: `experiments.rl.rllib_export`) and writes ``rllib.json``.
     """
     import ray
 
@@ -114,8 +117,9 @@ def train_rllib(env_spec: EnvSpec, iterations: int = 2, seed: int = 0, out: str 
         if out is not None:
             out = Path(out)
             out.mkdir(parents=True, exist_ok=True)
-            checkpoint = algo.save_to_path(str((out / "rllib_checkpoint").resolve()))
-            summary["checkpoint"] = str(checkpoint)
+            checkpoint = algo.save_to_path(str((out / CHECKPOINT_DIR).resolve()))
+            exported = export_module(algo.get_module(POLICY_ID), flat_meta(env_spec), checkpoint)
+            summary["checkpoint"], summary["policy"] = str(checkpoint), str(exported)
             from experiments.rl.sb3_train import write_json
 
             write_json(out / "rllib.json", summary)

@@ -65,14 +65,26 @@ def resolve(args: argparse.Namespace, defaults: Defaults) -> Sweep:
         raise UsageError("--model: got nothing; allowed: the path of a trained model (needed by the 'rl' scheme)")
     digest = None
     if "rl" in controllers:
-        if not os.path.isfile(args.model):
-            raise UsageError(f"--model: got {args.model!r}; allowed: an existing model file (a zip from "
-                             "swarmcontrol train)")
-        digest = file_digest(args.model)
+        digest = file_digest(model_file(args.model))
     layers = tuple(args.layers or ())
     check_layers(layers)
     return Sweep(scenarios, controllers, tuple(range(args.first_seed, args.first_seed + seeds)), periods, window,
                  args.physics, args.model, digest, layers)
+
+
+def model_file(model: str) -> str:
+    """The file whose bytes decide the ``rl`` scheme's actions (an RLlib folder: its exported actor)."""
+    if os.path.isdir(model):
+        from controllers.rllib_policy import EXPORT_FILE, checkpoint_folder
+
+        try:
+            return str(checkpoint_folder(model) / EXPORT_FILE)
+        except ValueError as err:
+            raise UsageError(f"--{err}") from None
+    if not os.path.isfile(model):
+        raise UsageError(f"--model: got {model!r}; allowed: an existing model file (a zip from swarmcontrol train, "
+                         "a MAPPO model.pt) or an RLlib run folder")
+    return model
 
 
 def protocol_lines(sweep: Sweep, extra: list[str] | None = None) -> list[str]:
