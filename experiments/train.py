@@ -196,7 +196,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     except ImportError as err:
-        need = ("the ray extra in its own venv: /opt/ray-venv/bin/python -m experiments.train --engine rllib ..."
+        need = ("the ray extra in its own venv: python -m experiments.rl.ray_venv create, then .venv-ray/bin/python "
+                "-m experiments.train --engine rllib ..."
                 if args.engine == "rllib" else 'the rl extra: pip install stable-baselines3 supersuit "torch==2.13.0"')
         print(f"error: {err.name or err}: not installed; allowed: {need} (see docs/rl.md)", file=sys.stderr)
         return 2

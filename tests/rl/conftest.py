@@ -9,8 +9,3 @@ except ImportError:  # the RL tests that need torch skip themselves
 
 if torch is not None:
     torch.set_num_threads(1)
-
-
-def pytest_configure(config):
-    # until the marker is registered in pyproject.toml; RLlib tests carry `slow` too, so default runs skip them
-    config.addinivalue_line("markers", "rllib: Ray RLlib tests (need the ray extra); run with `pytest -m rllib`")
