@@ -25,6 +25,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from experiments.doc_blocks import replace_block
 from experiments.rl.mappo_eval import BASELINE_SCHEMES, EnvOptions, ci95, scheme_geo_means
 from swarm_env.files import atomic_path, atomic_write_text
 
@@ -37,22 +38,29 @@ def _read(path: Path) -> dict[str, Any]:
     return json.loads(path.read_text()) if path.is_file() else {}
 
 
+def _seed_key(seeds: tuple[int, ...]) -> str:
+    return ",".join(str(int(v)) for v in seeds)
+
+
 def baselines(root: Path, scenarios: list[str], seeds: tuple[int, ...] = EVAL_SEEDS,
               schemes: tuple[str, ...] = BASELINE_SCHEMES) -> dict[str, Any]:
-    """Per scenario and scheme, exp(U/S) per seed (kbit/s); cached in ``root/baselines.json``."""
+    """Per scenario and scheme, exp(U/S) per seed (kbit/s) on ``seeds``: ``{sc: {scheme: {"seeds",
+    "geo_mean_kbps"}}}``, cached per seed list in ``root/baselines.json`` (atomically; other seed lists
+    and scenarios already there are kept)."""
     path = root / "baselines.json"
     cache = _read(path)
+    key = _seed_key(seeds)
+    out: dict[str, Any] = {}
     for sc in scenarios:
-        entry = cache.get(sc, {})
+        entry = cache.setdefault(key, {}).setdefault(sc, {})
         for scheme in schemes:
-            if entry.get(scheme, {}).get("seeds") == list(seeds):
-                continue
-            values = scheme_geo_means(EnvOptions(sc), scheme, seeds)
-            entry[scheme] = {"seeds": list(seeds), "geo_mean_kbps": values}
-            cache[sc] = entry
-            atomic_write_text(path, json.dumps(cache, indent=2))
-            print(f"{sc} {scheme}: {', '.join(f'{v:.2f}' for v in values)}", flush=True)
-    return cache
+            if scheme not in entry:
+                entry[scheme] = scheme_geo_means(EnvOptions(sc), scheme, seeds)
+                root.mkdir(parents=True, exist_ok=True)
+                atomic_write_text(path, json.dumps(cache, indent=2))
+                print(f"{sc} {scheme}: {', '.join(f'{v:.2f}' for v in entry[scheme])}", flush=True)
+        out[sc] = {scheme: {"seeds": list(seeds), "geo_mean_kbps": entry[scheme]} for scheme in schemes}
+    return out
 
 
 def model_scores(run: Path, scenario: str, seeds: tuple[int, ...] = EVAL_SEEDS, model: str = "model.pt"
@@ -85,6 +93,12 @@ def _paired(values: list[float], ref: list[float] | None) -> tuple[str, str]:
     return share, _cell([v - r for v, r in zip(values, ref, strict=True)])
 
 
+def run_label(folder: Path, algo: str) -> str:
+    """The run's scheme name: MAPPO/IPPO, with ", messages zeroed" for the communication ablation."""
+    options = _read(folder / "config.json").get("rl_options", {})
+    return algo.upper() + (", messages zeroed" if options.get("messages") == "zeroed" else "")
+
+
 def runs_of(root: Path) -> list[tuple[str, str, Path]]:
     """(scenario, algo, folder) of every finished run under ``root``."""
     out = []
@@ -112,10 +126,10 @@ def results(root: Path, transfers: list[tuple[str, str]], seeds: tuple[int, ...]
             summary = _read(folder / "summary.json")
             trained = {"run": str(folder), "timesteps": summary["timesteps"], "wall_min": summary["wall_s"] / 60}
             how = f"trained on {run_sc}" + ("" if run_sc == sc else ", unchanged")
-            out.append({"scenario": sc, "scheme": f"{algo.upper()} ({how})",
+            out.append({"scenario": sc, "scheme": f"{run_label(folder, algo)} ({how})",
                         "geo_mean_kbps": model_scores(folder, sc, seeds), **trained})
             if (folder / "checkpoints" / "model_0.pt").is_file():
-                out.append({"scenario": sc, "scheme": f"{algo.upper()} untrained (timestep 0, the neutral action)",
+                out.append({"scenario": sc, "scheme": f"{run_label(folder, algo)} untrained (timestep 0)",
                             "geo_mean_kbps": model_scores(folder, sc, seeds, "checkpoints/model_0.pt"),
                             "run": str(folder), "timesteps": 0})
     return out
@@ -174,14 +188,43 @@ def plot_curve(run: Path, base: dict[str, Any], title: str, out: Path | None = N
     return out
 
 
+def curve_baselines(root: Path, run: Path, scenario: str) -> dict[str, Any]:
+    """The baselines on the run's own evaluation seeds (those its learning curve was scored on)."""
+    seeds = tuple(int(v) for v in _read(run / "config.json").get("eval_seeds", EVAL_SEEDS))
+    return baselines(root, [scenario], seeds)[scenario]
+
+
+def plot_runs(root: Path, folder: Path | None = None) -> list[Path]:
+    """Every run's learning curve, into the run folder or (named by run) into ``folder``."""
+    out = []
+    for sc, algo, run in runs_of(root):
+        target = None if folder is None else folder / f"mappo_{run.name}_curve.png"
+        out.append(plot_curve(run, curve_baselines(root, run, sc), f"{run_label(run, algo)} on {sc}", target))
+    return out
+
+
+def paired_runs(root: Path, pairs: list[tuple[str, str]], seeds: tuple[int, ...]) -> str:
+    """Markdown lines: run A − run B on A's scenario, per-seed paired differences with a 95 % t interval
+    (the messages-on vs messages-zeroed comparison)."""
+    lines = []
+    for a, b in pairs:
+        run_a, run_b = root / a, root / b
+        for run in (run_a, run_b):
+            if not (run / "model.pt").is_file():
+                raise FileNotFoundError(f"--pair: {run} has no model.pt; allowed: run folders under {root}")
+        sc = _read(run_a / "summary.json")["scenario"]
+        va, vb = model_scores(run_a, sc, seeds), model_scores(run_b, sc, seeds)
+        lines.append(f"- {a} − {b} on {sc}, exp(U/S) kbit/s per seed paired ({len(seeds)} seeds): "
+                     f"{_cell([x - y for x, y in zip(va, vb, strict=True)])} ({_cell(va)} vs {_cell(vb)})")
+    return "\n".join(lines)
+
+
 def write_docs(folder: Path, root: Path, records: list[dict[str, Any]], text: str) -> None:
-    """``mappo_results.json``, ``mappo_table.md`` and ``mappo_<scenario>_<algo>_curve.png`` in ``folder``."""
+    """``mappo_results.json``, ``mappo_table.md`` and ``mappo_<run>_curve.png`` in ``folder``."""
     folder.mkdir(parents=True, exist_ok=True)
     atomic_write_text(folder / "mappo_results.json", json.dumps(records, indent=2))
     atomic_write_text(folder / "mappo_table.md", text + "\n")
-    base = _read(root / "baselines.json")
-    for sc, algo, run in runs_of(root):
-        plot_curve(run, base.get(sc, {}), f"{algo.upper()} on {sc}", folder / f"mappo_{sc}_{algo}_curve.png")
+    plot_runs(root, folder)
 
 
 def _seeds(text: str) -> tuple[int, ...]:
@@ -204,6 +247,10 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--transfer", nargs="*", default=[], help="TRAIN:EVAL pairs, e.g. toy:s3")
     t.add_argument("--plot", action="store_true", help="draw curve.png in every run folder")
     t.add_argument("--write", help="also write the table, the records and the curves into this folder (docs/rl)")
+    t.add_argument("--pair", nargs="*", default=[], help="RUN_A:RUN_B run folders (names under --root) to "
+                                                          "compare paired per seed, e.g. toy_fdm_mappo:toy_fdm_zeroed")
+    t.add_argument("--doc", help="replace the generated block 'mappo' of this Markdown file (docs/rl.md) "
+                                 "with the table and the command that made it")
     args = p.parse_args(argv)
     root = Path(args.root)
     if args.command == "baselines":
@@ -216,15 +263,25 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         a, _, c = item.partition(":")
         pairs.append((a, c))
+    run_pairs = []
+    for item in args.pair:
+        if ":" not in item:
+            print(f"error: --pair: got {item!r}; allowed: RUN_A:RUN_B", file=sys.stderr)
+            return 2
+        a, _, c = item.partition(":")
+        run_pairs.append((a, c))
     records = results(root, pairs, args.seeds)
     text = table(records, args.seeds)
+    if run_pairs:
+        text += "\n\n" + paired_runs(root, run_pairs, args.seeds)
     print(text)
     if args.plot:
-        base = _read(root / "baselines.json")
-        for sc, algo, run in runs_of(root):
-            plot_curve(run, base.get(sc, {}), f"{algo.upper()} on {sc}")
+        plot_runs(root)
     if args.write:
         write_docs(Path(args.write), root, records, text)
+    if args.doc:
+        command = "python -m experiments.rl.mappo_report " + " ".join(argv if argv is not None else sys.argv[1:])
+        replace_block(Path(args.doc), "mappo", f"Generated by `{command}`:\n\n{text}")
     return 0
 
 

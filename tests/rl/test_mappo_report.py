@@ -42,3 +42,39 @@ def test_bad_transfer_and_seeds_are_refused(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["table", "--seeds", "1,x"])
     assert "--seeds: got '1,x'" in capsys.readouterr().err
+
+
+def test_baselines_are_cached_per_seed_list_and_never_recomputed(tmp_path, monkeypatch):
+    import experiments.rl.mappo_report as report
+
+    calls = []
+
+    def fake(opts, scheme, seeds):
+        calls.append((opts.scenario, scheme, tuple(seeds)))
+        return [float(s) for s in seeds]
+
+    monkeypatch.setattr(report, "scheme_geo_means", fake)
+    first = report.baselines(tmp_path, ["toy"], (1, 2), schemes=("swarmcontrol",))
+    again = report.baselines(tmp_path, ["toy"], (1, 2), schemes=("swarmcontrol",))
+    other = report.baselines(tmp_path, ["toy"], (3,), schemes=("swarmcontrol",))
+    assert first == again == {"toy": {"swarmcontrol": {"seeds": [1, 2], "geo_mean_kbps": [1.0, 2.0]}}}
+    assert other["toy"]["swarmcontrol"]["geo_mean_kbps"] == [3.0]
+    assert calls == [("toy", "swarmcontrol", (1, 2)), ("toy", "swarmcontrol", (3,))]
+    assert report.baselines(tmp_path, ["toy"], (1, 2), schemes=("swarmcontrol",)) == first  # both lists kept
+
+
+def test_a_generated_doc_block_is_replaced_and_a_missing_one_named(tmp_path):
+    from experiments.doc_blocks import replace_block
+
+    doc = tmp_path / "rl.md"
+    doc.write_text("# RL\nbefore\n<!-- generated:mappo -->\nold table\n<!-- /generated:mappo -->\nafter\n")
+    replace_block(doc, "mappo", "| new |\n")
+    assert doc.read_text() == ("# RL\nbefore\n<!-- generated:mappo -->\n| new |\n<!-- /generated:mappo -->\n"
+                               "after\n")
+    with pytest.raises(ValueError, match="no generated block 'bench'"):
+        replace_block(doc, "bench", "x")
+
+
+def test_bad_pairs_are_refused(tmp_path, capsys):
+    assert main(["table", "--root", str(tmp_path), "--pair", "a-b"]) == 2
+    assert "--pair: got 'a-b'" in capsys.readouterr().err
