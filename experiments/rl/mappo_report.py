@@ -93,6 +93,24 @@ def _paired(values: list[float], ref: list[float] | None) -> tuple[str, str]:
     return share, _cell([v - r for v, r in zip(values, ref, strict=True)])
 
 
+def best_checkpoint(run: Path) -> tuple[str, int, float] | None:
+    """(checkpoint relative to ``run``, its timesteps, its validation score) of the evaluated
+    checkpoint with the highest exp(U/S) on the run's own ``eval_seeds`` (early stopping on
+    validation seeds; the report then scores it on its own, disjoint seeds), None without one."""
+    path = run / "curve.csv"
+    if not path.is_file():
+        return None
+    with path.open() as f:
+        rows = [r for r in csv.DictReader(f) if r.get("eval_geo_mean_kbps")]
+    best = None
+    for r in rows:
+        t, score = int(r["timesteps"]), float(r["eval_geo_mean_kbps"])
+        name = f"checkpoints/model_{t}.pt"
+        if (run / name).is_file() and (best is None or score > best[2]):
+            best = (name, t, score)
+    return best
+
+
 def run_label(folder: Path, algo: str) -> str:
     """The run's scheme name: MAPPO/IPPO, with ", messages zeroed" for the communication ablation."""
     options = _read(folder / "config.json").get("rl_options", {})
@@ -109,9 +127,10 @@ def runs_of(root: Path) -> list[tuple[str, str, Path]]:
     return out
 
 
-def results(root: Path, transfers: list[tuple[str, str]], seeds: tuple[int, ...] = EVAL_SEEDS
-            ) -> list[dict[str, Any]]:
-    """One record per (scenario, scheme): per-seed exp(U/S), and the run it came from for a model."""
+def results(root: Path, transfers: list[tuple[str, str]], seeds: tuple[int, ...] = EVAL_SEEDS,
+            select_best: bool = False) -> list[dict[str, Any]]:
+    """One record per (scenario, scheme): per-seed exp(U/S), and the run it came from for a model;
+    with ``select_best`` also each run's best checkpoint on its validation seeds (`best_checkpoint`)."""
     base = baselines(root, sorted({sc for sc, _, _ in runs_of(root)} | {b for _, b in transfers}), seeds)
     runs = runs_of(root)
     out: list[dict[str, Any]] = []
@@ -128,6 +147,12 @@ def results(root: Path, transfers: list[tuple[str, str]], seeds: tuple[int, ...]
             how = f"trained on {run_sc}" + ("" if run_sc == sc else ", unchanged")
             out.append({"scenario": sc, "scheme": f"{run_label(folder, algo)} ({how})",
                         "geo_mean_kbps": model_scores(folder, sc, seeds), **trained})
+            best = best_checkpoint(folder) if select_best else None
+            if best is not None and run_sc == sc:
+                name, t, score = best
+                out.append({"scenario": sc, "geo_mean_kbps": model_scores(folder, sc, seeds, name), "run": str(folder),
+                            "scheme": f"{run_label(folder, algo)} (best on validation seeds, timestep {t:,})",
+                            "timesteps": t, "validation_kbps": score})
             if (folder / "checkpoints" / "model_0.pt").is_file():
                 out.append({"scenario": sc, "scheme": f"{run_label(folder, algo)} untrained (timestep 0)",
                             "geo_mean_kbps": model_scores(folder, sc, seeds, "checkpoints/model_0.pt"),
@@ -247,6 +272,8 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--transfer", nargs="*", default=[], help="TRAIN:EVAL pairs, e.g. toy:s3")
     t.add_argument("--plot", action="store_true", help="draw curve.png in every run folder")
     t.add_argument("--write", help="also write the table, the records and the curves into this folder (docs/rl)")
+    t.add_argument("--best", action="store_true", help="also score each run's checkpoint with the best "
+                                                        "validation score (its curve's eval seeds)")
     t.add_argument("--pair", nargs="*", default=[], help="RUN_A:RUN_B run folders (names under --root) to "
                                                           "compare paired per seed, e.g. toy_fdm_mappo:toy_fdm_zeroed")
     t.add_argument("--doc", help="replace the generated block 'mappo' of this Markdown file (docs/rl.md) "
@@ -270,7 +297,7 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         a, _, c = item.partition(":")
         run_pairs.append((a, c))
-    records = results(root, pairs, args.seeds)
+    records = results(root, pairs, args.seeds, select_best=args.best)
     text = table(records, args.seeds)
     if run_pairs:
         text += "\n\n" + paired_runs(root, run_pairs, args.seeds)

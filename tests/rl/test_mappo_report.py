@@ -78,3 +78,16 @@ def test_a_generated_doc_block_is_replaced_and_a_missing_one_named(tmp_path):
 def test_bad_pairs_are_refused(tmp_path, capsys):
     assert main(["table", "--root", str(tmp_path), "--pair", "a-b"]) == 2
     assert "--pair: got 'a-b'" in capsys.readouterr().err
+
+
+def test_the_best_checkpoint_is_the_best_validation_score_that_was_saved(tmp_path):
+    from experiments.rl.mappo_report import best_checkpoint
+
+    run = tmp_path / "run"
+    (run / "checkpoints").mkdir(parents=True)
+    (run / "curve.csv").write_text("update,timesteps,eval_geo_mean_kbps\n0,0,5.0\n1,100,\n2,200,9.0\n3,300,7.0\n"
+                                   "4,400,12.0\n")
+    for t in (0, 200, 300):  # 400 was evaluated but not saved
+        (run / "checkpoints" / f"model_{t}.pt").write_bytes(b"")
+    assert best_checkpoint(run) == ("checkpoints/model_200.pt", 200, 9.0)
+    assert best_checkpoint(tmp_path / "missing") is None
