@@ -277,7 +277,7 @@ def test_mask_on_toy_by_hand():
 
 @pytest.mark.parametrize("scenario", ["toy", "s3", "swarm32"])
 def test_random_masked_policy_never_forms_a_loop(scenario):
-    env = _rl(scenario, periods=60 if scenario == "swarm32" else 150)
+    env = _rl(scenario, periods=60 if scenario == "swarm32" else 1000)  # 1 000 steps (swarm32: 60 x 32 agents)
     obs, _ = env.reset(seed=1)
     env.action_space(env.possible_agents[0]).seed(1)
     changed = 0
