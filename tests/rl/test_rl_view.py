@@ -275,6 +275,47 @@ def test_mask_on_toy_by_hand():
     assert allowed("A", "A-E") == {"B", "C", "D"}
 
 
+def _has_cycle(routes: np.ndarray, session: int, destination: int) -> bool:
+    """Walk session's next-hop table from every node; True when some walk revisits a node."""
+    for start in range(routes.shape[1]):
+        node, seen = start, set()
+        while node >= 0 and node != destination:
+            if node in seen:
+                return True
+            seen.add(node)
+            node = int(routes[session, node])
+    return False
+
+
+@pytest.mark.parametrize("scenario", ["toy", "s3", "s3_fdm"])
+def test_every_masked_in_next_hop_keeps_routes_loop_free(scenario):
+    """Exhaustive: at every step of a random masked episode, each masked-in (agent, session, slot)
+    choice written alone into the current route table leaves every session's table cycle-free."""
+    env = _rl(scenario, periods=40)
+    obs, _ = env.reset(seed=3)
+    env.action_space(env.possible_agents[0]).seed(3)
+    ids = list(env.scenario.node_ids)
+    sessions = [s.id for s in env.scenario.sessions]
+    _, dst = env.scenario.session_endpoints()
+    checked = 0
+    while env.agents:
+        routes = env.snapshot().routes
+        for agent in env.agents:
+            i = ids.index(agent)
+            nodes = env.slot_nodes(agent)
+            for j, sid in enumerate(env.slot_sessions(agent)):
+                if sid is None:
+                    continue
+                s = sessions.index(sid)
+                for k in np.flatnonzero(obs[agent]["action_mask"][j][:env.layout.keep_hop]):
+                    trial = routes.copy()
+                    trial[s, i] = ids.index(nodes[k])
+                    assert not _has_cycle(trial, s, int(dst[s])), (scenario, agent, sid, nodes[k])
+                    checked += 1
+        obs, *_ = env.step(_random_actions(env, obs))
+    assert checked > 100  # the episode offered many masked-in hops
+
+
 @pytest.mark.parametrize("scenario", ["toy", "s3", "swarm32"])
 def test_random_masked_policy_never_forms_a_loop(scenario):
     env = _rl(scenario, periods=60 if scenario == "swarm32" else 1000)  # 1 000 steps (swarm32: 60 x 32 agents)
