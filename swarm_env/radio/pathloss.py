@@ -36,17 +36,24 @@ def squared_distance_m2(
 
     float32 is harmless here: positions within a few km keep ~1e-7 relative accuracy, far below
     any radio-model uncertainty, and it halves the memory traffic of the N² pipeline. ``out``: an
-    optional (R, N) array of that dtype to write into.
+    optional (R, N) array of that dtype to write into. Leading axes (a batch of worlds: ``(..., R,
+    3)`` and ``(..., N, 3)``) give ``(..., R, N)``, each element by the same operations.
     """
     a = np.asarray(from_m, dtype=dtype)
     b = np.asarray(to_m, dtype=dtype)
-    if a.ndim != 2 or a.shape[1] != 3 or b.ndim != 2 or b.shape[1] != 3:
-        raise ValueError(f"positions must have shape (N, 3); got {a.shape} and {b.shape}")
-    d2 = np.subtract.outer(a[:, 0], b[:, 0], out=out)
+    if a.ndim < 2 or a.shape[-1] != 3 or b.ndim != a.ndim or b.shape[-1] != 3 or a.shape[:-2] != b.shape[:-2]:
+        raise ValueError(f"positions must have shape (..., N, 3) with equal leading axes; got {a.shape} and {b.shape}")
+
+    def difference(axis: int, into: np.ndarray | None) -> np.ndarray:
+        if a.ndim == 2:
+            return np.subtract.outer(a[:, axis], b[:, axis], out=into)
+        return np.subtract(a[..., :, None, axis], b[..., None, :, axis], out=into)
+
+    d2 = difference(0, out)
     np.multiply(d2, d2, out=d2)
     diff = np.empty_like(d2)
     for axis in (1, 2):
-        np.subtract.outer(a[:, axis], b[:, axis], out=diff)
+        difference(axis, diff)
         np.multiply(diff, diff, out=diff)
         d2 += diff
     return d2

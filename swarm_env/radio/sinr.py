@@ -68,8 +68,10 @@ def check_radio_inputs(
 
 
 def signal_power_w(gain_rows: np.ndarray, tx_power_rows_w: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-    """R[i, k] = G[i,k]·p_i, the power (W, float64) receiver k gets from transmitter i."""
-    return np.multiply(gain_rows, tx_power_rows_w[:, None], out=out, dtype=np.float64)
+    """R[i, k] = G[i,k]·p_i, the power (W, float64) receiver k gets from transmitter i.
+
+    Leading axes (a batch of worlds, ``(..., rows, N)`` with powers ``(..., rows)``) broadcast."""
+    return np.multiply(gain_rows, tx_power_rows_w[..., :, None], out=out, dtype=np.float64)
 
 
 def received_power_per_channel_w(
@@ -77,16 +79,18 @@ def received_power_per_channel_w(
 ) -> np.ndarray:
     """(K, N) float64: I_c[k] = Σ_j ζ(c_j, c)·R[j,k] over the interferers j among the rows given.
 
-    Linear in the rows, so the totals over all transmitters are the sum over any row blocks.
+    Linear in the rows, so the totals over all transmitters are the sum over any row blocks. With
+    leading axes (``(..., rows, N)`` signals, ``(..., rows)`` flags and channels) it is ``(..., K, N)``.
     """
     num_channels = params.num_channels
-    per_source = np.zeros((num_channels, signal_rows_w.shape[1]))
+    lead = signal_rows_w.shape[:-2]
+    per_source = np.zeros((*lead, num_channels, signal_rows_w.shape[-1]))
     for c in range(num_channels):
         rows = interferer_rows if num_channels == 1 else interferer_rows & (channel_rows == c)
         if rows.all():
-            np.sum(signal_rows_w, axis=0, out=per_source[c])
+            np.sum(signal_rows_w, axis=-2, out=per_source[..., c, :])
         elif rows.any():
-            np.add.reduce(signal_rows_w, axis=0, where=rows[:, None], out=per_source[c])
+            np.add.reduce(signal_rows_w, axis=-2, where=rows[..., None], out=per_source[..., c, :])
     if num_channels == 1:
         return per_source
     zeta = channel_leakage_matrix(num_channels, params.adjacent_channel_leakage)
@@ -100,12 +104,18 @@ def link_interference_w(
     channel_rows: np.ndarray,
     out: np.ndarray | None = None,
 ) -> np.ndarray:
-    """I[i, k] = I_{c_i}[k] − [i ∈ T]·R[i,k] for the transmitter rows given (float64, W)."""
-    total = per_channel_w[0][None, :] if per_channel_w.shape[0] == 1 else per_channel_w[channel_rows]
+    """I[i, k] = I_{c_i}[k] − [i ∈ T]·R[i,k] for the transmitter rows given (float64, W); leading
+    axes as in `received_power_per_channel_w`."""
+    if per_channel_w.shape[-2] == 1:
+        total = per_channel_w[..., 0:1, :]
+    elif per_channel_w.ndim == 2:
+        total = per_channel_w[channel_rows]
+    else:
+        total = np.take_along_axis(per_channel_w, channel_rows[..., :, None], axis=-2)
     if interferer_rows.all():
         result = np.subtract(total, signal_rows_w, out=out)
     else:
-        result = np.multiply(signal_rows_w, interferer_rows[:, None], out=out)
+        result = np.multiply(signal_rows_w, interferer_rows[..., :, None], out=out)
         np.subtract(total, result, out=result)
     # rounding can leave −1e-16 of the total where the own term dominated
     return np.maximum(result, 0.0, out=result)
