@@ -1,7 +1,17 @@
-"""The batched world, B independent worlds of one scenario stepped as array operations over
-(world, node, link). Built layer by layer on the single env's formulas; so far the radio
-(`swarm_env.batched.radio.BatchedRadioModel`)."""
+"""The batched world: B independent worlds of one scenario stepped as array operations over
+(world, node, link), built layer by layer on the single env's formulas. So far:
+- the radio, `BatchedRadioModel`;
+- the fluid data plane, `advance_flow_batched`.
+Each equals the single env's layer world by world (tests/radio, tests/network)."""
 
+from swarm_env.batched.flow import BatchedFlowResult, advance_flow_batched, validate_batched_next_hop
 from swarm_env.batched.radio import BatchedRadioModel, BatchedRadioState, check_num_worlds
 
-__all__ = ["BatchedRadioModel", "BatchedRadioState", "check_num_worlds"]
+__all__ = [
+    "BatchedFlowResult",
+    "BatchedRadioModel",
+    "BatchedRadioState",
+    "advance_flow_batched",
+    "check_num_worlds",
+    "validate_batched_next_hop",
+]
