@@ -1,16 +1,20 @@
 """The batched world: B independent worlds of one scenario stepped as array operations over
 (world, node, link), built layer by layer on the single env's formulas. So far:
+- kinematic flight with the safety layer, `BatchedKinematicFlight`;
 - the radio, `BatchedRadioModel`;
 - the fluid data plane, `advance_flow_batched`.
-Each equals the single env's layer world by world (tests/radio, tests/network)."""
+Each equals the single env's layer world by world (tests/flight, tests/radio, tests/network)."""
 
+from swarm_env.batched.flight import BatchedKinematicFlight, BatchedSafetyFilter
 from swarm_env.batched.flow import BatchedFlowResult, advance_flow_batched, validate_batched_next_hop
 from swarm_env.batched.radio import BatchedRadioModel, BatchedRadioState, check_num_worlds
 
 __all__ = [
     "BatchedFlowResult",
+    "BatchedKinematicFlight",
     "BatchedRadioModel",
     "BatchedRadioState",
+    "BatchedSafetyFilter",
     "advance_flow_batched",
     "check_num_worlds",
     "validate_batched_next_hop",

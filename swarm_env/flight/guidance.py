@@ -28,6 +28,9 @@ BRAKING_FRACTION = 0.5  # braking curve uses this fraction of max_accel, leaving
 class PositionLoop:
     """Velocity command (N, 3) from the current setpoints and positions.
 
+    ``num_nodes`` may be a shape, e.g. (B, N) for a batch of worlds: every array then has those
+    leading axes and each element is computed as for one world.
+
     Per-node scalars (distance, speed scale) are kept replicated over the three axes, so every
     step operation works on same-shape (N, 3) arrays, which numpy runs fastest; velocity rows get
     a zero position gain and their setpoint added, instead of a masked copy.
@@ -35,7 +38,7 @@ class PositionLoop:
 
     def __init__(
         self,
-        num_nodes: int,
+        num_nodes: int | tuple[int, ...],
         gain_per_s: float,
         max_speed_mps: float,
         braking_accel_mps2: float,
@@ -44,7 +47,7 @@ class PositionLoop:
         self.max_speed_mps = float(max_speed_mps)
         self.braking_accel_mps2 = float(braking_accel_mps2)
         self._braking_binds = self.gain_per_s * self.max_speed_mps > 2.0 * self.braking_accel_mps2
-        shape = (num_nodes, 3)
+        shape = (*np.atleast_1d(num_nodes).astype(int).tolist(), 3)
         # below this distance the P term is under the speed limit: max(d, d_sat) folds the
         # saturation into one division, v = e * v_max / max(d, v_max / K)
         self._saturation_distance = np.full(shape, self.max_speed_mps / self.gain_per_s)
@@ -62,7 +65,7 @@ class PositionLoop:
 
     def set_targets(self, is_position: np.ndarray, value: np.ndarray) -> None:
         """Rows with ``is_position`` are position targets (m); the others velocity setpoints (m/s)."""
-        pos_rows = is_position[:, None]
+        pos_rows = is_position[..., None]
         self.target[:] = np.where(pos_rows, value, 0.0)
         self._velocity[:] = np.where(pos_rows, 0.0, value)
         self._speed_limit[:] = np.where(pos_rows, self.max_speed_mps, 0.0)
@@ -72,7 +75,8 @@ class PositionLoop:
         """The command buffer (N, 3), overwritten on each call; callers may edit it in place."""
         err = np.subtract(self.target, positions_m, out=self._error)
         scale = self._scale
-        np.dot(np.multiply(err, err, out=self._sq), self._sum_rows, out=scale)
+        np.multiply(err, err, out=self._sq)
+        np.dot(self._sq.reshape(-1, 3), self._sum_rows, out=scale.reshape(-1, 3))
         np.sqrt(scale, out=scale)  # |e| in every column
         if self._braking_binds:
             # |v| <= sqrt(2 a_b d)  <=>  scale <= sqrt(2 a_b / d)
