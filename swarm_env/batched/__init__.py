@@ -2,16 +2,20 @@
 (world, node, link), built layer by layer on the single env's formulas. So far:
 - kinematic flight with the safety layer, `BatchedKinematicFlight`;
 - the radio, `BatchedRadioModel`;
-- the fluid data plane, `advance_flow_batched`.
-Each equals the single env's layer world by world (tests/flight, tests/radio, tests/network)."""
+- the fluid data plane, `advance_flow_batched`;
+- the lossy neighbour message channel, `BatchedMessageChannel` (single worlds reset on their own).
+Each equals the single env's layer world by world (tests/flight, tests/radio, tests/network, tests/messages)."""
 
 from swarm_env.batched.flight import BatchedKinematicFlight, BatchedSafetyFilter
 from swarm_env.batched.flow import BatchedFlowResult, advance_flow_batched, validate_batched_next_hop
+from swarm_env.batched.messages import BatchedInbox, BatchedMessageChannel
 from swarm_env.batched.radio import BatchedRadioModel, BatchedRadioState, check_num_worlds
 
 __all__ = [
     "BatchedFlowResult",
+    "BatchedInbox",
     "BatchedKinematicFlight",
+    "BatchedMessageChannel",
     "BatchedRadioModel",
     "BatchedRadioState",
     "BatchedSafetyFilter",
