@@ -2,7 +2,7 @@
 (world, node, link), built layer by layer on the single env's formulas. So far:
 - kinematic flight with the safety layer, `BatchedKinematicFlight`;
 - the radio, `BatchedRadioModel`;
-- the fluid data plane, `advance_flow_batched`;
+- the fluid data plane, `advance_flow_batched`, and AIMD, `next_source_rates_batched`;
 - the lossy neighbour message channel, `BatchedMessageChannel` (single worlds reset on their own).
 Each equals the single env's layer world by world (tests/flight, tests/radio, tests/network, tests/messages)."""
 
@@ -10,6 +10,7 @@ from swarm_env.batched.flight import BatchedKinematicFlight, BatchedSafetyFilter
 from swarm_env.batched.flow import BatchedFlowResult, advance_flow_batched, validate_batched_next_hop
 from swarm_env.batched.messages import BatchedInbox, BatchedMessageChannel
 from swarm_env.batched.radio import BatchedRadioModel, BatchedRadioState, check_num_worlds
+from swarm_env.batched.transport import next_source_rates_batched
 
 __all__ = [
     "BatchedFlowResult",
@@ -21,5 +22,6 @@ __all__ = [
     "BatchedSafetyFilter",
     "advance_flow_batched",
     "check_num_worlds",
+    "next_source_rates_batched",
     "validate_batched_next_hop",
 ]

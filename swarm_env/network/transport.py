@@ -71,7 +71,14 @@ def loss_signal(
     queue = np.asarray(source_queue_bits, dtype=float)
     if dropped.ndim != 2 or dropped.shape[0] != queue.shape[0]:
         raise field_error("dropped_bits.shape", dropped.shape, f"({queue.shape[0]}, N)", SwarmEnvError)
-    return (dropped.sum(axis=1) > 0) | (queue > np.asarray(queue_threshold_bits, dtype=float))
+    return loss_from_drops(dropped, queue, queue_threshold_bits)
+
+
+def loss_from_drops(dropped_bits: np.ndarray, source_queue_bits: np.ndarray,
+                    queue_threshold_bits: ArrayLike) -> np.ndarray:
+    """The loss rule on checked arrays, (..., S, N) drops and (..., S) queues: leading axes (a batch
+    of worlds) broadcast."""
+    return (dropped_bits.sum(axis=-1) > 0) | (source_queue_bits > np.asarray(queue_threshold_bits, dtype=float))
 
 
 def aimd_update(rate_bps: ArrayLike, loss: ArrayLike, params: AimdParams) -> np.ndarray:
@@ -81,9 +88,14 @@ def aimd_update(rate_bps: ArrayLike, loss: ArrayLike, params: AimdParams) -> np.
     if rates.ndim != 1 or lost.shape != rates.shape:
         raise field_error("loss.shape", lost.shape, f"{rates.shape}, one flag per session", SwarmEnvError)
     rates = nonnegative_array(rates, rates.shape, "rate_bps")
-    p = params.arrays(rates.size)
-    stepped = np.where(lost, p["decrease_factor"] * rates, rates + p["increase_bps"])
-    return np.clip(stepped, p["min_rate_bps"], p["max_rate_bps"])
+    return aimd_step(rates, lost, params.arrays(rates.size))
+
+
+def aimd_step(rates: np.ndarray, lost: np.ndarray, constants: dict[str, np.ndarray]) -> np.ndarray:
+    """×β where lost, +a elsewhere, clipped, on checked (..., S) arrays with `AimdParams.arrays`'s
+    (S,) constants: leading axes (a batch of worlds) broadcast."""
+    stepped = np.where(lost, constants["decrease_factor"] * rates, rates + constants["increase_bps"])
+    return np.clip(stepped, constants["min_rate_bps"], constants["max_rate_bps"])
 
 
 def controller_rate_mask(controller_rate_bps: ArrayLike | None, num_sessions: int) -> np.ndarray:
