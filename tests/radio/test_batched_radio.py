@@ -116,3 +116,18 @@ def test_bad_batched_inputs_name_the_field():
         batched.evaluate(pos, power, transmitting, bad_channel)
     with pytest.raises(SwarmEnvError, match=r"rngs: got .2 generators.; allowed: one per world"):
         batched.reset(sc.num_nodes, [np.random.default_rng(0)] * 2)
+
+
+def test_radio_range_over_a_batch_equals_each_world():
+    from swarm_env.radio.range import in_radio_range
+
+    sc = swarm_env.scenarios.get("s3")
+    batched, _ = _pair(sc)
+    pos, *_ = _inputs(sc, np.random.default_rng(4), sc.channel)
+    gain = batched.gain(pos)
+    p_max = np.random.default_rng(1).uniform(0.01, 0.1, sc.num_nodes)
+    reach = in_radio_range(gain, p_max, batched.noise_w, 6.0)
+    assert reach.shape == gain.shape and reach.any() and not reach.all()
+    for k in range(B):
+        np.testing.assert_array_equal(reach[k], in_radio_range(gain[k], p_max, batched.noise_w, 6.0))
+        assert not np.diagonal(reach[k]).any()
