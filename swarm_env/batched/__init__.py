@@ -2,10 +2,12 @@
 (world, node, link), built layer by layer on the single env's formulas. So far:
 - kinematic flight with the safety layer, `BatchedKinematicFlight`;
 - the radio, `BatchedRadioModel`;
+- the sub-band plan, `BatchedSubBands` (the single plan per world, cached by route table);
 - the fluid data plane, `advance_flow_batched`, and AIMD, `next_source_rates_batched`;
 - the lossy neighbour message channel, `BatchedMessageChannel` (single worlds reset on their own).
 Each equals the single env's layer world by world (tests/flight, tests/radio, tests/network, tests/messages)."""
 
+from swarm_env.batched.channels import BatchedSubBands
 from swarm_env.batched.flight import BatchedKinematicFlight, BatchedSafetyFilter
 from swarm_env.batched.flow import BatchedFlowResult, advance_flow_batched, validate_batched_next_hop
 from swarm_env.batched.messages import BatchedInbox, BatchedMessageChannel
@@ -20,6 +22,7 @@ __all__ = [
     "BatchedRadioModel",
     "BatchedRadioState",
     "BatchedSafetyFilter",
+    "BatchedSubBands",
     "advance_flow_batched",
     "check_num_worlds",
     "next_source_rates_batched",
