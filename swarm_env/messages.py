@@ -81,13 +81,18 @@ class MessageChannel:
         return self.inbox()
 
     def inbox(self) -> Inbox:
-        age = np.where(self._valid, self._step - self._sent_step, -1)
-        valid = self._valid.copy()
-        if self.max_age_steps is None:
-            # stored values are zero wherever nothing was ever received: a plain copy
-            values = self._values.copy()
-        else:
-            valid &= age <= self.max_age_steps
-            age = np.where(valid, age, -1)
-            values = np.where(valid[..., None], self._values, np.float32(0.0))
-        return Inbox(values=values, valid=valid, age_steps=age)
+        return Inbox(*inbox_arrays(self._values, self._valid, self._sent_step, self._step, self.max_age_steps))
+
+
+def inbox_arrays(values: np.ndarray, valid: np.ndarray, sent_step: np.ndarray, step: int | np.ndarray,
+                 max_age_steps: int | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(values, valid, age) a receiver holds, from the stored newest messages; messages older than
+    ``max_age_steps`` are dropped. Leading axes (a batch of worlds, ``step`` per world) broadcast."""
+    age = np.where(valid, step - sent_step, -1)
+    valid = valid.copy()
+    if max_age_steps is None:
+        # stored values are zero wherever nothing was ever received: a plain copy
+        return values.copy(), valid, age
+    valid &= age <= max_age_steps
+    age = np.where(valid, age, -1)
+    return np.where(valid[..., None], values, np.float32(0.0)), valid, age

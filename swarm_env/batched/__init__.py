@@ -11,8 +11,9 @@ from swarm_env.batched.channels import BatchedSubBands
 from swarm_env.batched.flight import BatchedKinematicFlight, BatchedSafetyFilter
 from swarm_env.batched.flow import BatchedFlowResult, advance_flow_batched, validate_batched_next_hop
 from swarm_env.batched.messages import BatchedInbox, BatchedMessageChannel
-from swarm_env.batched.radio import BatchedRadioModel, BatchedRadioState, check_num_worlds
+from swarm_env.batched.radio import BatchedRadioModel, BatchedRadioState
 from swarm_env.batched.transport import next_source_rates_batched
+from swarm_env.batched.worlds import check_num_worlds
 
 __all__ = [
     "BatchedFlowResult",

@@ -15,6 +15,7 @@ from collections import OrderedDict
 import numpy as np
 from numpy.typing import ArrayLike
 
+from swarm_env.batched.worlds import check_num_worlds
 from swarm_env.errors import ActionError, SwarmEnvError, field_error
 from swarm_env.network.channels import scenario_sub_bands
 from swarm_env.scenario import Scenario
@@ -27,12 +28,10 @@ class BatchedSubBands:
     """
 
     def __init__(self, scenario: Scenario, num_worlds: int, max_entries: int = 65_536) -> None:
-        if isinstance(num_worlds, bool) or not isinstance(num_worlds, (int, np.integer)) or num_worlds < 1:
-            raise field_error("num_worlds", num_worlds, "an integer >= 1", SwarmEnvError)
         if isinstance(max_entries, bool) or not isinstance(max_entries, int) or max_entries < 1:
             raise field_error("max_entries", max_entries, "an integer >= 1", SwarmEnvError)
         self.scenario = scenario
-        self.num_worlds = int(num_worlds)
+        self.num_worlds = check_num_worlds(num_worlds)
         self.max_entries = max_entries
         self._cache: OrderedDict[bytes, np.ndarray] = OrderedDict()
         self.hits = 0

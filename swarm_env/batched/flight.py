@@ -23,7 +23,8 @@ import math
 
 import numpy as np
 
-from swarm_env.errors import ActionError, SwarmEnvError, field_error
+from swarm_env.batched.worlds import check_num_worlds
+from swarm_env.errors import ActionError, field_error
 from swarm_env.flight.base import MODE_POSITION, FlightConfig, SubstepClock, row_dot
 from swarm_env.flight.guidance import BRAKING_FRACTION, DEFAULT_POSITION_GAIN_PER_S, PositionLoop
 from swarm_env.flight.safety import DEFAULT_WALL_MARGIN_M, SafetyFilter
@@ -200,10 +201,8 @@ class BatchedKinematicFlight:
     def __init__(self, config: FlightConfig, num_worlds: int,
                  position_gain_per_s: float = DEFAULT_POSITION_GAIN_PER_S,
                  wall_margin_m: float = DEFAULT_WALL_MARGIN_M) -> None:
-        if isinstance(num_worlds, bool) or not isinstance(num_worlds, (int, np.integer)) or num_worlds < 1:
-            raise field_error("num_worlds", num_worlds, "an integer >= 1", SwarmEnvError)
         self.config = config
-        self.num_worlds = int(num_worlds)
+        self.num_worlds = check_num_worlds(num_worlds)
         self._single_safety = SafetyFilter(config, wall_margin_m=wall_margin_m)
         self.safety = BatchedSafetyFilter(self._single_safety, self.num_worlds)
         n = config.num_nodes

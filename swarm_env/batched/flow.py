@@ -21,7 +21,7 @@ from numpy.typing import ArrayLike
 
 from swarm_env.errors import ActionError, SwarmEnvError, field_error
 from swarm_env.network._checks import integral_array, node_indices, nonnegative_array
-from swarm_env.network.flow import AIRTIME_RULES, MIN_LINK_RATE_BPS, FlowStepResult, _water_fill
+from swarm_env.network.flow import MIN_LINK_RATE_BPS, FlowStepResult, _water_fill, check_flow_options
 from swarm_env.network.routing import NO_HOP, routable_mask
 
 
@@ -118,16 +118,7 @@ def advance_flow_batched(
         raise field_error("session_active", f"{active.dtype}{active.shape}",
                           f"a bool array of shape ({b_count}, {s_count})", SwarmEnvError)
     buffer = nonnegative_array(buffer_bits, (b_count, s_count, n), "buffer_bits", allow_inf=True, copy=False)
-    if isinstance(dt_s, bool) or not isinstance(dt_s, (int, float, np.integer, np.floating)) or not (
-        np.isfinite(dt_s) and dt_s > 0
-    ):
-        raise field_error("dt_s", dt_s, "a finite number > 0", SwarmEnvError)
-    if isinstance(n_substeps, bool) or not isinstance(n_substeps, (int, np.integer)) or n_substeps < 1:
-        raise field_error("n_substeps", n_substeps, "an integer >= 1", SwarmEnvError)
-    if not isinstance(attempt_dead_links, (bool, np.bool_)):
-        raise field_error("attempt_dead_links", attempt_dead_links, "True or False", SwarmEnvError)
-    if airtime_rule not in AIRTIME_RULES:
-        raise field_error("airtime_rule", airtime_rule, AIRTIME_RULES, SwarmEnvError)
+    check_flow_options(dt_s, n_substeps, airtime_rule, attempt_dead_links)
     s_idx = np.arange(s_count)
     held = queues[:, s_idx, dst] > 0
     if held.any():

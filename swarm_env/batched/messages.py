@@ -14,8 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from swarm_env.batched.worlds import check_num_worlds
 from swarm_env.errors import ActionError, SwarmEnvError, field_error
-from swarm_env.messages import Inbox, MessageChannel
+from swarm_env.messages import Inbox, MessageChannel, inbox_arrays
 
 
 @dataclass(frozen=True)
@@ -35,10 +36,8 @@ class BatchedMessageChannel:
 
     def __init__(self, num_worlds: int, num_nodes: int, size: int, loss_prob: float = 0.0, delay_steps: int = 1,
                  max_age_steps: int | None = None) -> None:
-        if isinstance(num_worlds, bool) or not isinstance(num_worlds, (int, np.integer)) or num_worlds < 1:
-            raise field_error("num_worlds", num_worlds, "an integer >= 1", SwarmEnvError)
         MessageChannel(num_nodes, size, loss_prob, delay_steps, max_age_steps)  # the single channel's checks
-        self.num_worlds = int(num_worlds)
+        self.num_worlds = check_num_worlds(num_worlds)
         self.num_nodes = num_nodes
         self.size = size
         self.loss_prob = float(loss_prob)
@@ -101,12 +100,5 @@ class BatchedMessageChannel:
         return self.inbox()
 
     def inbox(self) -> BatchedInbox:
-        age = np.where(self._valid, self._step[:, None, None] - self._sent_step, -1)
-        valid = self._valid.copy()
-        if self.max_age_steps is None:
-            values = self._values.copy()
-        else:
-            valid &= age <= self.max_age_steps
-            age = np.where(valid, age, -1)
-            values = np.where(valid[..., None], self._values, np.float32(0.0))
-        return BatchedInbox(values=values, valid=valid, age_steps=age)
+        return BatchedInbox(*inbox_arrays(self._values, self._valid, self._sent_step,
+                                          self._step[:, None, None], self.max_age_steps))

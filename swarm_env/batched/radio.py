@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from swarm_env.batched.worlds import check_num_worlds
 from swarm_env.errors import ActionError, SwarmEnvError, field_error
 from swarm_env.radio.capacity import fit_gap, shannon_capacity_bps
 from swarm_env.radio.fading import draw_rician_power_gain, draw_shadowing_db
@@ -59,13 +60,6 @@ class BatchedRadioState:
         """World k's state in the single model's form (views, not copies)."""
         return RadioState(gain=self.gain[k], noise_w=self.noise_w, interference_w=self.interference_w[k],
                           sinr=self.sinr[k], goodput_bps=self.goodput_bps[k], capacity_bps=self.capacity_bps[k])
-
-
-def check_num_worlds(num_worlds: object) -> int:
-    """``num_worlds`` as an int >= 1, else an error naming the field."""
-    if isinstance(num_worlds, bool) or not isinstance(num_worlds, (int, np.integer)) or num_worlds < 1:
-        raise field_error("num_worlds", num_worlds, "an integer >= 1", SwarmEnvError)
-    return int(num_worlds)
 
 
 class BatchedRadioModel:

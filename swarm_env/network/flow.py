@@ -105,6 +105,20 @@ class FlowStepResult:
         return self.link_carried_bits / self.dt_s
 
 
+def check_flow_options(dt_s: object, n_substeps: object, airtime_rule: object, attempt_dead_links: object) -> None:
+    """The data plane's scalar options, each checked with an error naming it (single and batched)."""
+    if isinstance(dt_s, bool) or not isinstance(dt_s, (int, float, np.integer, np.floating)) or not (
+        np.isfinite(dt_s) and dt_s > 0
+    ):
+        raise field_error("dt_s", dt_s, "a finite number > 0", SwarmEnvError)
+    if isinstance(n_substeps, bool) or not isinstance(n_substeps, (int, np.integer)) or n_substeps < 1:
+        raise field_error("n_substeps", n_substeps, "an integer >= 1", SwarmEnvError)
+    if not isinstance(attempt_dead_links, (bool, np.bool_)):
+        raise field_error("attempt_dead_links", attempt_dead_links, "True or False", SwarmEnvError)
+    if airtime_rule not in AIRTIME_RULES:
+        raise field_error("airtime_rule", airtime_rule, AIRTIME_RULES, SwarmEnvError)
+
+
 def advance_flow(
     queues_bits: ArrayLike,
     next_hop: ArrayLike,
@@ -154,16 +168,7 @@ def advance_flow(
     if active.shape != (s_count,) or active.dtype != bool:
         raise field_error("session_active", active, f"a bool array of shape ({s_count},)", SwarmEnvError)
     buffer = nonnegative_array(buffer_bits, (s_count, n), "buffer_bits", allow_inf=True, copy=False)
-    if isinstance(dt_s, bool) or not isinstance(dt_s, (int, float, np.integer, np.floating)) or not (
-        np.isfinite(dt_s) and dt_s > 0
-    ):
-        raise field_error("dt_s", dt_s, "a finite number > 0", SwarmEnvError)
-    if isinstance(n_substeps, bool) or not isinstance(n_substeps, (int, np.integer)) or n_substeps < 1:
-        raise field_error("n_substeps", n_substeps, "an integer >= 1", SwarmEnvError)
-    if not isinstance(attempt_dead_links, (bool, np.bool_)):
-        raise field_error("attempt_dead_links", attempt_dead_links, "True or False", SwarmEnvError)
-    if airtime_rule not in AIRTIME_RULES:
-        raise field_error("airtime_rule", airtime_rule, AIRTIME_RULES, SwarmEnvError)
+    check_flow_options(dt_s, n_substeps, airtime_rule, attempt_dead_links)
     s_idx = np.arange(s_count)
     held_at_destination = np.flatnonzero(queues[s_idx, dst] > 0)
     if held_at_destination.size:
