@@ -3,6 +3,7 @@
 - kinematic flight with the safety layer, `BatchedKinematicFlight`;
 - the radio, `BatchedRadioModel`;
 - the sub-band plan, `BatchedSubBands` (the single plan per world, cached by route table);
+- session paths, `hop_indices_batched`;
 - the fluid data plane, `advance_flow_batched`, and AIMD, `next_source_rates_batched`;
 - the lossy neighbour message channel, `BatchedMessageChannel` (single worlds reset on their own).
 Each equals the single env's layer world by world (tests/flight, tests/radio, tests/network, tests/messages)."""
@@ -12,6 +13,7 @@ from swarm_env.batched.flight import BatchedKinematicFlight, BatchedSafetyFilter
 from swarm_env.batched.flow import BatchedFlowResult, advance_flow_batched, validate_batched_next_hop
 from swarm_env.batched.messages import BatchedInbox, BatchedMessageChannel
 from swarm_env.batched.radio import BatchedRadioModel, BatchedRadioState
+from swarm_env.batched.routing import hop_indices_batched
 from swarm_env.batched.transport import next_source_rates_batched
 from swarm_env.batched.worlds import check_num_worlds
 
@@ -26,6 +28,7 @@ __all__ = [
     "BatchedSubBands",
     "advance_flow_batched",
     "check_num_worlds",
+    "hop_indices_batched",
     "next_source_rates_batched",
     "validate_batched_next_hop",
 ]
