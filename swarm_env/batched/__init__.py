@@ -2,6 +2,7 @@
 (world, node, link), built layer by layer on the single env's formulas. So far:
 - kinematic flight with the safety layer, `BatchedKinematicFlight`;
 - the radio, `BatchedRadioModel`;
+- the FDM world's on-air set, `fdm_on_air_batched`;
 - the FDM world's route-link goodputs, `fdm_link_goodput_batched` (with `route_links_batched`);
 - the sub-band plan, `BatchedSubBands` (the single plan per world, cached by route table);
 - session paths, `hop_indices_batched`;
@@ -14,6 +15,7 @@ from swarm_env.batched.flight import BatchedKinematicFlight, BatchedSafetyFilter
 from swarm_env.batched.flow import BatchedFlowResult, advance_flow_batched, validate_batched_next_hop
 from swarm_env.batched.goodput import fdm_link_goodput_batched, route_links_batched
 from swarm_env.batched.messages import BatchedInbox, BatchedMessageChannel
+from swarm_env.batched.on_air import fdm_on_air_batched
 from swarm_env.batched.radio import BatchedRadioModel, BatchedRadioState
 from swarm_env.batched.routing import hop_indices_batched
 from swarm_env.batched.transport import next_source_rates_batched
@@ -31,6 +33,7 @@ __all__ = [
     "advance_flow_batched",
     "check_num_worlds",
     "fdm_link_goodput_batched",
+    "fdm_on_air_batched",
     "hop_indices_batched",
     "next_source_rates_batched",
     "route_links_batched",
