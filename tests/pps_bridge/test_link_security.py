@@ -307,6 +307,7 @@ def test_cheap_checks_come_before_the_hmac_and_one_source_is_rate_limited(monkey
     from pps_bridge.peer import RATE_BURST, PeerCodec, derive_peer_keys
 
     rx = PeerCodec(derive_peer_keys(PEER_SWARM_KEY, 1, 3), 1, 3)
+    rx.rate.clock = lambda: 0.0  # the bucket refills with time: frozen, the count cannot depend on machine speed
     tx = PeerCodec(derive_peer_keys(PEER_SWARM_KEY, 0, 3), 0, 3)
     good = tx.encode(1, np.ones(4), to=1)
     calls = [0]
@@ -324,7 +325,9 @@ def test_cheap_checks_come_before_the_hmac_and_one_source_is_rate_limited(monkey
     assert calls[0] == 0 and rx.counters.malformed == 6 and rx.counters.unknown == 2
     forged = good[:-1] + bytes([good[-1] ^ 1])
     flood = [rx.decode(forged, ("10.0.0.9", 1)) for _ in range(int(RATE_BURST) + 100)]
-    assert not any(flood) and rx.counters.rate_limited >= 90 and calls[0] <= RATE_BURST + 10
+    # the junk above never reached the bucket: exactly its burst is checked, the rest refused unread
+    assert not any(flood) and rx.counters.forged == RATE_BURST and rx.counters.rate_limited == 100
+    assert calls[0] <= RATE_BURST + 10
     assert rx.decode(good, ("127.0.0.1", 5)) is not None  # another source (the real peer) is still heard
 
 
@@ -352,12 +355,18 @@ while True:
         c = h.node.peers.codec.counters
         proc = subprocess.Popen([sys.executable, "-c", flooder, str(h.base + 2)])
         assert _wait(lambda: c.forged + c.rate_limited >= 2000, 30.0)  # the flood reaches the node
+        # paced by events, not wall time: open a period, then wait until the node has decided it while
+        # at least 200 more forged packets arrived, then open the next
+        flooded = lambda: c.forged + c.rate_limited  # noqa: E731
         first = h.medium.period + 1
-        h.run(120.0, until=lambda: h.medium.period >= first + 8)
+        for _ in range(9):
+            h.medium.step()
+            period, before = h.medium.period, flooded()
+            h.run(60.0, period_s=1e9, until=lambda p=period, b=before: flooded() >= b + 200
+                  and any(r["period"] >= p for r in list(h.node.stats.rounds)))
         last = h.medium.period
-        assert c.forged + c.rate_limited >= 5000 and proc.poll() is None  # still flooding
-        h.run(60.0, until=lambda: h.node.decided_period >= last)
-        decided = {r["period"] for r in h.node.stats.rounds}
+        assert flooded() >= 2000 + 9 * 200 and proc.poll() is None  # flooded throughout
+        decided = {r["period"] for r in list(h.node.stats.rounds)}
         assert set(range(first, last + 1)) <= decided  # every period of the flood decided
         assert h.node.safety_state == SAFE_OK and h.emu.emulator.mode == "OFFBOARD"
         assert c.rate_limited > 0 and c.accepted == 0
