@@ -54,16 +54,15 @@ class BatchedSafetyFilter:
         self.max_speed_mps = s.max_speed_mps
         self.separation_m = s.separation_m
         self.iterations = s.iterations
-        k, a_b, v_max = s.gain_per_s, s.braking_accel_mps2, s.max_speed_mps
-        self.pair_bind_gap_m = max(2.0 * v_max / k, v_max * v_max / a_b)
-        self.pair_reach_sq = (s.separation_m + self.pair_bind_gap_m) ** 2
-        self.wall_reach_m = max(v_max / k, v_max * v_max / (2.0 * a_b))
-        self.rebuild_threshold_m = 0.5 * s.skin_m / math.sqrt(3.0)
-        self.radius_sq = (s.separation_m + self.pair_bind_gap_m + s.skin_m) ** 2
-        self.walls_linear = k * v_max <= 2.0 * a_b
-        fixed = ~self.free[:, None]
-        self.face_max = np.where(fixed, np.inf, s.safe_max_m)
-        self.face_min = np.where(fixed, -np.inf, s.safe_min_m)
+        # the single filter's derived thresholds and faces, taken as it computed them
+        self.pair_bind_gap_m = s._pair_bind_gap_m
+        self.pair_reach_sq = s._pair_reach_sq
+        self.wall_reach_m = s._wall_reach_m
+        self.rebuild_threshold_m = s._rebuild_threshold_m
+        self.radius_sq = (s.pair_reach_m + s.skin_m) ** 2
+        self.walls_linear = s._walls_linear
+        self.face_max, self.face_min = s._face_max, s._face_min
+        k, a_b = s.gain_per_s, s.braking_accel_mps2
         self.gain_per_s = k
         # every directed constraint of a free node, in the order of the single filter's list
         i, j = np.triu_indices(n, k=1)
