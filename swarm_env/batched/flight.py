@@ -78,10 +78,15 @@ class BatchedSafetyFilter:
     def reset(self) -> None:
         b = self.num_worlds
         self.ref_positions: np.ndarray | None = None
+        self.stale = np.zeros(b, dtype=bool)  # worlds whose positions jumped (a world reset): rebuild
         self.wall_gap0 = np.full(b, np.inf)
         self.pair_gap0 = np.full(b, np.inf)
         # the nodes each world's Verlet list constrains (the single filter projects only those rows)
         self.listed = np.zeros((b, self.free.size), dtype=bool)
+
+    def forget(self, worlds: np.ndarray) -> None:
+        """Forget the listed worlds' pair lists (their positions jumped), as `SafetyFilter.reset` does."""
+        self.stale[np.asarray(worlds, dtype=np.int64)] = True
 
     def _wall_limits(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         if self.walls_linear:
@@ -101,7 +106,8 @@ class BatchedSafetyFilter:
             largest = np.zeros(b)
         else:
             largest = np.abs(positions - self.ref_positions).max(axis=(1, 2))
-            rebuild = largest > self.rebuild_threshold_m
+            rebuild = (largest > self.rebuild_threshold_m) | self.stale
+            self.stale[:] = False
         if rebuild.any():
             w = np.flatnonzero(rebuild)
             self.ref_positions[w] = positions[w]
@@ -212,6 +218,8 @@ class BatchedKinematicFlight:
         self.positions_m = np.zeros((self.num_worlds, n, 3))
         self.velocities_mps = np.zeros((self.num_worlds, n, 3))
         self._home = np.zeros((self.num_worlds, n, 3))
+        self._target_is_position = np.ones((self.num_worlds, n), dtype=bool)
+        self._target_value = np.zeros((self.num_worlds, n, 3))
 
     @property
     def time_s(self) -> float:
@@ -228,9 +236,34 @@ class BatchedKinematicFlight:
         self.positions_m[:] = pos
         self.velocities_mps[:] = 0.0
         self._home[:] = pos
-        self.position_loop.set_targets(np.ones(shape[:2], dtype=bool), pos)
+        self._set_targets(np.ones(shape[:2], dtype=bool), pos)
         self._clock.reset()
         self.safety.reset()
+
+    def reset_worlds(self, worlds: np.ndarray, initial_positions_m: np.ndarray) -> None:
+        """Start only the listed worlds again, at rest at their positions (W, N, 3); the others fly on.
+        The physics clock is shared: a world's sub-steps per period do not depend on when it started
+        as long as a period is a whole number of physics steps (`BatchedWorld` requires it)."""
+        index = np.asarray(worlds, dtype=np.int64).reshape(-1)
+        pos = np.asarray(initial_positions_m, dtype=np.float64)
+        shape = (index.size, *self.positions_m.shape[1:])
+        if pos.shape != shape:
+            raise field_error("initial_positions_m.shape", pos.shape, f"{shape} (reset world, node, xyz)", ActionError)
+        for row in pos:
+            self.config.validate_initial_positions(row)
+        self.positions_m[index] = pos
+        self.velocities_mps[index] = 0.0
+        self._home[index] = pos
+        is_position, value = self._target_is_position.copy(), self._target_value.copy()
+        is_position[index] = True
+        value[index] = pos
+        self._set_targets(is_position, value)
+        self.safety.forget(index)
+
+    def _set_targets(self, is_position: np.ndarray, value: np.ndarray) -> None:
+        self._target_is_position = is_position
+        self._target_value = value
+        self.position_loop.set_targets(is_position, value)
 
     def apply(self, mode: np.ndarray, value: np.ndarray) -> None:
         """Setpoints per world: ``mode`` (B, N) 0 velocity / 1 position, ``value`` (B, N, 3); sanitized
@@ -250,7 +283,7 @@ class BatchedKinematicFlight:
         fixed = ~self.config.free
         is_position[:, fixed] = True
         value[:, fixed] = self._home[:, fixed]
-        self.position_loop.set_targets(is_position, value)
+        self._set_targets(is_position, value)
 
     def advance(self, dt_s: float) -> None:
         for _ in range(self._clock.steps_for(dt_s)):

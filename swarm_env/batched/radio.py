@@ -113,6 +113,25 @@ class BatchedRadioModel:
         self._num_nodes = n
         self._pair_factor_stale = True
 
+    def reset_worlds(self, worlds: Sequence[int] | np.ndarray, rngs: Sequence[np.random.Generator]) -> None:
+        """Start only the listed worlds again, each with its generator (in order): the same draws as
+        `reset` gives that world; the others keep their shadowing, fading and NLOS caches."""
+        if self._num_nodes is None:
+            raise RuntimeError("BatchedRadioModel.reset(num_nodes, rngs) must be called before reset_worlds")
+        index = np.asarray(worlds, dtype=np.int64).reshape(-1)
+        if len(rngs) != index.size:
+            raise field_error("rngs", f"{len(rngs)} generators", f"one per world reset ({index.size})", SwarmEnvError)
+        n = self._num_nodes
+        sigma = self.params.shadowing_sigma_db
+        for k, rng in zip(index, rngs, strict=True):
+            if sigma > 0:
+                self._shadowing_db[k] = draw_shadowing_db(n, sigma, rng)
+            if self._fading_rngs is not None:
+                self._fading_rngs[k] = rng.spawn(1)[0]
+            if self._nlos:
+                self._nlos[k] = PairLossCache(self._scene, self.obstacle_loss_db)
+        self._pair_factor_stale = True
+
     @property
     def num_nodes(self) -> int | None:
         return self._num_nodes

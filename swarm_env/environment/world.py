@@ -80,6 +80,60 @@ class _GoodputPlan:
     possible: np.ndarray  # (N,) each transmitter's interference-free goodput over its route links
 
 
+def world_flight_config(scenario: Scenario, physics_hz: float) -> FlightConfig:
+    """The flight backend's configuration for a scenario's nodes and limits."""
+    sc = scenario
+    return FlightConfig(
+        bounds_min_m=np.asarray(sc.bounds.min_m, dtype=float),
+        bounds_max_m=np.asarray(sc.bounds.max_m, dtype=float),
+        hold=np.array([nd.hold for nd in sc.nodes], dtype=bool),
+        static=np.array([nd.static for nd in sc.nodes], dtype=bool),
+        max_speed_mps=sc.flight.max_speed_mps,
+        max_accel_mps2=sc.flight.max_accel_mps2,
+        min_separation_m=sc.flight.min_separation_m,
+        physics_hz=physics_hz,
+    )
+
+
+def jittered_start_positions(scenario: Scenario, rng: np.random.Generator) -> np.ndarray:
+    """The scenario's start positions with each aircraft's placement error (``flight.start_jitter_m``),
+    kept inside the bounds; ground nodes are surveyed, so they start exactly where stated."""
+    pos = scenario.initial_positions_m()
+    sigma = scenario.flight.start_jitter_m
+    if sigma > 0:
+        jitter = rng.normal(0.0, sigma, pos.shape)
+        jitter[np.array([nd.static for nd in scenario.nodes], dtype=bool)] = 0.0
+        lo = np.asarray(scenario.bounds.min_m, dtype=float)
+        hi = np.asarray(scenario.bounds.max_m, dtype=float)
+        pos = np.clip(pos + jitter, lo, hi)
+    return pos
+
+
+def measured_reading(values: np.ndarray, sigma_db: float, rng: np.random.Generator) -> np.ndarray:
+    """What a node's radio reports: the true values times a log-normal reading error
+    (``channel.measurement_noise_db``), drawn once per evaluation."""
+    if sigma_db <= 0:
+        return values
+    return np.asarray(values) * 10.0 ** (rng.normal(0.0, sigma_db, np.shape(values)) / 10.0)
+
+
+def motion_setpoints(motion_mode: np.ndarray, position_m: np.ndarray, velocity_mps: np.ndarray,
+                     pinned: np.ndarray, previous_mode: np.ndarray, hover_target_m: np.ndarray,
+                     positions_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(motion modes, flight modes 0 velocity / 1 position, setpoint values) from the commanded
+    motion; ``pinned`` nodes (fixed or failed) hover. A node that starts hovering holds where it is:
+    ``hover_target_m`` is updated in place. Leading axes (a batch of worlds) are allowed."""
+    mode = np.array(motion_mode, copy=True)
+    mode[np.asarray(pinned, dtype=bool)] = MOTION_HOVER
+    starts_hover = (mode == MOTION_HOVER) & (previous_mode != MOTION_HOVER)
+    hover_target_m[starts_hover] = positions_m[starts_hover]
+    value = hover_target_m.copy()
+    value[mode == MOTION_POSITION] = position_m[mode == MOTION_POSITION]
+    value[mode == MOTION_VELOCITY] = velocity_mps[mode == MOTION_VELOCITY]
+    flight_mode = np.where(mode == MOTION_VELOCITY, 0, 1).astype(np.int8)
+    return mode, flight_mode, value
+
+
 class SwarmWorld:
     """The true state of the swarm and the rules that advance it (no Gym/PettingZoo API here)."""
 
@@ -98,16 +152,7 @@ class SwarmWorld:
         self.min_rate_bps = np.array([s.min_rate_bps for s in sc.sessions], dtype=float)
         self.max_rate_bps = np.array([s.max_rate_bps for s in sc.sessions], dtype=float)
         self.noise_w = float(effective_noise_w(sc.channel))
-        self.flight = make_flight_backend(config.physics, FlightConfig(
-            bounds_min_m=np.asarray(sc.bounds.min_m, dtype=float),
-            bounds_max_m=np.asarray(sc.bounds.max_m, dtype=float),
-            hold=np.array([nd.hold for nd in sc.nodes], dtype=bool),
-            static=self.static,
-            max_speed_mps=sc.flight.max_speed_mps,
-            max_accel_mps2=sc.flight.max_accel_mps2,
-            min_separation_m=sc.flight.min_separation_m,
-            physics_hz=config.resolved_physics_hz,
-        ))
+        self.flight = make_flight_backend(config.physics, world_flight_config(sc, config.resolved_physics_hz))
         mins, maxs, loss = sc.obstacle_arrays()
         self.radio = RadioModel(sc.channel, mins, maxs, loss)
         self.messages = MessageChannel(self.n, config.message_size, config.message_loss, config.message_delay_steps)
@@ -131,7 +176,7 @@ class SwarmWorld:
         self._plan: _GoodputPlan | None = None
         self.fading_rng = np.random.default_rng(fading_seq)
         self.measure_rng = np.random.default_rng(measure_seq)
-        state = self.flight.reset(self._start_positions(np.random.default_rng(placement_seq)),
+        state = self.flight.reset(jittered_start_positions(self.scenario, np.random.default_rng(placement_seq)),
                                   np.random.default_rng(flight_seq))
         self.radio.reset(self.n, np.random.default_rng(radio_seq))
         self.messages.reset(np.random.default_rng(message_seq))
@@ -254,26 +299,8 @@ class SwarmWorld:
         self.on_air[index] = 0.0
         self.hover_target_m[index] = self.positions_m[index]
 
-    def _start_positions(self, rng: np.random.Generator) -> np.ndarray:
-        """The scenario's start positions with each aircraft's placement error (``flight.start_jitter_m``),
-        kept inside the bounds; ground nodes are surveyed, so they start exactly where stated."""
-        pos = self.scenario.initial_positions_m()
-        sigma = self.scenario.flight.start_jitter_m
-        if sigma > 0:
-            jitter = rng.normal(0.0, sigma, pos.shape)
-            jitter[self.static] = 0.0
-            lo = np.asarray(self.scenario.bounds.min_m, dtype=float)
-            hi = np.asarray(self.scenario.bounds.max_m, dtype=float)
-            pos = np.clip(pos + jitter, lo, hi)
-        return pos
-
     def _measured(self, values: np.ndarray) -> np.ndarray:
-        """What a node's radio reports: the true values times a log-normal reading error
-        (``channel.measurement_noise_db``), drawn once per evaluation."""
-        sigma = self.scenario.channel.measurement_noise_db
-        if sigma <= 0:
-            return values
-        return np.asarray(values) * 10.0 ** (self.measure_rng.normal(0.0, sigma, np.shape(values)) / 10.0)
+        return measured_reading(values, self.scenario.channel.measurement_noise_db, self.measure_rng)
 
     def _active_sessions(self, time_s: float) -> np.ndarray:
         scheduled = np.array([s.active_at(time_s) for s in self.scenario.sessions], dtype=bool)
@@ -393,15 +420,9 @@ class SwarmWorld:
         return self._plan
 
     def _setpoints(self, commands: Commands) -> FlightSetpoints:
-        mode = commands.motion_mode.copy()
-        mode[self.fixed | self.failed] = MOTION_HOVER
-        starts_hover = (mode == MOTION_HOVER) & (self.motion_mode != MOTION_HOVER)
-        self.hover_target_m[starts_hover] = self.positions_m[starts_hover]
-        self.motion_mode = mode
-        value = self.hover_target_m.copy()
-        value[mode == MOTION_POSITION] = commands.position_m[mode == MOTION_POSITION]
-        value[mode == MOTION_VELOCITY] = commands.velocity_mps[mode == MOTION_VELOCITY]
-        flight_mode = np.where(mode == MOTION_VELOCITY, 0, 1).astype(np.int8)
+        self.motion_mode, flight_mode, value = motion_setpoints(
+            commands.motion_mode, commands.position_m, commands.velocity_mps, self.fixed | self.failed,
+            self.motion_mode, self.hover_target_m, self.positions_m)
         return FlightSetpoints(mode=flight_mode, value=value)
 
     # --- read-outs ------------------------------------------------------------------------

@@ -100,16 +100,31 @@ def expected_goodput_from_terms(
     act = np.clip(np.asarray(activity, dtype=np.float64), 0.0, 1.0)
     if params.interferers == "all":
         act = np.ones_like(act)
-    signal = signal_w
     # the strongest *expected* interferers are enumerated; the rest enter at their mean power. Radios
     # that are on or off all period (the FDM world) have one state: their mean power is exact.
     on_or_off = bool(np.all((act == 0.0) | (act == 1.0)))
-    m = 0 if on_or_off else int(min(max_enumerated, max(terms.shape[1] - 2, 0)))
-    weighted = terms * act[None, :]
+    m = 0 if on_or_off else enumeration_depth(terms.shape[1], max_enumerated)
+    return expected_goodput_rows(terms, signal_w, np.broadcast_to(act, terms.shape), noise_w, params, m)
+
+
+def enumeration_depth(num_nodes: int, max_enumerated: int = DEFAULT_MAX_ENUMERATED) -> int:
+    """How many interferers a link's expectation enumerates when some radio is on the air for only
+    part of the period: ``max_enumerated``, at most every node but the link's two ends."""
+    return int(min(max_enumerated, max(num_nodes - 2, 0)))
+
+
+def expected_goodput_rows(terms: np.ndarray, signal_w: np.ndarray, activity_rows: np.ndarray, noise_w: float,
+                          params: ChannelParams, m: int) -> np.ndarray:
+    """(L,) the expected goodput of each link (row) with its own activity row (L, N) (already
+    clipped) and ``m`` enumerated interferers: the core of `expected_goodput_from_terms`, which the
+    batched world calls with each row's world's activities."""
+    act = activity_rows
+    signal = signal_w
+    weighted = terms * act
     order = strongest_columns(weighted, m)  # (L, m)
     rows = np.arange(terms.shape[0])[:, None]
     top_power = terms[rows, order]  # (L, m) power while on
-    top_act = act[order]  # (L, m)
+    top_act = act[rows, order]  # (L, m)
     rest_mean = weighted.sum(axis=1) - weighted[rows, order].sum(axis=1)
     states = ((np.arange(2**m)[:, None] >> np.arange(m)[None, :]) & 1).astype(np.float64)  # (2^m, m)
     interference = noise_w + rest_mean[:, None] + top_power @ states.T  # (L, 2^m)
