@@ -25,9 +25,10 @@ import numpy as np
 
 from controllers.base import Action, Observation, PolicySpec, hover_action
 from swarm_env.environment.actions import MOTION_VELOCITY
-from swarm_env.environment.observations import ROLE_ORDER
+from swarm_env.environment.observations import ROLE_ORDER, VIEW_FIELDS
 from swarm_env.errors import field_error
-from swarm_env.wrappers.rl import MESSAGE_MODES, RLParallelEnv, outgoing_message
+from swarm_env.wrappers.rl import MESSAGE_MODES, outgoing_message
+from swarm_env.wrappers.rl_encode import RLStatics, encode_observations, route_facts
 from swarm_env.wrappers.rl_layout import RLLayout
 
 NON_LOCAL_SESSION_FEATURES = ("has_route", "hops_to_destination")
@@ -95,18 +96,16 @@ class LocalRLView:
         role = np.zeros(n, dtype=np.int64)
         role[i] = ROLE_ORDER.index(spec.role)
         K, S = layout.neighbor_slots, layout.session_slots
-        self._encoder = SimpleNamespace(  # the attributes RLParallelEnv._encode reads, for this node
-            layout=layout, next_hop_mask="local", _index={spec.agent: i}, _sources=sources, _destinations=destinations,
-            _session_ids=tuple(s.id for s in spec.sessions), _n=n, _p_max=own,
-            _min_rate=np.array([s.min_rate_bps for s in spec.sessions], dtype=float),
-            _raw_bps=float(spec.channel.raw_bit_rate_bps), _packet_bits=float(spec.channel.packet_bits),
-            _centre=(lo + hi) / 2.0, _half_extent=np.maximum((hi - lo) / 2.0, 1e-9),
-            _position_scale_m=float(max(np.max(hi - lo), 1e-9)), _max_speed=float(spec.flight.max_speed_mps),
-            _num_bands=max(int(spec.channel.num_channels), 1), _role_index=role,
-            _slot_nodes=np.full((n, K), -1, dtype=np.int64), _slot_sessions=np.full((n, S), -1, dtype=np.int64),
-            _mask=np.zeros((n, S, K + 1), dtype=np.int8), _reason=np.zeros((n, S, K), dtype=np.int8),
-            _chain_pos=None, env=None,
+        self._statics = RLStatics(  # what the encoder needs, as this node knows it (its own p_max and role)
+            layout=layout, num_nodes=n, sources=sources, destinations=destinations, p_max_dbm=own,
+            min_rate_bps=np.array([s.min_rate_bps for s in spec.sessions], dtype=float),
+            raw_bps=float(spec.channel.raw_bit_rate_bps), packet_bits=float(spec.channel.packet_bits),
+            centre_m=(lo + hi) / 2.0, half_extent_m=np.maximum((hi - lo) / 2.0, 1e-9),
+            position_scale_m=float(max(np.max(hi - lo), 1e-9)), max_speed_mps=float(spec.flight.max_speed_mps),
+            num_bands=max(int(spec.channel.num_channels), 1), role_index=role, next_hop_mask="local",
         )
+        self._slot_nodes = np.full(K, -1, dtype=np.int64)
+        self._slot_sessions = np.full(S, -1, dtype=np.int64)
         self._sources, self._destinations = sources, destinations
         self._band_request: int | None = None
 
@@ -132,17 +131,21 @@ class LocalRLView:
 
     def observe(self, observation: Observation) -> tuple[np.ndarray, np.ndarray]:
         """(the local RL observation vector, the local next-hop mask) of this node."""
-        enc = self._encoder
-        enc.env = SimpleNamespace(_world=self._routing(observation))
-        vec = RLParallelEnv._encode(enc, {self.spec.agent: observation})[self.spec.agent]["observation"]
-        vec = localize(vec, self.layout)
+        routing = self._routing(observation)
+        arrays = {(group, key): np.asarray(observation[group][key])[None] for group, keys in VIEW_FIELDS
+                  for key in keys}
+        facts = route_facts(routing.next_hop, self._sources, self._destinations)
+        enc = encode_observations(self._statics, arrays, np.array([self.spec.index]), np.zeros(1, dtype=np.int64),
+                                  tuple(f[None] for f in facts), routing.in_range[None])
+        self._slot_nodes, self._slot_sessions = enc.slot_nodes[0], enc.slot_sessions[0]
+        vec = localize(enc.vector[0], self.layout)
         return vec, local_mask(vec, self.layout)
 
     def slot_nodes(self) -> np.ndarray:
-        return self._encoder._slot_nodes[self.spec.index]
+        return self._slot_nodes
 
     def slot_sessions(self) -> np.ndarray:
-        return self._encoder._slot_sessions[self.spec.index]
+        return self._slot_sessions
 
     def dict_action(self, observation: Observation, continuous: np.ndarray, discrete: np.ndarray,
                     mask: np.ndarray) -> Action:

@@ -48,6 +48,17 @@ def rl_env(scenario: str | Scenario = "s1", physics: str = "kinematic", **option
     return RLParallelEnv(scenario, physics=physics, **options)
 
 
+def batched_env(scenario: str | Scenario = "s1", num_worlds: int = 1, backend: str = "numpy", device: Any = None,
+                **options: Any):
+    """B independent worlds of one scenario behind the RL view, stepped as array operations
+    (`swarm_env.batched.rl_env`): every observation, action and reward carries a leading world
+    axis, finished worlds reset on their own, and world k equals ``rl_env(scenario, **options)``
+    reset with seed ``seed + k``. Options are `rl_env`'s (kinematic physics only)."""
+    from swarm_env.batched.rl_env import BatchedRLEnv
+
+    return BatchedRLEnv(scenario, num_worlds, backend=backend, device=device, **options)
+
+
 def env(scenario: str | Scenario = "s1", physics: str = "pybullet", **options: Any):
     """The AEC version of `parallel_env` (through PettingZoo's converter)."""
     from pettingzoo.utils.conversions import parallel_to_aec
@@ -64,6 +75,7 @@ __all__ = [
     "Scenario",
     "Session",
     "SubBandPlan",
+    "batched_env",
     "env",
     "parallel_env",
     "rl_env",

@@ -459,6 +459,20 @@ class BatchedWorld:
             dropped_bps=self.dropped_bps[k], inbox=self.world_inbox(k),
         )
 
+    def batched_view_inputs(self) -> ViewInputs:
+        """Every world's view truth at once: `ViewInputs` whose arrays carry the leading world axis
+        (the inbox a `BatchedInbox`); the static facts (roles, sessions, ``fixed``) are shared."""
+        return ViewInputs(
+            positions_m=self.positions_m, velocities_mps=self.velocities_mps,
+            battery_fraction=self.battery_fraction(), fixed=self.fixed, tx_power_dbm=self.tx_power_dbm,
+            noise_w=self.radio_state.noise_w, received_interference_w=self.measured_interference_w,
+            gain=self.measured_gain, sinr=self.measured_sinr, sub_band=self.channel, in_range=self.in_range,
+            next_hop=self.next_hop, hop_index=self.hop_index, roles=self.roles, sources=self.sources,
+            destinations=self.destinations, session_active=self.session_active, source_rate_bps=self.source_rate_bps,
+            queues_bits=self.queues_bits, throughput_bps=self.throughput_bps, forwarded_bps=self.forwarded_bps,
+            dropped_bps=self.dropped_bps, inbox=self.inbox,
+        )
+
     def world_inbox(self, world: int) -> Inbox:
         return self.inbox.world(world)
 

@@ -51,84 +51,123 @@ def _db(x: np.ndarray, floor: float = DB_FLOOR) -> np.ndarray:
 
 
 def neighbor_slots(gain: np.ndarray, num_slots: int) -> np.ndarray:
-    """(N, K) node indices of each node's neighbor slots, in index order.
+    """(..., N, K) node indices of each node's neighbor slots, in index order.
 
     With K >= N−1 every other node has a fixed slot; otherwise a node keeps the K strongest
-    (by received gain, what its radio measures) and lists them in index order.
+    (by received gain, what its radio measures) and lists them in index order. Leading axes (a
+    batch of worlds) are allowed; each row is selected on its own.
     """
-    n = gain.shape[0]
+    n = gain.shape[-1]
     if num_slots >= n - 1:  # row i: 0..i-1, i+1..n-1
         others = np.arange(n - 1, dtype=np.int64)[None, :]
-        return others + (others >= np.arange(n)[:, None])
-    received = gain.T.copy()  # [i, j]: gain from j to i
-    np.fill_diagonal(received, -np.inf)
-    strongest = np.argpartition(-received, num_slots - 1, axis=1)[:, :num_slots]
-    return np.sort(strongest, axis=1)
+        fixed = others + (others >= np.arange(n)[:, None])
+        return np.broadcast_to(fixed, (*gain.shape[:-2], n, n - 1))
+    received = np.swapaxes(gain, -1, -2).copy()  # [i, j]: gain from j to i
+    nodes = np.arange(n)
+    received[..., nodes, nodes] = -np.inf
+    strongest = np.argpartition(-received, num_slots - 1, axis=-1)[..., :num_slots]
+    return np.sort(strongest, axis=-1)
 
 
-def build_views(v: ViewInputs, lay: Layout, bounds_low: np.ndarray, bounds_high: np.ndarray) -> list[dict]:
-    """One observation dict per node (float32 arrays, inside the observation spaces)."""
+# the view's fields, (group, key), in the order of the observation dict
+VIEW_FIELDS = (
+    ("L0_motion", ("position_m", "velocity_mps", "battery_fraction", "hold")),
+    ("L1_physical", ("tx_power_dbm", "sub_band", "noise_dbm", "interference_dbm", "gain_db", "sinr_in_db",
+                     "sinr_out_db")),
+    ("L3_network", ("neighbor_id", "neighbor_in_range", "neighbor_position_m", "neighbor_distance_m", "next_hop",
+                    "hop_index", "role", "is_source", "is_destination")),
+    ("L4_transport", ("session_active", "source_rate_bps", "queue_bits", "throughput_bps", "forwarded_bps",
+                      "dropped_bps")),
+    ("messages", ("values", "valid", "age_steps")),
+)
+
+
+def _gather_rows(matrix: np.ndarray, slots: np.ndarray) -> np.ndarray:
+    """(..., N, K): matrix[..., i, slots[..., i, k]]."""
+    return np.take_along_axis(matrix, slots, axis=-1)
+
+
+def view_arrays(v: ViewInputs, lay: Layout, bounds_low: np.ndarray, bounds_high: np.ndarray
+                ) -> dict[tuple[str, str], np.ndarray]:
+    """Every node's view as arrays (..., N, ...) keyed by (group, key): float32 or int arrays inside
+    the observation spaces. The arrays of ``v`` may carry leading axes (a batch of worlds, with
+    ``v.inbox`` holding arrays of the same leading axes); the static facts (roles, sessions) do not."""
     n, k = lay.num_nodes, lay.num_slots
     f32 = np.float32
-    slots = neighbor_slots(v.gain, k)  # (N, K)
-    rows = np.arange(n)[:, None]
-    gain_in = v.gain[slots, rows]  # gain from neighbor to me
-    sinr_in = v.sinr[slots, rows]
-    sinr_out = v.sinr[rows, slots]
-    in_range = v.in_range[slots, rows]
-    nb_pos = v.positions_m[slots]  # (N,K,3)
-    nb_dist = np.linalg.norm(nb_pos - v.positions_m[:, None, :], axis=2)
-    pos = np.clip(v.positions_m, bounds_low, bounds_high)
+    lead = np.shape(v.positions_m)[:-2]
+    slots = neighbor_slots(v.gain, k)  # (..., N, K)
+    gain_t = np.swapaxes(v.gain, -1, -2)
+    gain_in = _gather_rows(gain_t, slots)  # gain from neighbor to me
+    sinr_in = _gather_rows(np.swapaxes(v.sinr, -1, -2), slots)
+    sinr_out = _gather_rows(v.sinr, slots)
+    in_range = _gather_rows(np.swapaxes(v.in_range, -1, -2), slots)
+    positions = np.asarray(v.positions_m)
+    nb_pos = np.take_along_axis(positions[..., None, :, :], slots[..., None], axis=-2)  # (..., N, K, 3)
+    nb_dist = np.linalg.norm(nb_pos - positions[..., :, None, :], axis=-1)
+    pos = np.clip(positions, bounds_low, bounds_high)
     nb_pos = np.clip(nb_pos, bounds_low, bounds_high)
     # a neighbor's position is known only from its beacons: nodes out of radio range report zeros
     nb_pos = np.where(in_range[..., None], nb_pos, 0.0)
     nb_dist = np.where(in_range, nb_dist, 0.0)
     vel = np.clip(v.velocities_mps, -MAX_SPEED_OBS_MPS, MAX_SPEED_OBS_MPS)
     sinr_lo, sinr_hi = SINR_DB_RANGE
-    msg_values = v.inbox.values[rows, slots]  # (N,K,M)
-    msg_valid = v.inbox.valid[rows, slots]
-    msg_age = v.inbox.age_steps[rows, slots]
-    next_hop_obs = np.where(v.next_hop < 0, n, v.next_hop)  # (S,N)
-    is_source = (v.sources[:, None] == np.arange(n)[None, :])  # (S,N)
+    msg_values = np.take_along_axis(np.asarray(v.inbox.values), slots[..., None], axis=-2)  # (..., N, K, M)
+    msg_valid = _gather_rows(np.asarray(v.inbox.valid), slots)
+    msg_age = _gather_rows(np.asarray(v.inbox.age_steps), slots)
+    next_hop_obs = np.where(v.next_hop < 0, n, v.next_hop)  # (..., S, N)
+    is_source = (v.sources[:, None] == np.arange(n)[None, :])  # (S, N)
     is_dest = (v.destinations[:, None] == np.arange(n)[None, :])
     knows_throughput = is_source | is_dest
     noise_dbm = np.array([float(_db(np.array(v.noise_w))) + 30.0], dtype=f32)
-    # every conversion is done once for all nodes; the loop below only slices
     roles = np.zeros((n, 4), dtype=np.int8)
     roles[np.arange(n), [ROLE_ORDER.index(r) for r in v.roles]] = 1
-    battery = v.battery_fraction.astype(f32)[:, None]
-    hold = v.fixed.astype(f32)[:, None]
-    tx_dbm = v.tx_power_dbm.astype(f32)[:, None]
-    band32 = np.asarray(v.sub_band).astype(f32)[:, None]
-    intf_dbm = np.maximum(_db(v.received_interference_w) + 30.0, DB_FLOOR).astype(f32)[:, None]
-    gain_db = _db(gain_in).astype(f32)
-    sinr_in_db = np.clip(_db(sinr_in), sinr_lo, sinr_hi).astype(f32)
-    sinr_out_db = np.clip(_db(sinr_out), sinr_lo, sinr_hi).astype(f32)
-    pos32, vel32, nb_pos32, nb_dist32 = pos.astype(f32), vel.astype(f32), nb_pos.astype(f32), nb_dist.astype(f32)
-    in_range8, slots64 = in_range.astype(np.int8), slots.astype(np.int64)
-    next_hop64 = next_hop_obs.T.astype(np.int64)  # (N, S)
-    hop32 = v.hop_index.T.astype(f32)
-    is_source8, is_dest8 = is_source.T.astype(np.int8), is_dest.T.astype(np.int8)
-    active8 = v.session_active.astype(np.int8)
-    rate32 = np.where(is_source, v.source_rate_bps[:, None], 0.0).T.astype(f32)
-    queue32 = v.queues_bits.T.astype(f32)
-    thr32 = np.where(knows_throughput, v.throughput_bps[:, None], 0.0).T.astype(f32)
-    fwd32, drop32 = v.forwarded_bps.T.astype(f32), v.dropped_bps.T.astype(f32)
-    msg32, valid8, age32 = msg_values.astype(f32), msg_valid.astype(np.int8), msg_age.astype(f32)
-    views = []
-    for i in range(n):
-        views.append({
-            "L0_motion": {"position_m": pos32[i], "velocity_mps": vel32[i], "battery_fraction": battery[i],
-                          "hold": hold[i]},
-            "L1_physical": {"tx_power_dbm": tx_dbm[i], "sub_band": band32[i], "noise_dbm": noise_dbm.copy(),
-                            "interference_dbm": intf_dbm[i],
-                            "gain_db": gain_db[i], "sinr_in_db": sinr_in_db[i], "sinr_out_db": sinr_out_db[i]},
-            "L3_network": {"neighbor_id": slots64[i], "neighbor_in_range": in_range8[i],
-                           "neighbor_position_m": nb_pos32[i], "neighbor_distance_m": nb_dist32[i],
-                           "next_hop": next_hop64[i], "hop_index": hop32[i], "role": roles[i],
-                           "is_source": is_source8[i], "is_destination": is_dest8[i]},
-            "L4_transport": {"session_active": active8.copy(), "source_rate_bps": rate32[i], "queue_bits": queue32[i],
-                             "throughput_bps": thr32[i], "forwarded_bps": fwd32[i], "dropped_bps": drop32[i]},
-            "messages": {"values": msg32[i], "valid": valid8[i], "age_steps": age32[i]},
-        })
-    return views
+    s_count = len(v.sources)
+
+    def per_node(arr: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:  # a fact every node holds a copy of
+        return np.ascontiguousarray(np.broadcast_to(arr, (*lead, n, *shape)))
+
+    def sessions_last(arr: np.ndarray) -> np.ndarray:  # (..., S, N) -> (..., N, S)
+        return np.swapaxes(arr, -1, -2)
+
+    source_rate = np.asarray(v.source_rate_bps)[..., :, None]
+    throughput = np.asarray(v.throughput_bps)[..., :, None]
+    return {
+        ("L0_motion", "position_m"): pos.astype(f32),
+        ("L0_motion", "velocity_mps"): vel.astype(f32),
+        ("L0_motion", "battery_fraction"): np.asarray(v.battery_fraction).astype(f32)[..., None],
+        ("L0_motion", "hold"): per_node(np.asarray(v.fixed).astype(f32)[:, None], (1,)),
+        ("L1_physical", "tx_power_dbm"): np.asarray(v.tx_power_dbm).astype(f32)[..., None],
+        ("L1_physical", "sub_band"): np.asarray(v.sub_band).astype(f32)[..., None],
+        ("L1_physical", "noise_dbm"): per_node(noise_dbm, (1,)),
+        ("L1_physical", "interference_dbm"): np.maximum(_db(v.received_interference_w) + 30.0, DB_FLOOR).astype(
+            f32)[..., None],
+        ("L1_physical", "gain_db"): _db(gain_in).astype(f32),
+        ("L1_physical", "sinr_in_db"): np.clip(_db(sinr_in), sinr_lo, sinr_hi).astype(f32),
+        ("L1_physical", "sinr_out_db"): np.clip(_db(sinr_out), sinr_lo, sinr_hi).astype(f32),
+        ("L3_network", "neighbor_id"): slots.astype(np.int64),
+        ("L3_network", "neighbor_in_range"): in_range.astype(np.int8),
+        ("L3_network", "neighbor_position_m"): nb_pos.astype(f32),
+        ("L3_network", "neighbor_distance_m"): nb_dist.astype(f32),
+        ("L3_network", "next_hop"): sessions_last(next_hop_obs).astype(np.int64),
+        ("L3_network", "hop_index"): sessions_last(v.hop_index).astype(f32),
+        ("L3_network", "role"): per_node(roles, (4,)),
+        ("L3_network", "is_source"): per_node(is_source.T.astype(np.int8), (s_count,)),
+        ("L3_network", "is_destination"): per_node(is_dest.T.astype(np.int8), (s_count,)),
+        ("L4_transport", "session_active"): np.ascontiguousarray(np.broadcast_to(
+            np.asarray(v.session_active).astype(np.int8)[..., None, :], (*lead, n, s_count))),
+        ("L4_transport", "source_rate_bps"): sessions_last(np.where(is_source, source_rate, 0.0)).astype(f32),
+        ("L4_transport", "queue_bits"): sessions_last(v.queues_bits).astype(f32),
+        ("L4_transport", "throughput_bps"): sessions_last(np.where(knows_throughput, throughput, 0.0)).astype(f32),
+        ("L4_transport", "forwarded_bps"): sessions_last(v.forwarded_bps).astype(f32),
+        ("L4_transport", "dropped_bps"): sessions_last(v.dropped_bps).astype(f32),
+        ("messages", "values"): msg_values.astype(f32),
+        ("messages", "valid"): msg_valid.astype(np.int8),
+        ("messages", "age_steps"): msg_age.astype(f32),
+    }
+
+
+def build_views(v: ViewInputs, lay: Layout, bounds_low: np.ndarray, bounds_high: np.ndarray) -> list[dict]:
+    """One observation dict per node (float32 arrays, inside the observation spaces)."""
+    arrays = view_arrays(v, lay, bounds_low, bounds_high)
+    return [{group: {key: arrays[group, key][i] for key in keys} for group, keys in VIEW_FIELDS}
+            for i in range(lay.num_nodes)]

@@ -40,9 +40,9 @@ def session_terms(objective: str, throughput_bps: np.ndarray, active: np.ndarray
 
 
 def node_terms(objective: str, tx_power_w: np.ndarray, transmitted: np.ndarray) -> np.ndarray:
-    """Each node's own contribution to U (only ``min_power`` has one)."""
+    """Each node's own contribution to U (only ``min_power`` has one); leading axes allowed."""
     if objective != "min_power":
-        return np.zeros(len(tx_power_w))
+        return np.zeros(np.shape(tx_power_w))
     return -np.asarray(tx_power_w, dtype=float) * 1e3 * np.asarray(transmitted, dtype=bool)
 
 

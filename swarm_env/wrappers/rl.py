@@ -57,13 +57,27 @@ from pettingzoo import ParallelEnv
 
 from swarm_env.environment.actions import MOTION_VELOCITY
 from swarm_env.environment.config import EnvConfig
-from swarm_env.environment.observations import ROLE_ORDER
+from swarm_env.environment.observations import ROLE_ORDER, VIEW_FIELDS
 from swarm_env.environment.parallel import SwarmParallelEnv
 from swarm_env.environment.rewards import RATE_FLOOR_BPS, RATE_REFERENCE_BPS
 from swarm_env.errors import ActionError, ScenarioError, field_error
 from swarm_env.scenario import Scenario
 from swarm_env.wrappers.inner import InnerEnvPassThrough
+from swarm_env.wrappers.rl_encode import (
+    EMPTY_SLOT,
+    LOG_RATE_SPAN,
+    LOOP,
+    NO_SESSION,
+    NOT_FORWARDING,
+    OBS_LIMIT,
+    OUT_OF_RANGE,
+    RLStatics,
+    encode_observations,
+    route_facts,
+)
 from swarm_env.wrappers.rl_layout import RLLayout
+
+__all__ = ["LOG_RATE_SPAN", "RLActionSpace", "RLParallelEnv", "outgoing_message", "rl_env", "route_facts"]
 
 RL_DEFAULTS: dict[str, Any] = {
     "neighbor_slots": 8, "session_slots": 4, "mask_violation": "clip", "global_info": False,
@@ -76,15 +90,6 @@ MASK_VIOLATIONS = ("clip", "raise")
 MESSAGE_MODES = ("on", "zeroed")
 DICT_ENV_DEFAULT_NEIGHBORS = EnvConfig.max_neighbors
 
-# physical scales of the features (see swarm_env.wrappers.rl_layout)
-POWER_DB_SCALE = 10.0
-SNR_DB_SCALE = 20.0
-HOP_SCALE = 4.0
-LOG_RATE_SPAN = 10.0  # a log rate is 1 + ln(r / R_b) / 10, floored at 0
-OBS_LIMIT = 10.0
-
-# why a next-hop choice is ruled out (the reasons the "raise" error names)
-ALLOWED, EMPTY_SLOT, NO_SESSION, NOT_FORWARDING, OUT_OF_RANGE, LOOP = range(6)
 REASONS = {
     EMPTY_SLOT: "an empty neighbour slot",
     NO_SESSION: "an empty session slot (only keep)",
@@ -93,7 +98,6 @@ REASONS = {
     OUT_OF_RANGE: "out of radio range",
     LOOP: "a loop: that neighbour's route to the destination passes through this node",
 }
-_FAR = np.iinfo(np.int64).max // 2
 
 
 class RLActionSpace(spaces.Dict):
@@ -155,47 +159,6 @@ def _split_options(options: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
             raise field_error(key, value, "a finite number > 0")
     return rl, env
-
-
-def route_facts(next_hop: np.ndarray, sources: np.ndarray, destinations: np.ndarray
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """What the routing table says about every (session, node), as arrays (S, N):
-
-    * ``chain_pos``: the node's position on the session's route walked from its source (until the
-      destination, a missing hop or a repeat), −1 off it; the destination is left off;
-    * ``join``: the position on that route where the node's own route first meets it (a large
-      number when it never does), so the node's route passes through route node i iff
-      ``join <= chain_pos[i]``;
-    * ``hops``: hops from the node to the destination along its next hops (inf without a route).
-    """
-    next_hop = np.asarray(next_hop, dtype=np.int64)
-    s_count, n = next_hop.shape
-    chain_pos = np.full((s_count, n), -1, dtype=np.int64)
-    for s in range(s_count):
-        node, pos = int(sources[s]), 0
-        while node >= 0 and node != int(destinations[s]) and chain_pos[s, node] < 0:
-            chain_pos[s, node] = pos
-            node, pos = int(next_hop[s, node]), pos + 1
-    on_chain = chain_pos >= 0
-    rows = np.arange(s_count)[:, None]
-    has_next = next_hop >= 0
-    safe_next = np.where(has_next, next_hop, 0)
-    is_dest = np.zeros((s_count, n), dtype=bool)
-    is_dest[np.arange(s_count), destinations] = True
-    join = np.where(on_chain, chain_pos, _FAR)
-    hops = np.where(is_dest, 0.0, np.inf)
-    for _ in range(n):
-        new_join = np.where(on_chain, chain_pos, np.where(has_next, join[rows, safe_next], _FAR))
-        new_hops = np.where(is_dest, 0.0, np.where(has_next, hops[rows, safe_next] + 1.0, np.inf))
-        if np.array_equal(new_join, join) and np.array_equal(new_hops, hops):
-            break
-        join, hops = new_join, new_hops
-    return chain_pos, join, hops
-
-
-def _log_rate(rate_bps: np.ndarray, raw_bps: float) -> np.ndarray:
-    floor = raw_bps * math.exp(-LOG_RATE_SPAN)
-    return 1.0 + np.log(np.maximum(np.asarray(rate_bps, dtype=float), floor) / raw_bps) / LOG_RATE_SPAN
 
 
 def _stack(obs: Mapping[str, dict], agents: list[str], group: str, key: str) -> np.ndarray:
@@ -263,6 +226,7 @@ class RLParallelEnv(InnerEnvPassThrough, ParallelEnv):
         self._mask = np.zeros((n, self.session_slots, self.neighbor_slots + 1), dtype=np.int8)
         self._reason = np.zeros((n, self.session_slots, self.neighbor_slots), dtype=np.int8)
         self._chain_pos = np.full((len(self._session_ids), n), -1, dtype=np.int64)
+        self.statics = RLStatics.of(sc, lay, self.next_hop_mask)
         self._has_reset = False
 
     # --- spaces ---------------------------------------------------------------------------
@@ -424,134 +388,16 @@ class RLParallelEnv(InnerEnvPassThrough, ParallelEnv):
         agents = list(obs)
         if not agents:
             return {}
-        lay = self.layout
-        K, S = lay.neighbor_slots, lay.session_slots
         idx = np.array([self._index[a] for a in agents])
-        A = len(agents)
         w = self.env._world  # the routing table and radio range (what a routing protocol tells a node)
-        chain_pos, join, hops = route_facts(w.next_hop, self._sources, self._destinations)
-        self._chain_pos = chain_pos  # for the infos of the same step
-        num_sessions = len(self._session_ids)
-
-        def g(group: str, key: str) -> np.ndarray:
-            return _stack(obs, agents, group, key)
-
-        nb_id, gain_db = g("L3_network", "neighbor_id"), g("L1_physical", "gain_db").astype(float)
-        kd = nb_id.shape[1]
-        next_hop_obs = g("L3_network", "next_hop")  # (A, S_env), N = none
-        noise_dbm = g("L1_physical", "noise_dbm")[:, 0].astype(float)
-
-        # session slots
-        if num_sessions <= S:
-            sess = np.tile(np.arange(num_sessions), (A, 1))
-        else:
-            priority = np.full((A, num_sessions), 3)
-            priority[self._destinations[None, :] == idx[:, None]] = 2
-            priority[chain_pos[:, idx].T >= 0] = 1
-            priority[self._sources[None, :] == idx[:, None]] = 0
-            keys = priority * num_sessions + np.arange(num_sessions)[None, :]
-            sess = np.sort(np.argsort(keys, axis=1, kind="stable")[:, :S], axis=1)
-        sess = np.concatenate([sess, np.full((A, S - sess.shape[1]), -1, dtype=np.int64)], axis=1)
-        present_s = sess >= 0
-        safe_s = np.where(present_s, sess, 0)
-        rows = np.arange(A)[:, None]
-        slot_hop = np.where(present_s, next_hop_obs[rows, safe_s], self._n)  # (A, S): N = none
-
-        # neighbour slots: current next hops first, then strongest gain; listed strongest first
-        carries = (nb_id[:, :, None] == slot_hop[:, None, :]).any(axis=2)  # (A, Kd)
-        order = np.lexsort((np.broadcast_to(np.arange(kd), (A, kd)), -gain_db, (~carries).astype(np.int8)), axis=1)
-        chosen = order[:, :min(K, kd)]
-        chosen_gain = np.take_along_axis(gain_db, chosen, axis=1)
-        chosen = np.take_along_axis(chosen, np.lexsort((chosen, -chosen_gain), axis=1), axis=1)
-        kc = chosen.shape[1]
-
-        def pick(arr: np.ndarray) -> np.ndarray:  # (A, Kd, ...) -> (A, kc, ...)
-            sel = chosen.reshape(chosen.shape + (1,) * (arr.ndim - 2))
-            return np.take_along_axis(arr, sel, axis=1)
-
-        nodes = pick(nb_id).astype(np.int64)
-        nb_feat = np.zeros((A, K, lay.neighbor_size))
-        own_pos = g("L0_motion", "position_m").astype(float)
-        in_range_obs = pick(g("L3_network", "neighbor_in_range")).astype(float)
-        rel = pick(g("L3_network", "neighbor_position_m")).astype(float) - own_pos[:, None, :]
-        rel /= self._position_scale_m
-        rel = np.where(in_range_obs[..., None] > 0, rel, 0.0)
-        dist = pick(g("L3_network", "neighbor_distance_m")).astype(float) / self._position_scale_m
-        snr = (pick(gain_db) + self._p_max[idx][:, None] - noise_dbm[:, None]) / SNR_DB_SCALE
-        valid = pick(g("messages", "valid")).astype(float)
-        age = np.where(valid > 0, np.log1p(np.maximum(pick(g("messages", "age_steps")).astype(float), 0.0)), 0.0)
-        next_of = (nodes[:, :, None] == slot_hop[:, None, :]) & present_s[:, None, :]
-        parts = [np.ones((A, kc)), in_range_obs, rel, dist, snr,
-                 pick(g("L1_physical", "sinr_in_db")).astype(float) / SNR_DB_SCALE,
-                 pick(g("L1_physical", "sinr_out_db")).astype(float) / SNR_DB_SCALE,
-                 valid, age, next_of.astype(float), pick(g("messages", "values")).astype(float)]
-        nb_feat[:, :kc] = np.concatenate([p.reshape(A, kc, -1) for p in parts], axis=2)
-
-        # session slots' features
-        def per_session(arr: np.ndarray) -> np.ndarray:  # (A, S_env) -> (A, S), 0 in empty slots
-            return np.where(present_s, np.asarray(arr, dtype=float)[rows, safe_s], 0.0)
-
-        me_chain = np.where(present_s, chain_pos[safe_s, idx[:, None]], -1)
-        me_hops = np.where(present_s, hops[safe_s, idx[:, None]], np.inf)
-        has_route = np.isfinite(me_hops)
-        hop_match = nb_id[:, None, :] == slot_hop[:, :, None]  # (A, S, Kd)
-        sinr_out_all = g("L1_physical", "sinr_out_db").astype(float)
-        hop_sinr = np.where(hop_match.any(axis=2),
-                            np.take_along_axis(sinr_out_all, hop_match.argmax(axis=2), axis=1), 0.0) / SNR_DB_SCALE
-        raw = self._raw_bps
-        queue = per_session(g("L4_transport", "queue_bits")) / self._packet_bits
-        sess_parts = [
-            present_s, per_session(g("L4_transport", "session_active")),
-            per_session(g("L3_network", "is_source")), per_session(g("L3_network", "is_destination")),
-            me_chain >= 0, np.where(present_s, per_session(g("L3_network", "hop_index")) / HOP_SCALE, 0.0),
-            has_route, np.where(has_route, me_hops, 0.0) / HOP_SCALE, present_s & (slot_hop < self._n),
-            np.where(present_s, hop_sinr, 0.0),
-            *(np.where(present_s, _log_rate(per_session(g("L4_transport", key)), raw), 0.0)
-              for key in ("source_rate_bps", "throughput_bps", "forwarded_bps", "dropped_bps")),
-            np.log1p(np.maximum(queue, 0.0)), np.where(present_s, _log_rate(self._min_rate[safe_s], raw), 0.0),
-        ]
-        sess_feat = np.stack([np.asarray(p, dtype=float) for p in sess_parts], axis=2)
-
-        # own state
-        role = np.zeros((A, 4))
-        role[np.arange(A), self._role_index[idx]] = 1.0
-        own = np.concatenate([
-            (g("L1_physical", "tx_power_dbm").astype(float) - self._p_max[idx][:, None]) / POWER_DB_SCALE,
-            (g("L1_physical", "interference_dbm").astype(float) - noise_dbm[:, None]) / SNR_DB_SCALE,
-            (own_pos - self._centre) / self._half_extent,
-            g("L0_motion", "velocity_mps").astype(float) / self._max_speed,
-            g("L0_motion", "battery_fraction").astype(float), 1.0 - g("L0_motion", "hold").astype(float),
-            role, g("L1_physical", "sub_band").astype(float) / self._num_bands,
-        ], axis=1)
-        vec = np.concatenate([own, nb_feat.reshape(A, -1), sess_feat.reshape(A, -1)], axis=1)
-        vec = np.clip(vec, -OBS_LIMIT, OBS_LIMIT).astype(np.float32)
-
-        # the next-hop mask
-        slot_nodes = np.full((A, K), -1, dtype=np.int64)
-        slot_nodes[:, :kc] = nodes
-        present_n = slot_nodes >= 0
-        safe_n = np.where(present_n, slot_nodes, 0)
-        reason = np.full((A, S, K), ALLOWED, dtype=np.int8)
-        if self.next_hop_mask == "global":
-            forwards = me_chain >= 0  # (A, S)
-            in_range = w.in_range[idx[:, None], safe_n]  # (A, K): the neighbour decodes me at my full power
-            cand_join = join[safe_s[:, :, None], safe_n[:, None, :]]  # (A, S, K)
-            reason[cand_join <= me_chain[:, :, None]] = LOOP
-        else:  # what the node's own observation tells it (controllers.rl_local.local_mask)
-            hop_index = np.where(present_s, per_session(g("L3_network", "hop_index")), -1.0)
-            is_dest = per_session(g("L3_network", "is_destination")) > 0
-            forwards = present_s & (hop_index >= 0) & ~is_dest
-            in_range = np.zeros((A, K), dtype=bool)
-            in_range[:, :kc] = in_range_obs > 0
-        reason[~np.broadcast_to(in_range[:, None, :], reason.shape)] = OUT_OF_RANGE
-        reason[~np.broadcast_to(forwards[:, :, None], reason.shape)] = NOT_FORWARDING
-        reason[~np.broadcast_to(present_s[:, :, None], reason.shape)] = NO_SESSION
-        reason[~np.broadcast_to(present_n[:, None, :], reason.shape)] = EMPTY_SLOT
-        mask = np.ones((A, S, K + 1), dtype=np.int8)
-        mask[:, :, :K] = reason == ALLOWED
-        self._slot_nodes[idx], self._slot_sessions[idx] = slot_nodes, sess
-        self._mask[idx], self._reason[idx] = mask, reason
-        return {a: {"observation": vec[r], "action_mask": mask[r].copy()} for r, a in enumerate(agents)}
+        facts = route_facts(w.next_hop, self._sources, self._destinations)
+        self._chain_pos = facts[0]  # for the infos of the same step
+        arrays = {(group, key): _stack(obs, agents, group, key) for group, keys in VIEW_FIELDS for key in keys}
+        enc = encode_observations(self.statics, arrays, idx, np.zeros(idx.size, dtype=np.int64),
+                                  tuple(f[None] for f in facts), w.in_range[None])
+        self._slot_nodes[idx], self._slot_sessions[idx] = enc.slot_nodes, enc.slot_sessions
+        self._mask[idx], self._reason[idx] = enc.mask, enc.reason
+        return {a: {"observation": enc.vector[r], "action_mask": enc.mask[r].copy()} for r, a in enumerate(agents)}
 
     # --- infos ----------------------------------------------------------------------------
     def _infos(self, inner: Mapping[str, dict], agents: list[str]) -> dict[str, dict]:

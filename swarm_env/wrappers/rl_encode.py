@@ -1,0 +1,265 @@
+"""The RL view's observation vectors and next-hop masks, from the Dict views of any number of agents.
+
+One implementation serves the single RL env (`swarm_env.wrappers.rl`, the agents of one world) and
+the batched world (every agent of B worlds in one (B·N)-row block): each row is an agent, with its
+node index and its world, and the routing facts and radio range are looked up in that world.
+The layout of the vectors is `swarm_env.wrappers.rl_layout`'s.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from swarm_env.environment.observations import ROLE_ORDER
+from swarm_env.scenario import Scenario
+from swarm_env.wrappers.rl_layout import RLLayout
+
+# physical scales of the features (see swarm_env.wrappers.rl_layout)
+POWER_DB_SCALE = 10.0
+SNR_DB_SCALE = 20.0
+HOP_SCALE = 4.0
+LOG_RATE_SPAN = 10.0  # a log rate is 1 + ln(r / R_b) / 10, floored at 0
+OBS_LIMIT = 10.0
+
+# why a next-hop choice is ruled out (the reasons the "raise" error names)
+ALLOWED, EMPTY_SLOT, NO_SESSION, NOT_FORWARDING, OUT_OF_RANGE, LOOP = range(6)
+_FAR = np.iinfo(np.int64).max // 2
+
+
+@dataclass(frozen=True)
+class RLStatics:
+    """What the encoder needs of the scenario and the view's options (fixed for an env)."""
+
+    layout: RLLayout
+    num_nodes: int
+    sources: np.ndarray
+    destinations: np.ndarray
+    p_max_dbm: np.ndarray
+    min_rate_bps: np.ndarray
+    raw_bps: float
+    packet_bits: float
+    centre_m: np.ndarray
+    half_extent_m: np.ndarray
+    position_scale_m: float
+    max_speed_mps: float
+    num_bands: int
+    role_index: np.ndarray
+    next_hop_mask: str
+
+    @classmethod
+    def of(cls, scenario: Scenario, layout: RLLayout, next_hop_mask: str) -> RLStatics:
+        sc = scenario
+        sources, destinations = sc.session_endpoints()
+        lo, hi = np.asarray(sc.bounds.min_m, dtype=float), np.asarray(sc.bounds.max_m, dtype=float)
+        return cls(
+            layout=layout, num_nodes=sc.num_nodes, sources=sources, destinations=destinations,
+            p_max_dbm=sc.power_limits_dbm()[1],
+            min_rate_bps=np.array([s.min_rate_bps for s in sc.sessions], dtype=float),
+            raw_bps=float(sc.channel.raw_bit_rate_bps), packet_bits=float(sc.channel.packet_bits),
+            centre_m=(lo + hi) / 2.0, half_extent_m=np.maximum((hi - lo) / 2.0, 1e-9),
+            position_scale_m=float(max(np.max(hi - lo), 1e-9)), max_speed_mps=float(sc.flight.max_speed_mps),
+            num_bands=max(int(sc.channel.num_channels), 1),
+            role_index=np.array([ROLE_ORDER.index(nd.role) for nd in sc.nodes]), next_hop_mask=next_hop_mask,
+        )
+
+
+@dataclass(frozen=True)
+class EncodedObservations:
+    """One row per agent: the observation vector, the next-hop mask and what each slot holds."""
+
+    vector: np.ndarray  # (A, D) float32
+    mask: np.ndarray  # (A, S, K+1) int8
+    reason: np.ndarray  # (A, S, K) int8, why each choice is ruled out (ALLOWED ...)
+    slot_nodes: np.ndarray  # (A, K) node index per neighbour slot, -1 empty
+    slot_sessions: np.ndarray  # (A, S) session index per session slot, -1 empty
+
+
+def route_facts(next_hop: np.ndarray, sources: np.ndarray, destinations: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """What the routing table says about every (session, node), as arrays (..., S, N) (leading axes:
+    a batch of worlds):
+
+    * ``chain_pos``: the node's position on the session's route walked from its source (until the
+      destination, a missing hop or a repeat), −1 off it; the destination is left off;
+    * ``join``: the position on that route where the node's own route first meets it (a large
+      number when it never does), so the node's route passes through route node i iff
+      ``join <= chain_pos[i]``;
+    * ``hops``: hops from the node to the destination along its next hops (inf without a route).
+    """
+    table = np.asarray(next_hop, dtype=np.int64)
+    shape = table.shape
+    s_count, n = shape[-2:]
+    flat = table.reshape(-1, n)  # one row per (world, session)
+    r_count = flat.shape[0]
+    src = np.tile(np.asarray(sources, dtype=np.int64), r_count // max(s_count, 1))
+    dst = np.tile(np.asarray(destinations, dtype=np.int64), r_count // max(s_count, 1))
+    rows = np.arange(r_count)
+    chain_pos = np.full((r_count, n), -1, dtype=np.int64)
+    node = src.copy()
+    walking = node != dst
+    for pos in range(n):  # every row's walk, one hop at a time (a walk visits each node once at most)
+        live = np.flatnonzero(walking)
+        if not live.size:
+            break
+        chain_pos[live, node[live]] = pos
+        nxt = flat[live, node[live]]
+        safe = np.maximum(nxt, 0)
+        go = (nxt >= 0) & (nxt != dst[live]) & (chain_pos[live, safe] < 0)
+        walking[live] = go
+        node[live] = np.where(go, nxt, node[live])
+    on_chain = chain_pos >= 0
+    col_rows = rows[:, None]
+    has_next = flat >= 0
+    safe_next = np.where(has_next, flat, 0)
+    is_dest = np.zeros((r_count, n), dtype=bool)
+    is_dest[rows, dst] = True
+    join = np.where(on_chain, chain_pos, _FAR)
+    hops = np.where(is_dest, 0.0, np.inf)
+    for _ in range(n):
+        new_join = np.where(on_chain, chain_pos, np.where(has_next, join[col_rows, safe_next], _FAR))
+        new_hops = np.where(is_dest, 0.0, np.where(has_next, hops[col_rows, safe_next] + 1.0, np.inf))
+        if np.array_equal(new_join, join) and np.array_equal(new_hops, hops):
+            break
+        join, hops = new_join, new_hops
+    return chain_pos.reshape(shape), join.reshape(shape), hops.reshape(shape)
+
+
+def log_rate(rate_bps: np.ndarray, raw_bps: float) -> np.ndarray:
+    floor = raw_bps * math.exp(-LOG_RATE_SPAN)
+    return 1.0 + np.log(np.maximum(np.asarray(rate_bps, dtype=float), floor) / raw_bps) / LOG_RATE_SPAN
+
+
+def encode_observations(st: RLStatics, arrays: Mapping[tuple[str, str], np.ndarray], idx: np.ndarray,
+                        world: np.ndarray, facts: tuple[np.ndarray, np.ndarray, np.ndarray],
+                        in_range_table: np.ndarray) -> EncodedObservations:
+    """Encode A agents: ``arrays`` their Dict views stacked (A, ...) by (group, key), ``idx`` their
+    node indices, ``world`` their worlds; ``facts`` the worlds' `route_facts` (W, S, N) and
+    ``in_range_table`` the worlds' radio range (W, N, N)."""
+    lay = st.layout
+    K, S = lay.neighbor_slots, lay.session_slots
+    A = idx.size
+    chain_pos, join, hops = facts
+    num_sessions = st.sources.size
+    w_rows = world[:, None]
+
+    def g(group: str, key: str) -> np.ndarray:
+        return arrays[group, key]
+
+    nb_id, gain_db = g("L3_network", "neighbor_id"), g("L1_physical", "gain_db").astype(float)
+    kd = nb_id.shape[1]
+    next_hop_obs = g("L3_network", "next_hop")  # (A, S_env), N = none
+    noise_dbm = g("L1_physical", "noise_dbm")[:, 0].astype(float)
+
+    # session slots
+    if num_sessions <= S:
+        sess = np.tile(np.arange(num_sessions), (A, 1))
+    else:
+        priority = np.full((A, num_sessions), 3)
+        priority[st.destinations[None, :] == idx[:, None]] = 2
+        priority[chain_pos[world, :, idx] >= 0] = 1
+        priority[st.sources[None, :] == idx[:, None]] = 0
+        keys = priority * num_sessions + np.arange(num_sessions)[None, :]
+        sess = np.sort(np.argsort(keys, axis=1, kind="stable")[:, :S], axis=1)
+    sess = np.concatenate([sess, np.full((A, S - sess.shape[1]), -1, dtype=np.int64)], axis=1)
+    present_s = sess >= 0
+    safe_s = np.where(present_s, sess, 0)
+    rows = np.arange(A)[:, None]
+    slot_hop = np.where(present_s, next_hop_obs[rows, safe_s], st.num_nodes)  # (A, S): N = none
+
+    # neighbour slots: current next hops first, then strongest gain; listed strongest first
+    carries = (nb_id[:, :, None] == slot_hop[:, None, :]).any(axis=2)  # (A, Kd)
+    order = np.lexsort((np.broadcast_to(np.arange(kd), (A, kd)), -gain_db, (~carries).astype(np.int8)), axis=1)
+    chosen = order[:, :min(K, kd)]
+    chosen_gain = np.take_along_axis(gain_db, chosen, axis=1)
+    chosen = np.take_along_axis(chosen, np.lexsort((chosen, -chosen_gain), axis=1), axis=1)
+    kc = chosen.shape[1]
+
+    def pick(arr: np.ndarray) -> np.ndarray:  # (A, Kd, ...) -> (A, kc, ...)
+        sel = chosen.reshape(chosen.shape + (1,) * (arr.ndim - 2))
+        return np.take_along_axis(arr, sel, axis=1)
+
+    nodes = pick(nb_id).astype(np.int64)
+    nb_feat = np.zeros((A, K, lay.neighbor_size))
+    own_pos = g("L0_motion", "position_m").astype(float)
+    in_range_obs = pick(g("L3_network", "neighbor_in_range")).astype(float)
+    rel = pick(g("L3_network", "neighbor_position_m")).astype(float) - own_pos[:, None, :]
+    rel /= st.position_scale_m
+    rel = np.where(in_range_obs[..., None] > 0, rel, 0.0)
+    dist = pick(g("L3_network", "neighbor_distance_m")).astype(float) / st.position_scale_m
+    snr = (pick(gain_db) + st.p_max_dbm[idx][:, None] - noise_dbm[:, None]) / SNR_DB_SCALE
+    valid = pick(g("messages", "valid")).astype(float)
+    age = np.where(valid > 0, np.log1p(np.maximum(pick(g("messages", "age_steps")).astype(float), 0.0)), 0.0)
+    next_of = (nodes[:, :, None] == slot_hop[:, None, :]) & present_s[:, None, :]
+    parts = [np.ones((A, kc)), in_range_obs, rel, dist, snr,
+             pick(g("L1_physical", "sinr_in_db")).astype(float) / SNR_DB_SCALE,
+             pick(g("L1_physical", "sinr_out_db")).astype(float) / SNR_DB_SCALE,
+             valid, age, next_of.astype(float), pick(g("messages", "values")).astype(float)]
+    nb_feat[:, :kc] = np.concatenate([p.reshape(A, kc, -1) for p in parts], axis=2)
+
+    # session slots' features
+    def per_session(arr: np.ndarray) -> np.ndarray:  # (A, S_env) -> (A, S), 0 in empty slots
+        return np.where(present_s, np.asarray(arr, dtype=float)[rows, safe_s], 0.0)
+
+    me_chain = np.where(present_s, chain_pos[w_rows, safe_s, idx[:, None]], -1)
+    me_hops = np.where(present_s, hops[w_rows, safe_s, idx[:, None]], np.inf)
+    has_route = np.isfinite(me_hops)
+    hop_match = nb_id[:, None, :] == slot_hop[:, :, None]  # (A, S, Kd)
+    sinr_out_all = g("L1_physical", "sinr_out_db").astype(float)
+    hop_sinr = np.where(hop_match.any(axis=2),
+                        np.take_along_axis(sinr_out_all, hop_match.argmax(axis=2), axis=1), 0.0) / SNR_DB_SCALE
+    raw = st.raw_bps
+    queue = per_session(g("L4_transport", "queue_bits")) / st.packet_bits
+    sess_parts = [
+        present_s, per_session(g("L4_transport", "session_active")),
+        per_session(g("L3_network", "is_source")), per_session(g("L3_network", "is_destination")),
+        me_chain >= 0, np.where(present_s, per_session(g("L3_network", "hop_index")) / HOP_SCALE, 0.0),
+        has_route, np.where(has_route, me_hops, 0.0) / HOP_SCALE, present_s & (slot_hop < st.num_nodes),
+        np.where(present_s, hop_sinr, 0.0),
+        *(np.where(present_s, log_rate(per_session(g("L4_transport", key)), raw), 0.0)
+          for key in ("source_rate_bps", "throughput_bps", "forwarded_bps", "dropped_bps")),
+        np.log1p(np.maximum(queue, 0.0)), np.where(present_s, log_rate(st.min_rate_bps[safe_s], raw), 0.0),
+    ]
+    sess_feat = np.stack([np.asarray(p, dtype=float) for p in sess_parts], axis=2)
+
+    # own state
+    role = np.zeros((A, 4))
+    role[np.arange(A), st.role_index[idx]] = 1.0
+    own = np.concatenate([
+        (g("L1_physical", "tx_power_dbm").astype(float) - st.p_max_dbm[idx][:, None]) / POWER_DB_SCALE,
+        (g("L1_physical", "interference_dbm").astype(float) - noise_dbm[:, None]) / SNR_DB_SCALE,
+        (own_pos - st.centre_m) / st.half_extent_m,
+        g("L0_motion", "velocity_mps").astype(float) / st.max_speed_mps,
+        g("L0_motion", "battery_fraction").astype(float), 1.0 - g("L0_motion", "hold").astype(float),
+        role, g("L1_physical", "sub_band").astype(float) / st.num_bands,
+    ], axis=1)
+    vec = np.concatenate([own, nb_feat.reshape(A, -1), sess_feat.reshape(A, -1)], axis=1)
+    vec = np.clip(vec, -OBS_LIMIT, OBS_LIMIT).astype(np.float32)
+
+    # the next-hop mask
+    slot_nodes = np.full((A, K), -1, dtype=np.int64)
+    slot_nodes[:, :kc] = nodes
+    present_n = slot_nodes >= 0
+    safe_n = np.where(present_n, slot_nodes, 0)
+    reason = np.full((A, S, K), ALLOWED, dtype=np.int8)
+    if st.next_hop_mask == "global":
+        forwards = me_chain >= 0  # (A, S)
+        in_range = in_range_table[w_rows, idx[:, None], safe_n]  # (A, K): the neighbour decodes me at my full power
+        cand_join = join[world[:, None, None], safe_s[:, :, None], safe_n[:, None, :]]  # (A, S, K)
+        reason[cand_join <= me_chain[:, :, None]] = LOOP
+    else:  # what the node's own observation tells it (controllers.rl_local.local_mask)
+        hop_index = np.where(present_s, per_session(g("L3_network", "hop_index")), -1.0)
+        is_dest = per_session(g("L3_network", "is_destination")) > 0
+        forwards = present_s & (hop_index >= 0) & ~is_dest
+        in_range = np.zeros((A, K), dtype=bool)
+        in_range[:, :kc] = in_range_obs > 0
+    reason[~np.broadcast_to(in_range[:, None, :], reason.shape)] = OUT_OF_RANGE
+    reason[~np.broadcast_to(forwards[:, :, None], reason.shape)] = NOT_FORWARDING
+    reason[~np.broadcast_to(present_s[:, :, None], reason.shape)] = NO_SESSION
+    reason[~np.broadcast_to(present_n[:, None, :], reason.shape)] = EMPTY_SLOT
+    mask = np.ones((A, S, K + 1), dtype=np.int8)
+    mask[:, :, :K] = reason == ALLOWED
+    return EncodedObservations(vector=vec, mask=mask, reason=reason, slot_nodes=slot_nodes, slot_sessions=sess)
