@@ -57,6 +57,8 @@ def parser() -> argparse.ArgumentParser:
     add("--bc-episodes", type=int, help="warm start: clone SwarmControl on N episodes first (0: off)")
     add("--bc-epochs", type=int, help="behaviour-cloning epochs (default 100)")
     add("--torch-threads", type=int, help="torch CPU threads of the learner (default 1)")
+    add("--batched", action="store_true", help="MAPPO/IPPO: roll out in one batched env of --num-envs worlds "
+                                               "(swarm_env.batched_env) instead of separate env copies")
     add("--quiet", action="store_true", help="no progress output")
     return p
 
@@ -81,6 +83,9 @@ def _config(args: argparse.Namespace):
     from experiments.rl.envs import EnvSpec, teacher_message_size
     from experiments.rl.sb3_train import TrainConfig
 
+    if args.batched:
+        raise ValueError("--batched: allowed only with --algo mappo or ippo --view rl (SB3 on the batched world: "
+                         "swarm_env.batched.vec_env.BatchedVecEnv)")
     message_size = args.message_size
     if message_size is None:
         message_size = teacher_message_size(_value(args, "scenario"), _value(args, "physics"))
@@ -158,7 +163,9 @@ def _mappo_config(args: argparse.Namespace):
            "max_periods": _value(args, "periods"), "objective": _value(args, "objective"), "rl_options": rl_options,
            "timesteps": _mappo_timesteps(args), "seed": _value(args, "seed"), "out": str(out),
            "device": _value(args, "device"), "eval_seeds": seeds, "max_wall_s": 60.0 * (args.max_minutes or 0.0),
-           "torch_threads": _value(args, "torch_threads")}
+           "torch_threads": _value(args, "torch_threads"), "batched": bool(args.batched)}
+    if args.num_envs is not None:
+        raw["num_envs"] = args.num_envs
     raw.update({k: getattr(args, k) for k in ("eval_every", "checkpoint_every") if getattr(args, k) is not None})
     kwargs = _json_object(args, "algo_kwargs")
     for key in kwargs:

@@ -46,7 +46,7 @@ from experiments.rl.envs import episode_seed
 from experiments.rl.mappo_eval import EnvOptions, policy_geo_means
 from experiments.rl.mappo_loss import clipped_surrogate, normalize
 from experiments.rl.mappo_nets import Critic, RunningNorm
-from experiments.rl.mappo_rollout import Rollout, collect, gae
+from experiments.rl.mappo_rollout import Rollout, collect, collect_batched, gae
 from swarm_env.files import atomic_path, atomic_write_text
 
 ALGOS = ("mappo", "ippo")
@@ -92,6 +92,7 @@ class MappoConfig:
     checkpoint_every: int = 50_000
     max_wall_s: float = 0.0  # stop (resumable) once training has taken this long; 0 = no limit
     torch_threads: int = 1
+    batched: bool = False  # roll out in one batched env (swarm_env.batched_env, a world per env copy)
 
     def __post_init__(self) -> None:
         if self.algo not in ALGOS:
@@ -105,6 +106,10 @@ class MappoConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | float) or not low <= value <= high:
                 raise ValueError(f"{name}: got {value!r}; allowed: a number in [{low}, {high}]")
+        if not isinstance(self.batched, bool):
+            raise ValueError(f"batched: got {self.batched!r}; allowed: true or false")
+        if self.batched and self.physics != "kinematic":
+            raise ValueError(f"physics: got {self.physics!r} with batched; allowed: 'kinematic'")
         if not isinstance(self.rl_options, dict):
             raise ValueError(f"rl_options: got {self.rl_options!r}; allowed: a dict of swarm_env.rl_env options")
         if any(s in self.eval_seeds for s in self.training_seeds_preview()):
@@ -136,6 +141,12 @@ class MappoConfig:
         return swarm_env.rl_env(self.scenario, physics=self.physics, max_periods=self.max_periods,
                                 objective=self.objective, **options)
 
+    def make_batched_env(self) -> Any:
+        """The training env as one batched env of ``num_envs`` worlds (the same view and options)."""
+        options = {"next_hop_mask": "local", **self.rl_options}
+        return swarm_env.batched_env(self.scenario, num_worlds=self.num_envs, max_periods=self.max_periods,
+                                     objective=self.objective, **options)
+
 
 class Trainer:
     """MAPPO/IPPO state and one update step; `train` drives it (module docstring)."""
@@ -145,7 +156,9 @@ class Trainer:
         self.device = check_device(c.device)
         torch.manual_seed(c.seed)
         self.generator = torch.Generator().manual_seed(c.seed)
-        self.envs = [c.make_env() for _ in range(c.num_envs)]
+        # the batched world replaces the copies; one single env still gives the layout and the state size
+        self.batched_env = c.make_batched_env() if c.batched else None
+        self.envs = [c.make_env() for _ in range(1 if c.batched else c.num_envs)]
         env = self.envs[0]
         self.layout = env.layout
         self.agents = list(env.possible_agents)
@@ -180,6 +193,8 @@ class Trainer:
         c = self.config
         seeds = [episode_seed(c.seed, self.episodes + e) for e in range(c.num_envs)]
         self.episodes += c.num_envs
+        if self.batched_env is not None:
+            return collect_batched(self.batched_env, seeds, self.actor, c.deadzone, self.generator, self.device)
         return collect(self.envs, seeds, self.actor, c.deadzone, self.generator, self.device)
 
     def _scaled_rewards(self, reward: np.ndarray) -> np.ndarray:
@@ -296,6 +311,8 @@ class Trainer:
     def close(self) -> None:
         for env in self.envs:
             env.close()
+        if self.batched_env is not None:
+            self.batched_env.close()
 
 
 def latest_checkpoint(out: Path) -> Path | None:

@@ -1,6 +1,7 @@
 """Rollouts for the MAPPO/IPPO trainer: whole seeded episodes of ``swarm_env.rl_env`` copies, and GAE.
 
-One rollout plays one full episode in each of ``num_envs`` RL-view copies, every agent acting from
+One rollout plays one full episode in each of ``num_envs`` RL-view copies (or, `collect_batched`, in
+each world of one batched env), every agent acting from
 the shared actor on its local observation (`controllers.rl_local.localize`) under the view's mask
 (the view's loop-free mask, which the local mask always contains). The episode ends by truncation
 at ``max_periods``, so the last step bootstraps from the value of the final observation; nothing
@@ -78,6 +79,46 @@ def collect(envs: list[Any], seeds: list[int], actor: Any, deadzone: float, gene
         logp_t.append(logp.reshape(E, A))
         rew_t.append(rewards)
         current = [o if o else prev for o, prev in zip(nxt, current, strict=True)]
+    return Rollout(np.stack(obs_t), np.stack(mask_t), np.stack(state_t), np.stack(cont_t), np.stack(disc_t),
+                   np.stack(logp_t), np.stack(rew_t))
+
+
+def collect_batched(env: Any, seeds: list[int], actor: Any, deadzone: float, generator: torch.Generator,
+                    device: str) -> Rollout:
+    """`collect` on one batched env (`swarm_env.batched_env`, a world per env copy): the same samples
+    in the same (copy, agent) order, so the same actor and generator give the same rollout."""
+    layout = env.layout
+    b, a_count = env.num_worlds, len(env.possible_agents)
+    env.reset(seed=[int(s) for s in seeds])
+    current = env.observation_arrays()
+    state = env.state()
+    obs_t, mask_t, state_t, cont_t, disc_t, logp_t, rew_t = [], [], [], [], [], [], []
+    for step in range(env.max_periods + 1):
+        vec = localize(current["observation"], layout)
+        obs_t.append(vec)
+        mask_t.append(current["action_mask"] & local_mask(vec, layout))
+        state_t.append(state)
+        if step == env.max_periods:
+            break
+        flat_obs = torch.as_tensor(vec.reshape(b * a_count, -1), device=device)
+        flat_mask = torch.as_tensor(mask_t[-1].reshape(b * a_count, *mask_t[-1].shape[2:]), device=device)
+        cont, disc, logp = actor.act(flat_obs, flat_mask, generator=generator)
+        cont, disc, logp = cont.cpu().numpy(), disc.cpu().numpy(), logp.cpu().numpy()
+        env_cont = env_continuous(cont, layout, deadzone)
+        _, rewards, _, _, infos = env.step_arrays(env_cont.reshape(b, a_count, -1), disc.reshape(b, a_count, -1))
+        if not infos["alive"].all():
+            raise ValueError("agents: a node failed; allowed: all agents every step (no failures)")
+        cont_t.append(cont.reshape(b, a_count, -1))
+        disc_t.append(disc.reshape(b, a_count, -1))
+        logp_t.append(logp.reshape(b, a_count))
+        rew_t.append(rewards)
+        if step + 1 == env.max_periods:  # every world ended its episode and has already started the next
+            current = {key: np.stack([infos["final_observation"][a][key] for a in env.possible_agents], axis=1)
+                       for key in ("observation", "action_mask")}
+            state = infos["final_state"]
+        else:
+            current = env.observation_arrays()
+            state = env.state()
     return Rollout(np.stack(obs_t), np.stack(mask_t), np.stack(state_t), np.stack(cont_t), np.stack(disc_t),
                    np.stack(logp_t), np.stack(rew_t))
 

@@ -19,7 +19,8 @@ each the single env's own formula with a world axis.
 **Auto-reset.** A world whose episode ends (``max_periods`` reached) starts its next episode at once,
 with seed ``seed + k + B·e`` for its e-th further episode (fresh entropy when reset without a seed).
 The observation returned for it is the new episode's first; the last one of the old episode is in
-``infos["final_observation"]``, and ``infos["episode_done"]`` (B,) marks those worlds.
+``infos["final_observation"]`` (and its global state in ``infos["final_state"]``), and
+``infos["episode_done"]`` (B,) marks those worlds.
 
 **Failed nodes.** `fail_node(world, agent)`: from the next step the node's actions are its keep
 action, its agent terminates at that step (``terminations[agent][world]``) and stays out
@@ -119,6 +120,7 @@ class BatchedRLEnv:
         self._node_of_row = np.tile(np.arange(n), b)
         self._world_of_row = np.repeat(np.arange(b), n)
         self._enc: EncodedObservations | None = None
+        self._last: dict[str, np.ndarray] = {}
         self._seeds: list[int | None] = [None] * b
         self._episodes = np.zeros(b, dtype=np.int64)
         self.alive = np.ones((b, n), dtype=bool)
@@ -202,8 +204,9 @@ class BatchedRLEnv:
         done = w.step_count >= self.max_periods
         truncated = np.broadcast_to(done[:, None], self.alive.shape).copy()
         obs = self._observe()
-        final = None
+        final = final_state = None
         if done.any():
+            final_state = self.state()
             final = self._per_agent({"observation": obs["observation"].copy(),
                                      "action_mask": obs["action_mask"].copy()})
             worlds = np.flatnonzero(done)
@@ -214,8 +217,21 @@ class BatchedRLEnv:
             self.alive[worlds] = True
             obs = self._observe()
         infos = self._infos(done, final)
+        infos["final_state"] = final_state
         self.episode_return[done] = 0.0
         return obs, rewards, terminated, truncated, infos
+
+    def observation_arrays(self) -> dict[str, np.ndarray]:
+        """The latest observations as blocks: ``observation`` (B, N, D), ``action_mask`` (B, N, S, K+1)."""
+        self._require_reset()
+        return dict(self._last)
+
+    def state(self) -> np.ndarray:
+        """(B, G) each world's global state for centralized critics (`SwarmParallelEnv.state`)."""
+        w = self.world
+        b = self.num_worlds
+        return np.concatenate([w.positions_m.reshape(b, -1), w.tx_power_dbm, w.queues_bits.reshape(b, -1) / 8192.0,
+                               w.source_rate_bps / 1e3], axis=1).astype(np.float32)
 
     def neutral_actions(self) -> dict[str, np.ndarray]:
         """Every world's action that changes nothing (`RLParallelEnv.neutral_action`), for one agent."""
@@ -252,7 +268,9 @@ class BatchedRLEnv:
         facts = route_facts(w.next_hop, w.sources, w.destinations)
         self._enc = enc = encode_observations(self.template.statics, rows, self._node_of_row, self._world_of_row,
                                               facts, w.in_range)
-        return {"observation": enc.vector.reshape(b, n, -1), "action_mask": enc.mask.reshape(b, n, *enc.mask.shape[1:])}
+        self._last = {"observation": enc.vector.reshape(b, n, -1),
+                      "action_mask": enc.mask.reshape(b, n, *enc.mask.shape[1:])}
+        return self._last
 
     def _per_agent(self, obs: dict[str, np.ndarray]) -> dict[str, dict[str, np.ndarray]]:
         return {a: {"observation": obs["observation"][:, i], "action_mask": obs["action_mask"][:, i]}

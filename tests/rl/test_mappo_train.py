@@ -181,3 +181,35 @@ def test_the_trainer_cli_trains_from_scratch_and_resumes(capsys, tmp_path):
     summary = json.loads((tmp_path / "cli" / "summary.json").read_text())
     assert summary["timesteps"] == 100 and summary["resumed_from"].endswith("model_50.pt")
     capsys.readouterr()
+
+
+@pytest.mark.parametrize("scenario", ["toy_fdm", "s3"])
+def test_a_batched_rollout_equals_the_copies_rollout(scenario):
+    """The same actor and generator: one batched env of E worlds plays the same episodes as E copies."""
+    import torch
+
+    from controllers.mappo_actor import Actor, ActorShape
+    from experiments.rl.mappo_rollout import collect, collect_batched
+
+    config = MappoConfig.from_dict({**TINY, "scenario": scenario, "num_envs": 3, "out": "unused"})
+    copies = [config.make_env() for _ in range(3)]
+    batched = config.make_batched_env()
+    torch.manual_seed(0)
+    actor = Actor(ActorShape.of(copies[0].layout, hidden=16))
+    seeds = [5, 6, 7]
+    a = collect(copies, seeds, actor, 0.2, torch.Generator().manual_seed(1), "cpu")
+    b = collect_batched(batched, seeds, actor, 0.2, torch.Generator().manual_seed(1), "cpu")
+    for name in ("obs", "state", "cont", "logp", "reward"):
+        np.testing.assert_allclose(getattr(b, name), getattr(a, name), rtol=1e-5, atol=1e-6, err_msg=name)
+    for name in ("mask", "disc"):
+        np.testing.assert_array_equal(getattr(b, name), getattr(a, name), err_msg=name)
+    assert a.obs.shape[0] == config.max_periods + 1
+
+
+def test_batched_training_gives_the_parameters_of_unbatched_training(run, tmp_path):
+    _, _, folder = run
+    _train(tmp_path, "batched", batched=True)
+    want, got = _params(folder / "model.pt"), _params(tmp_path / "batched" / "model.pt")
+    assert want.keys() == got.keys()
+    for key in want:
+        np.testing.assert_allclose(got[key], want[key], rtol=1e-4, atol=1e-6, err_msg=key)
