@@ -3,6 +3,7 @@
     python -m swarm_env.benchmark                 # 8, 32, 128 drones on both backends + radio at 1 000 nodes
     python -m swarm_env.benchmark --sizes 8 --backends pybullet --periods 20
     python -m swarm_env.benchmark --large         # 1 000 drones, all moving, 20 obstacles: this vs before
+    python -m swarm_env.benchmark --batched       # the batched world at B = 1 … 4 096 beside VMAS (bench extra)
 
 ``--large`` times instead one env step of the generated 1 000-drone swarm with every node flying
 (velocity setpoints, kinematic physics) and 20 obstacles, with the exact slab NLOS and, in the same
@@ -217,7 +218,20 @@ def main(argv: Sequence[str] | None = None) -> None:
                         help="instead: the all-moving large swarm with obstacles, exact vs pybullet NLOS")
     parser.add_argument("--large-drones", type=integer(2, note="drones"), default=1000)
     parser.add_argument("--large-obstacles", type=integer(0), default=20)
+    parser.add_argument("--batched", action="store_true",
+                        help="instead: batched-world env steps/s at --batches worlds beside VMAS simple_spread "
+                             "(swarm_env.batched.benchmark)")
+    parser.add_argument("--batches", type=integer(1, note="worlds"), nargs="+", default=[1, 64, 1024, 4096])
+    parser.add_argument("--memory", action="store_true",
+                        help="with --batched: peak RSS of 4 096 worlds of s3 and of one 1 000-drone world")
     args = parser.parse_args(argv)
+    if args.batched:
+        from swarm_env.batched.benchmark import batched_table, memory_lines
+
+        print("\n".join(batched_table(args.batches, args.periods, args.seed)))
+        if args.memory:
+            print("\n".join(memory_lines()))
+        return
     if args.large:
         print("\n".join(run_large(args.large_drones, args.large_obstacles, args.periods, args.seed)))
         return
