@@ -334,15 +334,19 @@ class BatchedWorld:
         received = np.matmul(active_power[:, None, :], state.gain)[:, 0, :]
         goodput, success = self._link_goodput(state, tx_power_w, channel, self.on_air)
         sigma = self.scenario.channel.measurement_noise_db
-        readings = [tuple(measured_reading(v, sigma, self._measure_rngs[k])
-                          for v in (state.gain[k], state.sinr[k], received[k])) for k in chosen]
+        if sigma > 0:  # each world draws its reading errors from its own generator, in the single order
+            readings = [tuple(measured_reading(v, sigma, self._measure_rngs[k])
+                              for v in (state.gain[k], state.sinr[k], received[k])) for k in chosen]
+            measured = tuple(np.stack([r[j] for r in readings]) for j in range(3))
+        elif worlds is None:  # exact readings
+            measured = (state.gain, state.sinr, received)
+        else:
+            measured = tuple(np.asarray(v)[worlds] for v in (state.gain, state.sinr, received))
         if worlds is None:
             self.channel, self.tx_power_w, self.radio_state = channel, tx_power_w, state
             self.received_interference_w, self.link_goodput_bps = received, goodput
             self.collision_success = success
-            self.measured_gain = np.stack([r[0] for r in readings])
-            self.measured_sinr = np.stack([r[1] for r in readings])
-            self.measured_interference_w = np.stack([r[2] for r in readings])
+            self.measured_gain, self.measured_sinr, self.measured_interference_w = measured
             return
         self.channel[worlds], self.tx_power_w[worlds] = channel[worlds], tx_power_w[worlds]
         rs = self.radio_state
@@ -351,8 +355,7 @@ class BatchedWorld:
         self.received_interference_w[worlds] = received[worlds]
         self.link_goodput_bps[worlds] = goodput[worlds]
         self.collision_success[worlds] = success[worlds]
-        for row, k in enumerate(worlds):
-            self.measured_gain[k], self.measured_sinr[k], self.measured_interference_w[k] = readings[row]
+        self.measured_gain[worlds], self.measured_sinr[worlds], self.measured_interference_w[worlds] = measured
         if not self.fdm:
             self._plan = None  # rebuilt at the next step's radio evaluation
 

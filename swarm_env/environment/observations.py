@@ -82,9 +82,38 @@ VIEW_FIELDS = (
 )
 
 
-def _gather_rows(matrix: np.ndarray, slots: np.ndarray) -> np.ndarray:
-    """(..., N, K): matrix[..., i, slots[..., i, k]]."""
-    return np.take_along_axis(matrix, slots, axis=-1)
+class _SlotGather:
+    """Each node's K neighbour slots gathered out of (..., N, N[, ...]) matrices through flat indices
+    (one `np.take` per matrix, several times faster than `take_along_axis` on small rows)."""
+
+    def __init__(self, slots: np.ndarray) -> None:
+        self.shape = slots.shape  # (..., N, K)
+        n, k = slots.shape[-2:]
+        s = slots.reshape(-1, n, k).astype(np.int64)
+        world = np.arange(s.shape[0])[:, None, None]
+        node = np.arange(n)[None, :, None]
+        self.n = n
+        self.out_of = ((world * n + node) * n + s).ravel()  # [.., i, slots[i, k]]: what i sends
+        self.into = ((world * n + s) * n + node).ravel()  # [.., slots[i, k], i]: what i receives
+        self.node = (world * n + s).ravel()  # [.., slots[i, k]]: the neighbour's own row
+
+    def out(self, matrix: np.ndarray) -> np.ndarray:
+        return np.take(np.asarray(matrix).reshape(-1), self.out_of).reshape(self.shape)
+
+    def incoming(self, matrix: np.ndarray) -> np.ndarray:
+        return np.take(np.asarray(matrix).reshape(-1), self.into).reshape(self.shape)
+
+    def rows(self, per_node: np.ndarray) -> np.ndarray:
+        """(..., N, F) per-node rows -> (..., N, K, F), the neighbours' rows."""
+        arr = np.asarray(per_node)
+        return np.take(arr.reshape(-1, arr.shape[-1]), self.node, axis=0).reshape(*self.shape, arr.shape[-1])
+
+    def out_rows(self, tensor: np.ndarray) -> np.ndarray:
+        """(..., N, N, F) -> (..., N, K, F): [.., i, slots[i, k], :]."""
+        arr = np.asarray(tensor)
+        if arr.shape[-1] == 0:  # no message floats
+            return np.zeros((*self.shape, 0), dtype=arr.dtype)
+        return np.take(arr.reshape(-1, arr.shape[-1]), self.out_of, axis=0).reshape(*self.shape, arr.shape[-1])
 
 
 def view_arrays(v: ViewInputs, lay: Layout, bounds_low: np.ndarray, bounds_high: np.ndarray
@@ -96,13 +125,13 @@ def view_arrays(v: ViewInputs, lay: Layout, bounds_low: np.ndarray, bounds_high:
     f32 = np.float32
     lead = np.shape(v.positions_m)[:-2]
     slots = neighbor_slots(v.gain, k)  # (..., N, K)
-    gain_t = np.swapaxes(v.gain, -1, -2)
-    gain_in = _gather_rows(gain_t, slots)  # gain from neighbor to me
-    sinr_in = _gather_rows(np.swapaxes(v.sinr, -1, -2), slots)
-    sinr_out = _gather_rows(v.sinr, slots)
-    in_range = _gather_rows(np.swapaxes(v.in_range, -1, -2), slots)
+    pick = _SlotGather(slots)
+    gain_in = pick.incoming(v.gain)  # gain from neighbor to me
+    sinr_in = pick.incoming(v.sinr)
+    sinr_out = pick.out(v.sinr)
+    in_range = pick.incoming(v.in_range)
     positions = np.asarray(v.positions_m)
-    nb_pos = np.take_along_axis(positions[..., None, :, :], slots[..., None], axis=-2)  # (..., N, K, 3)
+    nb_pos = pick.rows(positions)  # (..., N, K, 3)
     nb_dist = np.linalg.norm(nb_pos - positions[..., :, None, :], axis=-1)
     pos = np.clip(positions, bounds_low, bounds_high)
     nb_pos = np.clip(nb_pos, bounds_low, bounds_high)
@@ -111,9 +140,9 @@ def view_arrays(v: ViewInputs, lay: Layout, bounds_low: np.ndarray, bounds_high:
     nb_dist = np.where(in_range, nb_dist, 0.0)
     vel = np.clip(v.velocities_mps, -MAX_SPEED_OBS_MPS, MAX_SPEED_OBS_MPS)
     sinr_lo, sinr_hi = SINR_DB_RANGE
-    msg_values = np.take_along_axis(np.asarray(v.inbox.values), slots[..., None], axis=-2)  # (..., N, K, M)
-    msg_valid = _gather_rows(np.asarray(v.inbox.valid), slots)
-    msg_age = _gather_rows(np.asarray(v.inbox.age_steps), slots)
+    msg_values = pick.out_rows(v.inbox.values)  # (..., N, K, M)
+    msg_valid = pick.out(v.inbox.valid)
+    msg_age = pick.out(v.inbox.age_steps)
     next_hop_obs = np.where(v.next_hop < 0, n, v.next_hop)  # (..., S, N)
     is_source = (v.sources[:, None] == np.arange(n)[None, :])  # (S, N)
     is_dest = (v.destinations[:, None] == np.arange(n)[None, :])

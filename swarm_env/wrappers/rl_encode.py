@@ -78,6 +78,22 @@ class EncodedObservations:
     slot_sessions: np.ndarray  # (A, S) session index per session slot, -1 empty
 
 
+def _take_rows(arr: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """(A, C) ``arr[a, cols[a, c]]`` through one flat `np.take` (``take_along_axis`` on axis 1)."""
+    arr = np.asarray(arr)
+    flat = (np.arange(arr.shape[0])[:, None] * arr.shape[1] + cols).ravel()
+    return np.take(arr.reshape(-1), flat).reshape(cols.shape)
+
+
+def _blocks(columns: np.ndarray, features: tuple[tuple[str, int], ...]) -> dict[str, np.ndarray]:
+    """Views of ``columns`` (A, width) per named feature, in the layout's order."""
+    out, start = {}, 0
+    for name, width in features:
+        out[name] = columns[:, start:start + width]
+        start += width
+    return out
+
+
 def route_facts(next_hop: np.ndarray, sources: np.ndarray, destinations: np.ndarray
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """What the routing table says about every (session, node), as arrays (..., S, N) (leading axes:
@@ -167,23 +183,32 @@ def encode_observations(st: RLStatics, arrays: Mapping[tuple[str, str], np.ndarr
     sess = np.concatenate([sess, np.full((A, S - sess.shape[1]), -1, dtype=np.int64)], axis=1)
     present_s = sess >= 0
     safe_s = np.where(present_s, sess, 0)
-    rows = np.arange(A)[:, None]
-    slot_hop = np.where(present_s, next_hop_obs[rows, safe_s], st.num_nodes)  # (A, S): N = none
+    slot_hop = np.where(present_s, _take_rows(next_hop_obs, safe_s), st.num_nodes)  # (A, S): N = none
 
     # neighbour slots: current next hops first, then strongest gain; listed strongest first
-    carries = (nb_id[:, :, None] == slot_hop[:, None, :]).any(axis=2)  # (A, Kd)
+    carries = np.zeros(nb_id.shape, dtype=bool)  # (A, Kd): the neighbour is a current next hop
+    for j in range(S):
+        carries |= nb_id == slot_hop[:, j:j + 1]
     order = np.lexsort((np.broadcast_to(np.arange(kd), (A, kd)), -gain_db, (~carries).astype(np.int8)), axis=1)
     chosen = order[:, :min(K, kd)]
-    chosen_gain = np.take_along_axis(gain_db, chosen, axis=1)
-    chosen = np.take_along_axis(chosen, np.lexsort((chosen, -chosen_gain), axis=1), axis=1)
+    chosen_gain = _take_rows(gain_db, chosen)
+    chosen = _take_rows(chosen, np.lexsort((chosen, -chosen_gain), axis=1))
     kc = chosen.shape[1]
 
+    gather = (np.arange(A)[:, None] * kd + chosen).ravel()  # row-major (agent, slot) into (A·Kd, ...)
+
     def pick(arr: np.ndarray) -> np.ndarray:  # (A, Kd, ...) -> (A, kc, ...)
-        sel = chosen.reshape(chosen.shape + (1,) * (arr.ndim - 2))
-        return np.take_along_axis(arr, sel, axis=1)
+        return arr.reshape(A * kd, *arr.shape[2:])[gather].reshape(A, kc, *arr.shape[2:])
+
+    # the vector is written block by block into one float32 array (a float64 value cast once, as a
+    # concatenation cast at the end would), then clipped in place: clipping commutes with the cast
+    vec = np.zeros((A, lay.observation_size), dtype=np.float32)
+    own_end = lay.own_size
+    nb_end = own_end + K * lay.neighbor_size
+    nb_block = vec[:, own_end:nb_end].reshape(A, K, lay.neighbor_size)[:, :kc]
+    sess_block = vec[:, nb_end:].reshape(A, S, lay.session_size)
 
     nodes = pick(nb_id).astype(np.int64)
-    nb_feat = np.zeros((A, K, lay.neighbor_size))
     own_pos = g("L0_motion", "position_m").astype(float)
     in_range_obs = pick(g("L3_network", "neighbor_in_range")).astype(float)
     rel = pick(g("L3_network", "neighbor_position_m")).astype(float) - own_pos[:, None, :]
@@ -194,23 +219,29 @@ def encode_observations(st: RLStatics, arrays: Mapping[tuple[str, str], np.ndarr
     valid = pick(g("messages", "valid")).astype(float)
     age = np.where(valid > 0, np.log1p(np.maximum(pick(g("messages", "age_steps")).astype(float), 0.0)), 0.0)
     next_of = (nodes[:, :, None] == slot_hop[:, None, :]) & present_s[:, None, :]
-    parts = [np.ones((A, kc)), in_range_obs, rel, dist, snr,
+    parts = [1.0, in_range_obs, rel, dist, snr,
              pick(g("L1_physical", "sinr_in_db")).astype(float) / SNR_DB_SCALE,
              pick(g("L1_physical", "sinr_out_db")).astype(float) / SNR_DB_SCALE,
-             valid, age, next_of.astype(float), pick(g("messages", "values")).astype(float)]
-    nb_feat[:, :kc] = np.concatenate([p.reshape(A, kc, -1) for p in parts], axis=2)
+             valid, age, next_of, pick(g("messages", "values"))]
+    column = 0
+    for part, (_, width) in zip(parts, lay.neighbor_features, strict=True):
+        value = part if np.ndim(part) == 0 else np.reshape(part, (A, kc, width))
+        nb_block[:, :, column:column + width] = value
+        column += width
 
     # session slots' features
     def per_session(arr: np.ndarray) -> np.ndarray:  # (A, S_env) -> (A, S), 0 in empty slots
-        return np.where(present_s, np.asarray(arr, dtype=float)[rows, safe_s], 0.0)
+        return np.where(present_s, _take_rows(arr, safe_s).astype(float), 0.0)
 
-    me_chain = np.where(present_s, chain_pos[w_rows, safe_s, idx[:, None]], -1)
-    me_hops = np.where(present_s, hops[w_rows, safe_s, idx[:, None]], np.inf)
+    n = st.num_nodes
+    at_me = ((w_rows * num_sessions + safe_s) * n + idx[:, None]).ravel()  # [world, session, me] in (W, S, N)
+    me_chain = np.where(present_s, np.take(chain_pos.reshape(-1), at_me).reshape(A, S), -1)
+    me_hops = np.where(present_s, np.take(hops.reshape(-1), at_me).reshape(A, S), np.inf)
     has_route = np.isfinite(me_hops)
     hop_match = nb_id[:, None, :] == slot_hop[:, :, None]  # (A, S, Kd)
     sinr_out_all = g("L1_physical", "sinr_out_db").astype(float)
     hop_sinr = np.where(hop_match.any(axis=2),
-                        np.take_along_axis(sinr_out_all, hop_match.argmax(axis=2), axis=1), 0.0) / SNR_DB_SCALE
+                        _take_rows(sinr_out_all, hop_match.argmax(axis=2)), 0.0) / SNR_DB_SCALE
     raw = st.raw_bps
     queue = per_session(g("L4_transport", "queue_bits")) / st.packet_bits
     sess_parts = [
@@ -223,21 +254,22 @@ def encode_observations(st: RLStatics, arrays: Mapping[tuple[str, str], np.ndarr
           for key in ("source_rate_bps", "throughput_bps", "forwarded_bps", "dropped_bps")),
         np.log1p(np.maximum(queue, 0.0)), np.where(present_s, log_rate(st.min_rate_bps[safe_s], raw), 0.0),
     ]
-    sess_feat = np.stack([np.asarray(p, dtype=float) for p in sess_parts], axis=2)
+    for f, part in enumerate(sess_parts):
+        sess_block[:, :, f] = part
 
     # own state
-    role = np.zeros((A, 4))
-    role[np.arange(A), st.role_index[idx]] = 1.0
-    own = np.concatenate([
-        (g("L1_physical", "tx_power_dbm").astype(float) - st.p_max_dbm[idx][:, None]) / POWER_DB_SCALE,
-        (g("L1_physical", "interference_dbm").astype(float) - noise_dbm[:, None]) / SNR_DB_SCALE,
-        (own_pos - st.centre_m) / st.half_extent_m,
-        g("L0_motion", "velocity_mps").astype(float) / st.max_speed_mps,
-        g("L0_motion", "battery_fraction").astype(float), 1.0 - g("L0_motion", "hold").astype(float),
-        role, g("L1_physical", "sub_band").astype(float) / st.num_bands,
-    ], axis=1)
-    vec = np.concatenate([own, nb_feat.reshape(A, -1), sess_feat.reshape(A, -1)], axis=1)
-    vec = np.clip(vec, -OBS_LIMIT, OBS_LIMIT).astype(np.float32)
+    own = _blocks(vec[:, :own_end], lay.own_features)
+    own["tx_power_rel_db"][:] = (g("L1_physical", "tx_power_dbm").astype(float) - st.p_max_dbm[idx][:, None]
+                                 ) / POWER_DB_SCALE
+    own["interference_over_noise_db"][:] = (g("L1_physical", "interference_dbm").astype(float)
+                                            - noise_dbm[:, None]) / SNR_DB_SCALE
+    own["position"][:] = (own_pos - st.centre_m) / st.half_extent_m
+    own["velocity"][:] = g("L0_motion", "velocity_mps").astype(float) / st.max_speed_mps
+    own["battery"][:] = g("L0_motion", "battery_fraction")
+    own["movable"][:] = 1.0 - g("L0_motion", "hold").astype(float)
+    own["role"][np.arange(A), st.role_index[idx]] = 1.0
+    own["sub_band"][:] = g("L1_physical", "sub_band").astype(float) / st.num_bands
+    np.clip(vec, -OBS_LIMIT, OBS_LIMIT, out=vec)
 
     # the next-hop mask
     slot_nodes = np.full((A, K), -1, dtype=np.int64)
@@ -247,8 +279,11 @@ def encode_observations(st: RLStatics, arrays: Mapping[tuple[str, str], np.ndarr
     reason = np.full((A, S, K), ALLOWED, dtype=np.int8)
     if st.next_hop_mask == "global":
         forwards = me_chain >= 0  # (A, S)
-        in_range = in_range_table[w_rows, idx[:, None], safe_n]  # (A, K): the neighbour decodes me at my full power
-        cand_join = join[world[:, None, None], safe_s[:, :, None], safe_n[:, None, :]]  # (A, S, K)
+        # (A, K): the neighbour decodes me at my full power
+        in_range = np.take(in_range_table.reshape(-1), ((w_rows * n + idx[:, None]) * n + safe_n).ravel()
+                           ).reshape(A, K)
+        at_slot = ((world[:, None, None] * num_sessions + safe_s[:, :, None]) * n + safe_n[:, None, :]).ravel()
+        cand_join = np.take(join.reshape(-1), at_slot).reshape(A, S, K)
         reason[cand_join <= me_chain[:, :, None]] = LOOP
     else:  # what the node's own observation tells it (controllers.rl_local.local_mask)
         hop_index = np.where(present_s, per_session(g("L3_network", "hop_index")), -1.0)
