@@ -6,6 +6,7 @@ transmitter's choice depends on the bands already placed, so it does not vectori
 its decisions. Routes change far less often than periods, and worlds of one scenario often hold the
 same table (every world starts on the min-hop routes), so most lookups hit. Each value is the
 single function's own result, so the batched world and the single env agree by construction.
+Worlds holding the same table and requests in one call are looked up once (`np.unique` over rows).
 """
 
 from __future__ import annotations
@@ -50,21 +51,27 @@ class BatchedSubBands:
         if wish is not None and wish.shape != shape[::2]:
             raise field_error("sub_band.shape", wish.shape, f"{shape[::2]} = (worlds, nodes)", ActionError)
         hops = None if hop_index is None else np.asarray(hop_index, dtype=np.int64)
-        out = np.empty((self.num_worlds, n), dtype=np.int64)
-        for k in range(self.num_worlds):
-            key = table[k].tobytes() + (b"" if wish is None else wish[k].tobytes())
-            band = self._cache.get(key)
-            if band is None:
-                self.misses += 1
-                band = scenario_sub_bands(self.scenario, table[k], None if wish is None else wish[k],
-                                          hop_index=None if hops is None else hops[k])
-                band = np.asarray(band, dtype=np.int64)
-                band.setflags(write=False)
-                self._cache[key] = band
-                if len(self._cache) > self.max_entries:
-                    self._cache.popitem(last=False)
-            else:
-                self.hits += 1
-                self._cache.move_to_end(key)
-            out[k] = band
-        return out
+        # worlds with the same routes and requests share a plan: look each distinct one up once
+        rows = table.reshape(self.num_worlds, -1)
+        if wish is not None:
+            rows = np.concatenate([rows, wish], axis=1)
+        distinct, first, inverse = np.unique(rows, axis=0, return_index=True, return_inverse=True)
+        bands = np.empty((distinct.shape[0], n), dtype=np.int64)
+        for u, k in enumerate(first):
+            bands[u] = self._plan(table[k], None if wish is None else wish[k], None if hops is None else hops[k])
+        return bands[inverse.reshape(-1)]
+
+    def _plan(self, table: np.ndarray, wish: np.ndarray | None, hops: np.ndarray | None) -> np.ndarray:
+        key = table.tobytes() + (b"" if wish is None else wish.tobytes())
+        band = self._cache.get(key)
+        if band is None:
+            self.misses += 1
+            band = np.asarray(scenario_sub_bands(self.scenario, table, wish, hop_index=hops), dtype=np.int64)
+            band.setflags(write=False)
+            self._cache[key] = band
+            if len(self._cache) > self.max_entries:
+                self._cache.popitem(last=False)
+        else:
+            self.hits += 1
+            self._cache.move_to_end(key)
+        return band

@@ -93,10 +93,11 @@ class BatchedMessageChannel:
         self._step += 1
         while self._in_flight and self._advances - self._in_flight[0][0] >= self.delay_steps:
             _, sent_step, messages, delivered = self._in_flight.popleft()
-            worlds, senders, receivers = np.nonzero(delivered)
-            self._values[worlds, receivers, senders] = messages[worlds, senders]
-            self._valid[worlds, receivers, senders] = True
-            self._sent_step[worlds, receivers, senders] = sent_step[worlds]
+            heard = np.swapaxes(delivered, 1, 2)  # [world, receiver, sender]
+            # a dense masked copy: every (receiver, sender) slot that heard this broadcast takes it
+            np.copyto(self._values, messages[:, None, :, :], where=heard[..., None])
+            self._valid |= heard
+            np.copyto(self._sent_step, sent_step[:, None, None], where=heard)
         return self.inbox()
 
     def inbox(self) -> BatchedInbox:
