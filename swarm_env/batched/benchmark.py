@@ -144,6 +144,15 @@ def gpu_line() -> str:
 
 
 def peak_rss_mib() -> float:
+    """This process's own peak RSS: ``VmHWM`` where Linux reports it (``ru_maxrss`` carries a forked
+    parent's peak across ``exec``), else ``ru_maxrss``."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return float(line.split()[1]) / 1024.0
+    except OSError:
+        pass
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 

@@ -6,7 +6,6 @@ transmitter's choice depends on the bands already placed, so it does not vectori
 its decisions. Routes change far less often than periods, and worlds of one scenario often hold the
 same table (every world starts on the min-hop routes), so most lookups hit. Each value is the
 single function's own result, so the batched world and the single env agree by construction.
-Worlds holding the same table and requests in one call are looked up once (`np.unique` over rows).
 """
 
 from __future__ import annotations
@@ -51,15 +50,10 @@ class BatchedSubBands:
         if wish is not None and wish.shape != shape[::2]:
             raise field_error("sub_band.shape", wish.shape, f"{shape[::2]} = (worlds, nodes)", ActionError)
         hops = None if hop_index is None else np.asarray(hop_index, dtype=np.int64)
-        # worlds with the same routes and requests share a plan: look each distinct one up once
-        rows = table.reshape(self.num_worlds, -1)
-        if wish is not None:
-            rows = np.concatenate([rows, wish], axis=1)
-        distinct, first, inverse = np.unique(rows, axis=0, return_index=True, return_inverse=True)
-        bands = np.empty((distinct.shape[0], n), dtype=np.int64)
-        for u, k in enumerate(first):
-            bands[u] = self._plan(table[k], None if wish is None else wish[k], None if hops is None else hops[k])
-        return bands[inverse.reshape(-1)]
+        out = np.empty((self.num_worlds, n), dtype=np.int64)
+        for k in range(self.num_worlds):
+            out[k] = self._plan(table[k], None if wish is None else wish[k], None if hops is None else hops[k])
+        return out
 
     def _plan(self, table: np.ndarray, wish: np.ndarray | None, hops: np.ndarray | None) -> np.ndarray:
         key = table.tobytes() + (b"" if wish is None else wish.tobytes())
