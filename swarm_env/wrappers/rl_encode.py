@@ -186,13 +186,16 @@ def encode_observations(st: RLStatics, arrays: Mapping[tuple[str, str], np.ndarr
     slot_hop = np.where(present_s, _take_rows(next_hop_obs, safe_s), st.num_nodes)  # (A, S): N = none
 
     # neighbour slots: current next hops first, then strongest gain; listed strongest first
-    carries = np.zeros(nb_id.shape, dtype=bool)  # (A, Kd): the neighbour is a current next hop
-    for j in range(S):
-        carries |= nb_id == slot_hop[:, j:j + 1]
-    order = np.lexsort((np.broadcast_to(np.arange(kd), (A, kd)), -gain_db, (~carries).astype(np.int8)), axis=1)
-    chosen = order[:, :min(K, kd)]
-    chosen_gain = _take_rows(gain_db, chosen)
-    chosen = _take_rows(chosen, np.lexsort((chosen, -chosen_gain), axis=1))
+    if kd <= K:  # every neighbour gets a slot: only the listing order (gain, then table position) matters
+        chosen = np.lexsort((np.broadcast_to(np.arange(kd), (A, kd)), -gain_db), axis=1)
+    else:
+        carries = np.zeros(nb_id.shape, dtype=bool)  # (A, Kd): the neighbour is a current next hop
+        for j in range(S):
+            carries |= nb_id == slot_hop[:, j:j + 1]
+        order = np.lexsort((np.broadcast_to(np.arange(kd), (A, kd)), -gain_db, (~carries).astype(np.int8)), axis=1)
+        chosen = order[:, :K]
+        chosen_gain = _take_rows(gain_db, chosen)
+        chosen = _take_rows(chosen, np.lexsort((chosen, -chosen_gain), axis=1))
     kc = chosen.shape[1]
 
     gather = (np.arange(A)[:, None] * kd + chosen).ravel()  # row-major (agent, slot) into (A·Kd, ...)
