@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import resource
+import sys
 import time
 from collections.abc import Sequence
 
@@ -224,13 +225,23 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--batches", type=integer(1, note="worlds"), nargs="+", default=[1, 64, 1024, 4096])
     parser.add_argument("--memory", action="store_true",
                         help="with --batched: peak RSS of 4 096 worlds of s3 and of one 1 000-drone world")
+    parser.add_argument("--doc", help="with --batched: also write the output into this Markdown file's "
+                                      "'batched-benchmark' generated block (docs/batched.md)")
     args = parser.parse_args(argv)
     if args.batched:
         from swarm_env.batched.benchmark import batched_table, memory_lines
 
-        print("\n".join(batched_table(args.batches, args.periods, args.seed)))
+        lines = batched_table(args.batches, args.periods, args.seed)
         if args.memory:
-            print("\n".join(memory_lines()))
+            lines += memory_lines()
+        print("\n".join(lines))
+        if args.doc:
+            from pathlib import Path
+
+            from experiments.doc_blocks import replace_block
+
+            command = "python -m swarm_env.benchmark " + " ".join(argv if argv is not None else sys.argv[1:])
+            replace_block(Path(args.doc), "batched-benchmark", "\n".join(["```text", f"$ {command}", *lines, "```"]))
         return
     if args.large:
         print("\n".join(run_large(args.large_drones, args.large_obstacles, args.periods, args.seed)))
