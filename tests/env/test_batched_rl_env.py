@@ -123,3 +123,37 @@ def test_bad_input_is_named():
         env.step({a: v for a, v in actions.items() if a != "S2"})
     with pytest.raises(ScenarioError, match="world"):
         env.fail_node(5, "R1")
+
+
+def test_a_masked_out_next_hop_raises_naming_world_agent_and_slot_when_asked():
+    env = swarm_env.batched_env("s3", num_worlds=2, mask_violation="raise")
+    obs, _ = env.reset(seed=0)
+    actions = {a: env.neutral_actions() for a in env.possible_agents}
+    # the destination D1 forwards nothing: any next-hop choice in its first session slot is ruled out
+    mask = obs["D1"]["action_mask"][1, 0]
+    ruled_out = int(np.flatnonzero(mask[:-1] == 0)[0])
+    actions["D1"]["discrete"][1, 0] = ruled_out
+    with pytest.raises(ActionError, match=r"actions\['D1'\]\.discrete\[world 1, 0\].*ruled out|forward"):
+        env.step(actions)
+
+
+def test_out_of_bounds_continuous_raises_when_asked_and_is_clipped_by_default():
+    strict = swarm_env.batched_env("s3", num_worlds=2, action_out_of_bounds="raise")
+    strict.reset(seed=0)
+    actions = {a: strict.neutral_actions() for a in strict.possible_agents}
+    actions["R1"]["continuous"][0, 0] = 1.5
+    with pytest.raises(ActionError, match=r"power_step"):
+        strict.step(actions)
+    loose = swarm_env.batched_env("s3", num_worlds=2)
+    loose.reset(seed=0)
+    clipped = {a: loose.neutral_actions() for a in loose.possible_agents}
+    clipped["R1"]["continuous"][0, 0] = -1.5  # clipped to -1: one power step down
+    loose.step(clipped)
+    single = swarm_env.rl_env("s3")
+    single.reset(seed=0)
+    one = {a: single.neutral_action(a) for a in single.possible_agents}
+    one["R1"]["continuous"][0] = -1.0
+    single.step(one)
+    r1 = loose.possible_agents.index("R1")
+    assert loose.snapshot(0).tx_power_w[r1] == pytest.approx(single.snapshot().tx_power_w[r1], rel=1e-12)
+    assert loose.snapshot(0).tx_power_w[r1] < loose.snapshot(1).tx_power_w[r1]  # world 1 kept full power
