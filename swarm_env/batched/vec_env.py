@@ -35,6 +35,7 @@ except ImportError as exc:  # pragma: no cover - the rl extra installs it
                       "`pip install -e .[rl]`") from exc
 
 from swarm_env.batched.rl_env import BatchedRLEnv
+from swarm_env.errors import ActionError, field_error
 
 
 def discrete_from_bins(values: np.ndarray, nvec: np.ndarray) -> np.ndarray:
@@ -69,7 +70,12 @@ class BatchedVecEnv(VecEnv):
         return self._obs["observation"].reshape(self.num_envs, -1)
 
     def step_async(self, actions: np.ndarray) -> None:
-        self._actions = np.asarray(actions, dtype=float).reshape(self.num_worlds, self.num_agents, -1)
+        arr = np.asarray(actions, dtype=float)
+        want = (self.num_envs, self._cont_size + self._nvec.size)
+        if arr.shape != want:
+            raise field_error("actions.shape", arr.shape, f"{want}: one Box action per (world, agent) sub-env",
+                              ActionError)
+        self._actions = arr.reshape(self.num_worlds, self.num_agents, -1)
 
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
         if self._actions is None:

@@ -91,3 +91,12 @@ def test_gymnasium_vector_env_same_step_autoreset():
     for k in range(worlds):
         for i, a in enumerate(singles[k].possible_agents):
             np.testing.assert_allclose(obs["observation"][k * n + i], again[k][a]["observation"], rtol=1e-6, atol=1e-7)
+
+
+def test_a_wrong_action_shape_is_named():
+    from swarm_env.errors import ActionError
+
+    venv = BatchedVecEnv(swarm_env.batched_env("toy_fdm", num_worlds=2))
+    venv.reset()
+    with pytest.raises(ActionError, match=r"actions\.shape: got \(3, 2\)"):
+        venv.step_async(np.zeros((3, 2)))
