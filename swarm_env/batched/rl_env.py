@@ -147,7 +147,7 @@ class BatchedRLEnv:
         self.episode_return[:] = 0.0
         self._has_reset = True
         obs = self._observe()
-        return self._per_agent(obs), self._infos(np.zeros(self.num_worlds, dtype=bool), None)
+        return self._per_agent(obs), self._infos(np.zeros(self.num_worlds, dtype=bool), None, self._step_figures())
 
     def step(self, actions: Mapping[str, Mapping[str, Any]]) -> tuple[dict, dict, dict, dict, dict]:
         """One control period in every world; ``actions[agent]`` = ``{"continuous": (B, C), "discrete":
@@ -204,6 +204,7 @@ class BatchedRLEnv:
         done = w.step_count >= self.max_periods
         truncated = np.broadcast_to(done[:, None], self.alive.shape).copy()
         obs = self._observe()
+        measured = self._step_figures()  # this period's figures, before any world starts again
         final = final_state = None
         if done.any():
             final_state = self.state()
@@ -216,7 +217,7 @@ class BatchedRLEnv:
             w.reset_worlds(worlds, seeds)
             self.alive[worlds] = True
             obs = self._observe()
-        infos = self._infos(done, final)
+        infos = self._infos(done, final, measured)
         infos["final_state"] = final_state
         self.episode_return[done] = 0.0
         return obs, rewards, terminated, truncated, infos
@@ -295,13 +296,16 @@ class BatchedRLEnv:
             rewards += np.where(members, (per_session[:, s] / members.sum(axis=1))[:, None], 0.0)
         return rewards
 
-    def _infos(self, done: np.ndarray, final: dict | None) -> dict[str, Any]:
+    def _step_figures(self) -> dict[str, np.ndarray]:
         w = self.world
-        return {
-            "alive": self.alive.copy(), "episode_done": done, "final_observation": final,
-            "episode_return": self.episode_return.copy(), "session_throughput_bps": w.throughput_bps.copy(),
-            "session_active": w.session_active.copy(), "step": w.step_count.copy(),
-        }
+        return {"session_throughput_bps": w.throughput_bps.copy(), "session_active": w.session_active.copy(),
+                "step": w.step_count.copy()}
+
+    def _infos(self, done: np.ndarray, final: dict | None, measured: dict[str, np.ndarray]) -> dict[str, Any]:
+        """World-level figures of the period just stepped (for a world that has started again, of the
+        period that ended its episode) and which agents are alive in the returned observations."""
+        return {"alive": self.alive.copy(), "episode_done": done, "final_observation": final,
+                "episode_return": self.episode_return.copy(), **measured}
 
 
 def batched_env(scenario: str | Scenario = "s1", num_worlds: int = 1, backend: str = "numpy", device: Any = None,

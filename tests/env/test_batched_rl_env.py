@@ -59,6 +59,8 @@ def _run(name, worlds, periods, *, fail=None, **options):
             for a in rew:
                 assert b_rew[a][k] == pytest.approx(rew[a], rel=1e-9, abs=1e-12), (period, k, a)
                 assert bool(b_term[a][k]) == term[a] and bool(b_trunc[a][k]) == trunc[a], (period, k, a)
+            np.testing.assert_allclose(infos["session_throughput_bps"][k], single.snapshot().session_throughput_bps,
+                                       rtol=1e-9, atol=1e-9, err_msg=f"period {period} world {k} throughput")
             if not single.agents:  # the episode ended: the batched world has already started the next one
                 assert infos["episode_done"][k]
                 _compare_obs(infos["final_observation"], obs, k, f"{name} final world {k}")

@@ -81,3 +81,12 @@ def test_bad_options_end_in_one_usage_line(capsys, monkeypatch, name, args, line
         runpy.run_path(str(EXAMPLES / name), run_name="__main__")
     assert exc.value.code == 2
     assert capsys.readouterr().err.splitlines()[-1].startswith(f"{name}: error: {line}")
+
+
+def test_batched_worlds(tmp_path):
+    text = run_example("batched_worlds.py", "--scenario", "toy_fdm", "--worlds", "8", "--periods", "3",
+                       tmp_path=tmp_path)
+    assert len(re.findall(r"^period +\d+: mean network throughput over 8 worlds +[\d.]+ kbit/s$", text, re.M)) == 3
+    assert re.search(r"8 worlds of toy_fdm: \d+ env steps/s", text)
+    diff = float(re.search(r"largest observation difference ([\d.e+-]+)", text).group(1))
+    assert diff < 1e-5
