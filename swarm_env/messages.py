@@ -24,6 +24,47 @@ class Inbox:
     valid: np.ndarray  # (N_receivers, N_senders) bool
     age_steps: np.ndarray  # (N_receivers, N_senders) int; steps since it was sent, -1 where invalid
 
+    def gather_rows(self, pairs: np.ndarray) -> np.ndarray:
+        """(len(pairs), size): the messages of the flat (receiver · N + sender) pairs (leading axes of
+        ``values`` flattened first, as `np.ravel` orders them)."""
+        size = self.values.shape[-1]
+        return np.take(self.values.reshape(-1, size), pairs, axis=0)
+
+
+@dataclass(frozen=True)
+class CompactInbox:
+    """`Inbox` without its dense (N, N, size) array: each receiver's newest message from each sender is
+    one of the few broadcasts still held, ``broadcasts[k]`` sent at step ``broadcast_steps[k]``.
+
+    Why: every sender broadcasts one message a step, so a receiver's newest copy from sender i is
+    sender i's broadcast of the step it was sent; storing the broadcasts instead of the N² copies keeps
+    a 1 000-drone swarm with 1 633-float messages at a few MB instead of 6.5 GB. ``values`` builds the
+    dense array on demand (tests, logging); `gather_rows` reads only the pairs asked for."""
+
+    broadcast_steps: np.ndarray  # (H,) the steps of the broadcasts still held, ascending
+    broadcasts: np.ndarray  # (H, N_senders, size) float32
+    sent_step: np.ndarray  # (N_receivers, N_senders) the step of each held copy, -1 none
+    valid: np.ndarray  # (N_receivers, N_senders) bool
+    age_steps: np.ndarray  # (N_receivers, N_senders) int, -1 where invalid
+
+    def gather_rows(self, pairs: np.ndarray) -> np.ndarray:
+        pairs = np.asarray(pairs, dtype=np.int64).ravel()
+        n_senders = self.valid.shape[1]
+        senders = pairs % n_senders
+        steps = np.where(self.valid.ravel()[pairs], self.sent_step.ravel()[pairs], -1)
+        out = np.zeros((pairs.size, self.broadcasts.shape[-1]), dtype=np.float32)
+        for h, step in enumerate(self.broadcast_steps):
+            rows = np.flatnonzero(steps == step)
+            if rows.size:
+                out[rows] = self.broadcasts[h, senders[rows]]
+        return out
+
+    @property
+    def values(self) -> np.ndarray:
+        """(N_receivers, N_senders, size) float32, zeros where nothing valid is held."""
+        n_r, n_s = self.valid.shape
+        return self.gather_rows(np.arange(n_r * n_s)).reshape(n_r, n_s, -1)
+
 
 class MessageChannel:
     """Broadcast messages to neighbors with seeded loss and a fixed delay."""
@@ -54,7 +95,7 @@ class MessageChannel:
         n = self.num_nodes
         self._rng = rng
         self._in_flight: deque[tuple[int, np.ndarray, np.ndarray]] = deque()
-        self._values = np.zeros((n, n, self.size), dtype=np.float32)
+        self._broadcasts: dict[int, np.ndarray] = {}  # sent step -> every sender's message, while a copy is held
         self._valid = np.zeros((n, n), dtype=bool)
         self._sent_step = np.full((n, n), -1, dtype=np.int64)
         self._step = 0
@@ -74,14 +115,26 @@ class MessageChannel:
         self._step += 1
         while self._in_flight and self._step - self._in_flight[0][0] >= self.delay_steps:
             sent_step, messages, delivered = self._in_flight.popleft()
-            senders, receivers = np.nonzero(delivered)
-            self._values[receivers, senders] = messages[senders]
-            self._valid[receivers, senders] = True
-            self._sent_step[receivers, senders] = sent_step
+            heard = delivered.T  # [receiver, sender]
+            self._valid |= heard
+            self._sent_step[heard] = sent_step
+            self._broadcasts[sent_step] = messages
+        held = set(np.unique(self._sent_step[self._valid]).tolist())
+        for step in [s for s in self._broadcasts if s not in held]:
+            del self._broadcasts[step]
         return self.inbox()
 
-    def inbox(self) -> Inbox:
-        return Inbox(*inbox_arrays(self._values, self._valid, self._sent_step, self._step, self.max_age_steps))
+    def inbox(self) -> CompactInbox:
+        age = np.where(self._valid, self._step - self._sent_step, -1)
+        valid = self._valid.copy()
+        if self.max_age_steps is not None:
+            valid &= age <= self.max_age_steps
+            age = np.where(valid, age, -1)
+        steps = np.array(sorted(self._broadcasts), dtype=np.int64)
+        held = (np.stack([self._broadcasts[int(t)] for t in steps]) if steps.size
+                else np.zeros((0, self.num_nodes, self.size), dtype=np.float32))
+        return CompactInbox(broadcast_steps=steps, broadcasts=held, sent_step=self._sent_step.copy(), valid=valid,
+                            age_steps=age)
 
 
 def inbox_arrays(values: np.ndarray, valid: np.ndarray, sent_step: np.ndarray, step: int | np.ndarray,

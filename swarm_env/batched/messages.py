@@ -30,6 +30,10 @@ class BatchedInbox:
     def world(self, k: int) -> Inbox:
         return Inbox(values=self.values[k], valid=self.valid[k], age_steps=self.age_steps[k])
 
+    def gather_rows(self, pairs: np.ndarray) -> np.ndarray:
+        """(len(pairs), size) the messages of flat (world, receiver, sender) pairs (`Inbox.gather_rows`)."""
+        return np.take(self.values.reshape(-1, self.values.shape[-1]), pairs, axis=0)
+
 
 class BatchedMessageChannel:
     """B message channels stepped together; see the module docstring."""

@@ -7,11 +7,12 @@ its own queues and routes, and the messages it received. Nothing else of other n
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from swarm_env.environment.spaces import DB_FLOOR, MAX_SPEED_OBS_MPS, SINR_DB_RANGE, Layout
-from swarm_env.messages import Inbox
+from swarm_env.messages import CompactInbox, Inbox
 
 ROLE_ORDER = ("source", "relay", "destination", "ground")
 
@@ -42,7 +43,7 @@ class ViewInputs:
     throughput_bps: np.ndarray  # (S,)
     forwarded_bps: np.ndarray  # (S,N)
     dropped_bps: np.ndarray  # (S,N)
-    inbox: Inbox
+    inbox: Inbox | CompactInbox
 
 
 def _db(x: np.ndarray, floor: float = DB_FLOOR) -> np.ndarray:
@@ -108,12 +109,10 @@ class _SlotGather:
         arr = np.asarray(per_node)
         return np.take(arr.reshape(-1, arr.shape[-1]), self.node, axis=0).reshape(*self.shape, arr.shape[-1])
 
-    def out_rows(self, tensor: np.ndarray) -> np.ndarray:
-        """(..., N, N, F) -> (..., N, K, F): [.., i, slots[i, k], :]."""
-        arr = np.asarray(tensor)
-        if arr.shape[-1] == 0:  # no message floats
-            return np.zeros((*self.shape, 0), dtype=arr.dtype)
-        return np.take(arr.reshape(-1, arr.shape[-1]), self.out_of, axis=0).reshape(*self.shape, arr.shape[-1])
+    def messages(self, inbox: Any) -> np.ndarray:
+        """(..., N, K, M): the newest message each node holds from each neighbour slot, [.., i, slots[i, k]]."""
+        rows = inbox.gather_rows(self.out_of)
+        return rows.reshape(*self.shape, rows.shape[-1])
 
 
 def view_arrays(v: ViewInputs, lay: Layout, bounds_low: np.ndarray, bounds_high: np.ndarray
@@ -140,7 +139,7 @@ def view_arrays(v: ViewInputs, lay: Layout, bounds_low: np.ndarray, bounds_high:
     nb_dist = np.where(in_range, nb_dist, 0.0)
     vel = np.clip(v.velocities_mps, -MAX_SPEED_OBS_MPS, MAX_SPEED_OBS_MPS)
     sinr_lo, sinr_hi = SINR_DB_RANGE
-    msg_values = pick.out_rows(v.inbox.values)  # (..., N, K, M)
+    msg_values = pick.messages(v.inbox)  # (..., N, K, M)
     msg_valid = pick.out(v.inbox.valid)
     msg_age = pick.out(v.inbox.age_steps)
     next_hop_obs = np.where(v.next_hop < 0, n, v.next_hop)  # (..., S, N)

@@ -70,3 +70,49 @@ def test_bad_parameters_name_the_field():
         MessageChannel(3, 2, loss_prob=1.5)
     with pytest.raises(ScenarioError, match="message_delay_steps"):
         MessageChannel(3, 2, delay_steps=0)
+
+
+def test_the_compact_inbox_equals_a_dense_reference_and_holds_few_broadcasts():
+    """The channel stores broadcasts, not N² copies: its inbox equals a plain dense simulation of the
+    documented rule (newest copy per sender, seeded loss, delay 2, ageing out), and holds at most one
+    broadcast per step still referenced."""
+    n, m, loss, delay, max_age = 9, 4, 0.6, 2, 5
+    ch = MessageChannel(n, m, loss_prob=loss, delay_steps=delay, max_age_steps=max_age)
+    ch.reset(np.random.default_rng(3))
+    draws = np.random.default_rng(3)  # the same stream the channel draws its losses from
+    data = np.random.default_rng(8)
+    values = np.zeros((n, n, m), dtype=np.float32)
+    sent = np.full((n, n), -1)
+    pending = []
+    for step in range(30):
+        msgs = data.normal(size=(n, m)).astype(np.float32)
+        reach = data.random((n, n)) < 0.7
+        ch.send(msgs, reach)
+        kept = reach & ~np.eye(n, dtype=bool) & (draws.random((n, n)) >= loss)
+        pending.append((step, msgs, kept))
+        box = ch.advance()
+        while pending and step + 1 - pending[0][0] >= delay:
+            at, old, heard = pending.pop(0)
+            for i, k in zip(*np.nonzero(heard), strict=True):
+                values[k, i], sent[k, i] = old[i], at
+        age = np.where(sent >= 0, step + 1 - sent, -1)
+        valid = (sent >= 0) & (age <= max_age)
+        np.testing.assert_array_equal(box.valid, valid)
+        np.testing.assert_array_equal(box.age_steps, np.where(valid, age, -1))
+        np.testing.assert_array_equal(box.values, np.where(valid[..., None], values, 0.0))
+        assert len(box.broadcast_steps) <= len(set(sent[sent >= 0].tolist()))
+
+
+def test_a_thousand_node_inbox_with_long_messages_stays_small():
+    n, m = 1000, 1633
+    ch = MessageChannel(n, m)
+    ch.reset(np.random.default_rng(0))
+    reach = np.zeros((n, n), dtype=bool)
+    idx = np.arange(n)
+    reach[idx, (idx + 1) % n] = reach[(idx + 1) % n, idx] = True
+    for step in range(3):
+        ch.send(np.full((n, m), step, dtype=np.float32), reach)
+        box = ch.advance()
+    assert box.broadcasts.nbytes <= n * m * 4  # one broadcast held, not N² copies (6.5 GB)
+    rows = box.gather_rows(np.array([1 * n + 0, 1 * n + 2, 1 * n + 5]))
+    assert rows[0, 0] == 2.0 and rows[1, 0] == 2.0 and not rows[2].any()
