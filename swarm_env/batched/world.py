@@ -49,6 +49,7 @@ from swarm_env.environment.world import (
     AIRTIME_FIXED_POINT_PASSES,
     AIRTIME_TOLERANCE,
     FLOW_SUBSTEPS,
+    ScenarioFacts,
     jittered_start_positions,
     measured_reading,
     motion_setpoints,
@@ -58,7 +59,6 @@ from swarm_env.errors import ScenarioError, SwarmEnvError, field_error
 from swarm_env.messages import Inbox
 from swarm_env.network import AimdParams, min_hop_routes, trace_path
 from swarm_env.network.mac import backoff_cap
-from swarm_env.radio.noise import noise_w as effective_noise_w
 from swarm_env.radio.range import in_radio_range
 from swarm_env.scenario import Scenario
 from swarm_env.units import dbm_to_w
@@ -87,7 +87,7 @@ def seeds_for_worlds(seed: int | Sequence[int | None] | None, num_worlds: int) -
     return [None if s is None else int(s) for s in seeds]
 
 
-class BatchedWorld:
+class BatchedWorld(ScenarioFacts):
     """B `SwarmWorld`s of one scenario stepped together (see the module docstring)."""
 
     def __init__(self, scenario: Scenario, config: EnvConfig, num_worlds: int) -> None:
@@ -100,22 +100,10 @@ class BatchedWorld:
         if abs(steps - round(steps)) > 1e-9:
             raise field_error("physics_hz", hz, f"a rate giving a whole number of physics steps per control period "
                               f"({scenario.control_period_s} s) in the batched world", ScenarioError)
-        self.scenario = sc = scenario
-        self.config = config
-        self.n = n = sc.num_nodes
-        self.num_sessions = len(sc.sessions)
-        self.sources, self.destinations = sc.session_endpoints()
-        self.p_min_dbm, self.p_max_dbm = sc.power_limits_dbm()
-        self.p_max_w = dbm_to_w(self.p_max_dbm)
-        self.roles = tuple(nd.role for nd in sc.nodes)
-        self.fixed = np.array([not nd.movable for nd in sc.nodes], dtype=bool)
-        self.static = np.array([nd.static for nd in sc.nodes], dtype=bool)
-        self.min_rate_bps = np.array([s.min_rate_bps for s in sc.sessions], dtype=float)
-        self.max_rate_bps = np.array([s.max_rate_bps for s in sc.sessions], dtype=float)
+        super().__init__(scenario, config)
+        sc, n = scenario, scenario.num_nodes
         self.session_start_s = np.array([s.start_s for s in sc.sessions], dtype=float)
         self.session_stop_s = np.array([math.inf if s.stop_s is None else s.stop_s for s in sc.sessions], dtype=float)
-        self.noise_w = float(effective_noise_w(sc.channel))
-        self.fdm = sc.channel.mac == "fdm"
         self.flight = BatchedKinematicFlight(world_flight_config(sc, hz), b)
         self.radio = BatchedRadioModel(sc.channel, *sc.obstacle_arrays(), num_worlds=b)
         self.messages = BatchedMessageChannel(b, n, config.message_size, config.message_loss,

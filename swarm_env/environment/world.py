@@ -134,13 +134,13 @@ def motion_setpoints(motion_mode: np.ndarray, position_m: np.ndarray, velocity_m
     return mode, flight_mode, value
 
 
-class SwarmWorld:
-    """The true state of the swarm and the rules that advance it (no Gym/PettingZoo API here)."""
+class ScenarioFacts:
+    """The fixed facts of a scenario a world reads every step (shared by `SwarmWorld` and the
+    batched world): sizes, session ends, power and rate limits, roles, which nodes may move."""
 
     def __init__(self, scenario: Scenario, config: EnvConfig) -> None:
-        self.scenario = scenario
+        self.scenario = sc = scenario
         self.config = config
-        sc = scenario
         self.n = sc.num_nodes
         self.num_sessions = len(sc.sessions)
         self.sources, self.destinations = sc.session_endpoints()
@@ -152,11 +152,19 @@ class SwarmWorld:
         self.min_rate_bps = np.array([s.min_rate_bps for s in sc.sessions], dtype=float)
         self.max_rate_bps = np.array([s.max_rate_bps for s in sc.sessions], dtype=float)
         self.noise_w = float(effective_noise_w(sc.channel))
+        self.fdm = sc.channel.mac == "fdm"
+
+
+class SwarmWorld(ScenarioFacts):
+    """The true state of the swarm and the rules that advance it (no Gym/PettingZoo API here)."""
+
+    def __init__(self, scenario: Scenario, config: EnvConfig) -> None:
+        super().__init__(scenario, config)
+        sc = scenario
         self.flight = make_flight_backend(config.physics, world_flight_config(sc, config.resolved_physics_hz))
         mins, maxs, loss = sc.obstacle_arrays()
         self.radio = RadioModel(sc.channel, mins, maxs, loss)
         self.messages = MessageChannel(self.n, config.message_size, config.message_loss, config.message_delay_steps)
-        self.fdm = sc.channel.mac == "fdm"
         self.aimd = AimdParams(
             increase_bps=sc.network.aimd_increase_bps, decrease_factor=sc.network.aimd_decrease_factor,
             min_rate_bps=tuple(self.min_rate_bps), max_rate_bps=tuple(self.max_rate_bps),
