@@ -11,7 +11,7 @@ from pettingzoo import ParallelEnv
 
 from swarm_env.environment.actions import MOTION_HOVER, gather_commands, stacked_box_bounds
 from swarm_env.environment.config import EnvConfig
-from swarm_env.environment.observations import build_views
+from swarm_env.environment.observations import build_views, view_arrays
 from swarm_env.environment.render import draw, render_rgb
 from swarm_env.environment.rewards import split_rewards
 from swarm_env.environment.snapshot import Snapshot
@@ -79,6 +79,15 @@ class SwarmParallelEnv(ParallelEnv):
             raise RuntimeError("step() called before reset()")
         if not self.agents:
             return {}, {}, {}, {}, {}
+        stepped, rewards, terminations, truncations, infos = self.advance(actions)
+        obs = self._observations(stepped)
+        if self.render_mode == "human":
+            self.render()
+        return obs, rewards, terminations, truncations, infos
+
+    def advance(self, actions: dict[str, Any]) -> tuple[list[str], dict, dict, dict, dict]:
+        """`step` without building the observations: (the agents that stepped, rewards, terminations,
+        truncations, infos). For views that cut their own observations from the world (the RL view)."""
         world = self._world
         failed_now = [a for a in self.agents if world.failed[self._index[a]]]
         failed_set = set(failed_now)
@@ -95,16 +104,14 @@ class SwarmParallelEnv(ParallelEnv):
             self.config.objective, self.config.reward_split, world.throughput_bps, world.session_active,
             world.min_rate_bps, world.tx_power_w, world.on_air > 0, world.p_max_w, self._reward_members(),
         )
-        obs = self._observations()
+        stepped = list(self.agents)
         rewards = {a: float(rewards_arr[self._index[a]]) for a in self.agents}
         truncated = world.step_count >= self.max_periods
         terminations = {a: a in failed_set for a in self.agents}
         truncations = dict.fromkeys(self.agents, truncated)
         infos = {a: ({"failed": True} if a in failed_set else {}) for a in self.agents}
         self.agents = [] if truncated else [a for a in self.agents if a not in failed_set]
-        if self.render_mode == "human":
-            self.render()
-        return obs, rewards, terminations, truncations, infos
+        return stepped, rewards, terminations, truncations, infos
 
     def fail_node(self, agent: str) -> None:
         """Knock a node out from the next step on: its radio goes silent, it forwards and relays
@@ -185,6 +192,10 @@ class SwarmParallelEnv(ParallelEnv):
         paths = self._world.paths()
         return [path if path else (int(self._world.sources[s]),) for s, path in enumerate(paths)]
 
-    def _observations(self) -> dict[str, dict]:
+    def _observations(self, agents: list[str] | None = None) -> dict[str, dict]:
         views = build_views(self._world.view_inputs(), self.layout, *self._obs_bounds)
-        return {a: views[self._index[a]] for a in self.agents}
+        return {a: views[self._index[a]] for a in (self.agents if agents is None else agents)}
+
+    def view_arrays(self) -> dict[tuple[str, str], np.ndarray]:
+        """Every node's observation fields as (N, ...) arrays (`view_arrays`), row i = node i."""
+        return view_arrays(self._world.view_inputs(), self.layout, *self._obs_bounds)

@@ -57,7 +57,7 @@ from pettingzoo import ParallelEnv
 
 from swarm_env.environment.actions import MOTION_VELOCITY
 from swarm_env.environment.config import EnvConfig
-from swarm_env.environment.observations import ROLE_ORDER, VIEW_FIELDS
+from swarm_env.environment.observations import ROLE_ORDER
 from swarm_env.environment.parallel import SwarmParallelEnv
 from swarm_env.environment.rewards import RATE_FLOOR_BPS, RATE_REFERENCE_BPS
 from swarm_env.errors import ActionError, ScenarioError, field_error
@@ -161,10 +161,6 @@ def _split_options(options: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str
     return rl, env
 
 
-def _stack(obs: Mapping[str, dict], agents: list[str], group: str, key: str) -> np.ndarray:
-    return np.stack([np.asarray(obs[a][group][key]) for a in agents])
-
-
 class RLParallelEnv(InnerEnvPassThrough, ParallelEnv):
     """The RL view of a `SwarmParallelEnv` (see the module docstring and `swarm_env.wrappers.rl_layout`)."""
 
@@ -242,9 +238,10 @@ class RLParallelEnv(InnerEnvPassThrough, ParallelEnv):
 
     # --- API ------------------------------------------------------------------------------
     def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
-        obs, infos = self.env.reset(seed=seed, options=options)
+        _, infos = self.env.reset(seed=seed, options=options)
         self._has_reset = True
-        return self._encode(obs), self._infos(infos, list(obs))
+        agents = list(self.env.agents)
+        return self._encode_agents(agents), self._infos(infos, agents)
 
     def step(self, actions: Mapping[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
         if not self._has_reset:
@@ -257,8 +254,12 @@ class RLParallelEnv(InnerEnvPassThrough, ParallelEnv):
             if a not in self._index:
                 raise field_error("actions", a, f"live agents {self.env.agents}", ActionError)
         dict_actions = {a: self.dict_action(a, act) for a, act in actions.items()}
-        obs, rewards, terminations, truncations, infos = self.env.step(dict_actions)
-        return self._encode(obs), rewards, terminations, truncations, self._infos(infos, list(obs))
+        # the Dict env steps without building per-agent dicts: the RL view cuts its rows from the arrays
+        stepped, rewards, terminations, truncations, infos = self.env.advance(dict_actions)
+        encoded = self._encode_agents(stepped)
+        if self.env.render_mode == "human":
+            self.env.render()
+        return encoded, rewards, terminations, truncations, self._infos(infos, stepped)
 
     def fail_node(self, agent: str) -> None:
         """Knock a node out from the next step on (`SwarmParallelEnv.fail_node`)."""
@@ -384,15 +385,15 @@ class RLParallelEnv(InnerEnvPassThrough, ParallelEnv):
         return self._index[agent]
 
     # --- observations ---------------------------------------------------------------------
-    def _encode(self, obs: Mapping[str, dict]) -> dict[str, dict[str, np.ndarray]]:
-        agents = list(obs)
+    def _encode_agents(self, agents: list[str]) -> dict[str, dict[str, np.ndarray]]:
+        """The RL observations of ``agents``, cut from the Dict env's view arrays."""
         if not agents:
             return {}
         idx = np.array([self._index[a] for a in agents])
         w = self.env._world  # the routing table and radio range (what a routing protocol tells a node)
         facts = route_facts(w.next_hop, self._sources, self._destinations)
         self._chain_pos = facts[0]  # for the infos of the same step
-        arrays = {(group, key): _stack(obs, agents, group, key) for group, keys in VIEW_FIELDS for key in keys}
+        arrays = {key: value[idx] for key, value in self.env.view_arrays().items()}
         enc = encode_observations(self.statics, arrays, idx, np.zeros(idx.size, dtype=np.int64),
                                   tuple(f[None] for f in facts), w.in_range[None])
         self._slot_nodes[idx], self._slot_sessions[idx] = enc.slot_nodes, enc.slot_sessions
