@@ -30,6 +30,7 @@ action, its agent terminates at that step (``terminations[agent][world]``) and s
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from dataclasses import replace
 from typing import Any, ClassVar
 
 import numpy as np
@@ -94,6 +95,9 @@ class BatchedRLEnv:
         if physics != "kinematic":
             raise field_error("physics", physics, "'kinematic' (the batched world has no PyBullet backend)",
                               ScenarioError)
+        if options.get("render_mode") is not None:
+            raise field_error("render_mode", options["render_mode"], "None (render one world with "
+                              "swarm_env.rl_env and the seed seed + k)", ScenarioError)
         # one single RL env of the scenario holds the spaces, layouts and constants (it is never stepped)
         self.template = t = RLParallelEnv(scenario, physics="kinematic", **options)
         self.scenario = t.scenario
@@ -247,6 +251,11 @@ class BatchedRLEnv:
         if isinstance(world, bool) or not isinstance(world, (int, np.integer)) or not 0 <= world < self.num_worlds:
             raise field_error("world", world, f"an integer in 0..{self.num_worlds - 1}", ScenarioError)
         self.world.fail(int(world), self.possible_agents.index(agent))
+
+    def set_objective(self, objective: str) -> None:
+        """Score every world with another objective from the next step on (`SwarmParallelEnv.set_objective`)."""
+        self.config = replace(self.config, objective=objective)  # EnvConfig checks the name
+        self.world.config = self.config
 
     def snapshot(self, world: int) -> Snapshot:
         """World ``world``'s true state, equal to the single env's `snapshot` (never for policies)."""

@@ -159,3 +159,25 @@ def test_out_of_bounds_continuous_raises_when_asked_and_is_clipped_by_default():
     r1 = loose.possible_agents.index("R1")
     assert loose.snapshot(0).tx_power_w[r1] == pytest.approx(single.snapshot().tx_power_w[r1], rel=1e-12)
     assert loose.snapshot(0).tx_power_w[r1] < loose.snapshot(1).tx_power_w[r1]  # world 1 kept full power
+
+
+def test_objective_switching_matches_the_single_env():
+    env = swarm_env.batched_env("s3", num_worlds=2)
+    single = swarm_env.rl_env("s3")
+    env.reset(seed=4)
+    single.reset(seed=4)
+    neutral = {a: env.neutral_actions() for a in env.possible_agents}
+    one = {a: single.neutral_action(a) for a in single.possible_agents}
+    env.step(neutral)
+    single.step(one)
+    env.set_objective("min_power")
+    single.set_objective("min_power")
+    _, rewards, _, _, _ = env.step(neutral)
+    _, want, _, _, _ = single.step(one)
+    for a in single.possible_agents:
+        assert rewards[a][0] == pytest.approx(want[a], rel=1e-9)
+    assert env.snapshot(0).objective == "min_power"
+    with pytest.raises(ScenarioError, match="objective"):
+        env.set_objective("fastest")
+    with pytest.raises(ScenarioError, match="render_mode"):
+        swarm_env.batched_env("s3", num_worlds=2, render_mode="human")
