@@ -125,11 +125,7 @@ class MessageChannel:
         return self.inbox()
 
     def inbox(self) -> CompactInbox:
-        age = np.where(self._valid, self._step - self._sent_step, -1)
-        valid = self._valid.copy()
-        if self.max_age_steps is not None:
-            valid &= age <= self.max_age_steps
-            age = np.where(valid, age, -1)
+        valid, age = held_ages(self._valid, self._sent_step, self._step, self.max_age_steps)
         steps = np.array(sorted(self._broadcasts), dtype=np.int64)
         held = (np.stack([self._broadcasts[int(t)] for t in steps]) if steps.size
                 else np.zeros((0, self.num_nodes, self.size), dtype=np.float32))
@@ -141,11 +137,20 @@ def inbox_arrays(values: np.ndarray, valid: np.ndarray, sent_step: np.ndarray, s
                  max_age_steps: int | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(values, valid, age) a receiver holds, from the stored newest messages; messages older than
     ``max_age_steps`` are dropped. Leading axes (a batch of worlds, ``step`` per world) broadcast."""
-    age = np.where(valid, step - sent_step, -1)
-    valid = valid.copy()
+    valid, age = held_ages(valid, sent_step, step, max_age_steps)
     if max_age_steps is None:
         # stored values are zero wherever nothing was ever received: a plain copy
         return values.copy(), valid, age
-    valid &= age <= max_age_steps
-    age = np.where(valid, age, -1)
     return np.where(valid[..., None], values, np.float32(0.0)), valid, age
+
+
+def held_ages(valid: np.ndarray, sent_step: np.ndarray, step: int | np.ndarray, max_age_steps: int | None
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """(valid, age in steps, −1 where invalid) of the stored copies, those older than ``max_age_steps``
+    dropped."""
+    age = np.where(valid, step - sent_step, -1)
+    valid = valid.copy()
+    if max_age_steps is not None:
+        valid &= age <= max_age_steps
+        age = np.where(valid, age, -1)
+    return valid, age

@@ -28,14 +28,13 @@ from numpy.typing import ArrayLike
 
 from swarm_env.batched.worlds import check_num_worlds
 from swarm_env.errors import ActionError, SwarmEnvError, field_error
-from swarm_env.radio.capacity import fit_gap, shannon_capacity_bps
+from swarm_env.radio.capacity import shannon_capacity_bps
 from swarm_env.radio.fading import draw_rician_power_gain, draw_shadowing_db
 from swarm_env.radio.gmsk import gmsk_goodput_bps
-from swarm_env.radio.model import RadioState
-from swarm_env.radio.noise import noise_w
-from swarm_env.radio.obstacles import PairLossCache, SlabObstacleScene, resolve_obstacle_losses_db, validate_boxes
+from swarm_env.radio.model import RadioState, channel_constants, checked_boxes
+from swarm_env.radio.obstacles import PairLossCache, SlabObstacleScene
 from swarm_env.radio.params import ChannelParams
-from swarm_env.radio.pathloss import distance_gain, distance_independent_loss_db, squared_distance_m2
+from swarm_env.radio.pathloss import distance_gain, squared_distance_m2
 from swarm_env.radio.sinr import (
     interferer_mask,
     link_interference_w,
@@ -76,11 +75,9 @@ class BatchedRadioModel:
         params.validate()
         self.params = params
         self.num_worlds = check_num_worlds(num_worlds)
-        box_min, box_max, box_loss = validate_boxes(obstacles_min_m, obstacles_max_m, obstacle_loss_db)
-        self.obstacle_loss_db = resolve_obstacle_losses_db(box_loss, params)
-        self.noise_w = noise_w(params)
-        self.gap_linear = fit_gap(params).gap_linear
-        self._base_gain = 10.0 ** (-distance_independent_loss_db(params) / 10.0)
+        box_min, box_max, self.obstacle_loss_db = checked_boxes(obstacles_min_m, obstacles_max_m, obstacle_loss_db,
+                                                                params)
+        self.noise_w, self.gap_linear, self._base_gain = channel_constants(params)
         # the slab scene holds only the boxes: one serves every world's pair cache
         self._scene = SlabObstacleScene(box_min, box_max) if box_min.shape[0] else None
         self._nlos: list[PairLossCache] = []

@@ -73,6 +73,19 @@ class RadioState:
     capacity_bps: np.ndarray  # smooth model with the fitted gap, float32
 
 
+def checked_boxes(obstacles_min_m: ArrayLike, obstacles_max_m: ArrayLike, obstacle_loss_db: ArrayLike,
+                  params: ChannelParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(box minima, maxima, each box's loss in dB with the channel's default filled in), checked."""
+    box_min, box_max, box_loss = validate_boxes(obstacles_min_m, obstacles_max_m, obstacle_loss_db)
+    return box_min, box_max, resolve_obstacle_losses_db(box_loss, params)
+
+
+def channel_constants(params: ChannelParams) -> tuple[float, float, float]:
+    """(noise power W, the capacity model's gap, the distance-independent linear gain): what every
+    evaluation of one channel reuses."""
+    return noise_w(params), fit_gap(params).gap_linear, 10.0 ** (-distance_independent_loss_db(params) / 10.0)
+
+
 class RadioModel:
     """Vectorized radio model over all node pairs; see the module docstring.
 
@@ -97,13 +110,11 @@ class RadioModel:
         if nlos not in NLOS_BACKENDS:
             raise ValueError(f"nlos: got {nlos!r}; allowed: {', '.join(NLOS_BACKENDS)}")
         self.params = params
-        box_min, box_max, box_loss = validate_boxes(obstacles_min_m, obstacles_max_m, obstacle_loss_db)
+        box_min, box_max, self.obstacle_loss_db = checked_boxes(obstacles_min_m, obstacles_max_m, obstacle_loss_db,
+                                                                params)
         self.obstacles_min_m = box_min
         self.obstacles_max_m = box_max
-        self.obstacle_loss_db = resolve_obstacle_losses_db(box_loss, params)
-        self.noise_w = noise_w(params)
-        self.gap_linear = fit_gap(params).gap_linear
-        self._base_gain = 10.0 ** (-distance_independent_loss_db(params) / 10.0)
+        self.noise_w, self.gap_linear, self._base_gain = channel_constants(params)
         self._zeta = channel_leakage_matrix(params.num_channels, params.adjacent_channel_leakage)
         self._scene: SlabObstacleScene | PyBulletObstacleScene | None = None
         self._nlos: PairLossCache | None = None
