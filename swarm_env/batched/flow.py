@@ -2,12 +2,9 @@
 
 The model is `advance_flow`'s (its module docstring). Only the layout differs: every (world,
 session, node) queue is held in one (B, S, N) array.
-- The single world loops over the queues that can hold bits this period. Here every queue is
-  stepped; the others stay empty and add zeros.
-- The radio's water-fill is the single module's `_water_fill`, run over the sessions of each (world,
-  node).
-- Sums over sessions and over senders run in the single world's order: sessions ascending, then
-  senders ascending.
+- The sub-step loop is the single world's compiled kernel (`swarm_env.network.flow_kernel`), run
+  world by world.
+- The link totals sum over senders in the single world's order: sessions ascending.
 - The forwarding mask is `routable_mask` on the (B·S, N) table.
 So world k of the result equals `advance_flow` on world k's inputs (tested).
 """
@@ -21,7 +18,8 @@ from numpy.typing import ArrayLike
 
 from swarm_env.errors import ActionError, SwarmEnvError, field_error
 from swarm_env.network._checks import integral_array, node_indices, nonnegative_array
-from swarm_env.network.flow import MIN_LINK_RATE_BPS, FlowStepResult, _water_fill, check_flow_options
+from swarm_env.network.flow import MIN_LINK_RATE_BPS, FlowStepResult, check_flow_options
+from swarm_env.network.flow_kernel import run_substeps
 from swarm_env.network.routing import NO_HOP, routable_mask
 
 
@@ -146,54 +144,11 @@ def advance_flow_batched(
                      n_substeps, attempts_dead, float(dt_s))
 
 
-def _max_min_share(need: np.ndarray, weight: np.ndarray, cap: np.ndarray) -> np.ndarray:
-    """(B, S, N) airtime per queue: each (world, node) radio's weighted max-min split over its sessions,
-    then what is left shared equally by the queues still wanting (`weighted_max_min_share`)."""
-    need_t = np.moveaxis(need, 1, 2)  # (B, N, S)
-    share = _water_fill(need_t, np.moveaxis(weight, 1, 2), cap)
-    residual = need_t - share
-    leftover = np.maximum(cap - share.sum(axis=-1), 0.0)
-    share = share + _water_fill(residual, (residual > 0).astype(float), leftover)
-    return np.moveaxis(share, 2, 1)
-
-
 def _substeps(queues, hop, can_send, rate, tau_s, weight, injected_bits, src, dst, buffer, cap, n_substeps,
               attempts_dead, dt_s) -> BatchedFlowResult:
-    b_count, s_count, n = queues.shape
-    cap_bits = rate * tau_s
-    safe_cap_bits = np.where(can_send, cap_bits, 1.0)
-    s_idx = np.arange(s_count)
-    # where each queue's sent bits go: flat (world, session, node) queue, or a per-(world, session)
-    # sink at the destination, or a bin for queues that cannot send
-    size = b_count * s_count * n
-    base = (np.arange(b_count)[:, None] * s_count + s_idx) * n  # (B, S)
-    into_destination = can_send & (hop == dst[:, None])
-    target = np.where(can_send, base[..., None] + hop, size)
-    sink = size + 1 + base // n  # (B, S): world·S + session after the bin
-    target = np.where(into_destination, sink[..., None], target).ravel()
-    bins = size + 1 + b_count * s_count
-    q = queues.copy()
-    offered_bits = np.zeros((b_count, s_count))
-    delivered = np.zeros((b_count, s_count))
-    sent = np.zeros_like(q)
-    dropped = np.zeros_like(q)
-    airtime = np.zeros_like(q)
-    for _ in range(n_substeps):
-        q[:, s_idx, src] += injected_bits
-        offered_bits += injected_bits
-        need = np.where(can_send, q / safe_cap_bits, 0.0)
-        need = np.where(attempts_dead & (q > 0), 1.0, need)
-        share = _max_min_share(need, weight, cap)
-        send = np.where(can_send & (share > 0) & (share >= need), q, share * cap_bits)
-        q -= send
-        arrivals = np.bincount(target, weights=send.ravel(), minlength=bins)
-        delivered += arrivals[size + 1:].reshape(b_count, s_count)
-        q += arrivals[:size].reshape(q.shape)
-        excess = np.maximum(q - buffer, 0.0)
-        q = np.minimum(q, buffer)
-        dropped += excess
-        sent += send
-        airtime += share
+    b_count, _, n = queues.shape
+    q, sent, dropped, airtime, offered_bits, delivered = run_substeps(
+        queues, hop, can_send, rate, tau_s, weight, injected_bits, src, dst, buffer, cap, n_substeps, attempts_dead)
     airtime_by_session = airtime / n_substeps
     links = ((np.arange(b_count)[:, None, None] * n + np.arange(n)) * n + hop).ravel()
     link_carried = np.bincount(links, weights=sent.ravel(), minlength=b_count * n * n).reshape(b_count, n, n)

@@ -57,6 +57,7 @@ from numpy.typing import ArrayLike
 
 from swarm_env.errors import SwarmEnvError, field_error
 from swarm_env.network._checks import node_indices, nonnegative_array, square_matrix
+from swarm_env.network.flow_kernel import run_substeps
 from swarm_env.network.routing import routable_mask, trace_session_paths, validate_next_hop
 
 AIRTIME_RULES = ("proportional", "max_min")
@@ -200,10 +201,8 @@ def advance_flow(
         weight = np.where(can_send, offered_now_bps[:, None] / np.where(can_send, rate, 1.0), 0.0)
     else:
         weight = can_send.astype(float)
-    queues, transmitted, dropped, airtime_sum, offered_bits, delivered = _substeps(
-        queues, hop, can_send, rate, tau_s, weight, injected_bits, src, dst, buffer, cap, n_substeps,
-        attempts_dead,
-    )
+    queues, transmitted, dropped, airtime_sum, offered_bits, delivered = run_substeps(
+        queues, hop, can_send, rate, tau_s, weight, injected_bits, src, dst, buffer, cap, n_substeps, attempts_dead)
     airtime_by_session = airtime_sum / n_substeps
     # the links' totals, summed in session order as np.bincount over all (S, N) queues would: the
     # queues that sent nothing add only zeros (np.zeros leaves the untouched pages unallocated)
@@ -240,121 +239,6 @@ def _forwarding_mask(table: np.ndarray, dst: np.ndarray) -> np.ndarray:
     forwards.setflags(write=False)
     _LAST_FORWARDING = (table.copy(), dst.copy(), forwards)
     return forwards
-
-
-def _substeps(queues, hop, can_send, rate, tau_s, weight, injected_bits, src, dst, buffer, cap, n_substeps,
-              attempts_dead):
-    """The sub-step loop of `advance_flow` on the queues that can hold bits this period.
-
-    Only (session, node) queues that start non-empty, a session's source and destination, and the
-    queues their links lead to (transitively) can hold bits this period; every other queue stays
-    empty, sends nothing and gets no airtime. So the loop runs on that set ``U`` alone, in (s, i)
-    order, and computes for it exactly what the loop over all (S, N) queues computes: the same
-    operations on the same operands. The radio's water-fill needs sums over a node's sessions; they
-    are taken in session order, like the reduction over the (N, S) view of the full loop (a running
-    sum: the empty queues outside ``U`` add only zeros). A row's largest weight (the water-fill's
-    scale) is taken over all of its queues, in ``U`` or not.
-    """
-    s_count, n = queues.shape
-    s_idx = np.arange(s_count)
-    flat_src, flat_dst = s_idx * n + src, s_idx * n + dst
-    flat_next = (s_idx[:, None] * n + hop).ravel()
-    sends = can_send.ravel()
-    member = (queues > 0).ravel()
-    member[flat_src] = True
-    member[flat_dst] = True
-    frontier = np.flatnonzero(member)
-    while frontier.size:
-        nxt = flat_next[frontier[sends[frontier]]]
-        frontier = np.unique(nxt[~member[nxt]])
-        member[frontier] = True
-    members = np.flatnonzero(member)  # U, in (s, i) order
-    size = members.size
-    position = np.full(s_count * n + 1, size, dtype=np.int64)  # flat index -> position in U (size: none)
-    position[members] = np.arange(size)
-    node = members % n
-    can = sends[members]
-    cap_bits = rate.ravel()[members] * tau_s  # per sub-step at full airtime
-    safe_cap_bits = np.where(can, cap_bits, 1.0)
-    buffer_u = buffer.ravel()[members]
-    # the water-fill's weights, scaled to each node's largest weight over all its sessions
-    w_max = weight.max(axis=0) if s_count else np.zeros(n)
-    weight_u = weight.ravel()[members]
-    scaled = np.divide(weight_u, w_max[node], out=np.zeros(size), where=w_max[node] > 0)
-    dead = attempts_dead.ravel()[members]  # backlogged queues on dead links attempt (random access)
-    src_pos, dst_pos = position[flat_src], position[flat_dst]
-    # where sent bits arrive: their queue, a sink per session at its destination (what the
-    # destination absorbs, summed in the same order), or nowhere (bin ``size``: queues that cannot send)
-    session = members // n
-    target = np.where(can, position[flat_next[members]], size)
-    into_destination = can & (target == dst_pos[session])
-    target[into_destination] = size + 1 + session[into_destination]
-    q = queues.ravel()[members]
-    offered_bits = np.zeros(s_count)
-    delivered = np.zeros(s_count)
-    sent_u = np.zeros(size)
-    dropped_u = np.zeros(size)
-    airtime_u = np.zeros(size)
-    for _ in range(n_substeps):
-        q[src_pos] += injected_bits
-        offered_bits += injected_bits
-        need = np.where(can, q / safe_cap_bits, 0.0)
-        # a dead link never empties its backlog: weight 0, need the whole period (the cap bounds it)
-        need = np.where(dead & (q > 0), 1.0, need)
-        share = _entry_max_min_share(need, scaled, node, cap, n, s_count)
-        # A queue granted its whole need empties exactly; a dead link's attempts move nothing
-        send = np.where(can & (share > 0) & (share >= need), q, share * cap_bits)
-        q -= send
-        arrivals = np.bincount(target, weights=send, minlength=size + 1 + s_count)
-        delivered += arrivals[size + 1:]
-        q += arrivals[:size]
-        excess = np.maximum(q - buffer_u, 0.0)
-        q = np.minimum(q, buffer_u)  # = buffer where excess > 0
-        dropped_u += excess
-        sent_u += send
-        airtime_u += share
-
-    def full(values: np.ndarray, initial: np.ndarray | None = None) -> np.ndarray:
-        out = np.zeros(s_count * n) if initial is None else initial.ravel().copy()
-        out[members] = values
-        return out.reshape(s_count, n)
-
-    return full(q, queues), full(sent_u), full(dropped_u), full(airtime_u), offered_bits, delivered
-
-
-def _entry_max_min_share(need, scaled, node, cap, n, s_count):
-    """`weighted_max_min_share` of the (N, S) need matrix, for the queues listed in (s, i) order with
-    their nodes: ``scaled`` is each weight over its node's largest (the first water-fill's weights)."""
-    share = _entry_water_fill(need, scaled, node, cap, n, s_count)
-    residual = need - share
-    wants = residual > 0
-    if not wants.any():  # the second pass would hand out nothing: adding its zeros changes nothing
-        return share
-    leftover = np.maximum(cap - np.bincount(node, weights=share, minlength=n), 0.0)
-    if not (leftover[node[wants]] > 0).any():  # no airtime left where it is wanted: zeros again
-        return share
-    # the second pass weighs every queue that still needs airtime equally (scaled: 1)
-    return share + _entry_water_fill(residual, wants.astype(float), node, leftover, n, s_count)
-
-
-def _entry_water_fill(need, w, node, capacity, n, s_count):
-    """`_water_fill` on the listed queues; per-node sums run in session order (``np.bincount``)."""
-    share = np.zeros_like(need)
-    open_ = (w > 0) & (need > 0)
-    remaining = np.array(capacity, dtype=float, copy=True)
-    for _ in range(s_count + 1):
-        wsum = np.bincount(node, weights=np.where(open_, w, 0.0), minlength=n)
-        fits = open_ & (need * wsum[node] <= remaining[node] * w)
-        if not fits.any():
-            break
-        share = np.where(fits, need, share)
-        open_ ^= fits  # fits lie in open_
-        if not open_.any():  # all served in full: a next round and the proportional split find nothing
-            return share
-        remaining = np.maximum(remaining - np.bincount(node, weights=np.where(fits, need, 0.0), minlength=n), 0.0)
-    wsum = np.bincount(node, weights=np.where(open_, w, 0.0), minlength=n)[node]
-    fraction = np.divide(w, wsum, out=np.zeros_like(w), where=open_ & (wsum > 0))
-    return np.where(open_, remaining[node] * fraction, share)
 
 
 def weighted_max_min_share(need: ArrayLike, weight: ArrayLike, capacity: ArrayLike = 1.0) -> np.ndarray:
