@@ -16,6 +16,7 @@ expectation under independent random access.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from swarm_env.radio.gmsk import gmsk_goodput_bps
 from swarm_env.radio.params import ChannelParams
@@ -145,50 +146,52 @@ def _state_probabilities(top_act: np.ndarray, on: np.ndarray) -> np.ndarray:
     return prob
 
 
-_GROUPS = 16  # column groups of the threshold search in strongest_columns
-_MAX_CANDIDATES = 64  # rows with more candidates than this are sorted whole
-
-
 def strongest_columns(values: np.ndarray, m: int) -> np.ndarray:
     """``np.argsort(-values, axis=1)[:, :m]`` for finite values >= 0, without sorting whole rows.
 
     Where a row's m + 1 largest values are distinct (or its m largest are, and the rest are 0),
-    those m columns in descending order are what any sort returns; they are found among the values
-    at or above the (m + 1)-th largest of the row's group maxima (at least m + 1 values reach it).
-    Other rows (ties, fewer than m non-zero values, many candidates) are sorted with ``np.argsort``
-    itself, so that its tie order is kept.
+    those m columns in descending order are what any sort returns; one compiled pass per row finds
+    them (`_top_columns`). Other rows (ties, fewer than m non-zero values) are sorted with
+    ``np.argsort`` itself, so that its tie order is kept.
     """
     rows, cols = values.shape
     if m == 0:
         return np.zeros((rows, 0), dtype=np.intp)
-    per_group = cols // _GROUPS
-    k = m + 1
-    if per_group < k or rows == 0:
+    if m >= cols or rows == 0:
         return np.argsort(-values, axis=1)[:, :m]
-    # group g holds the columns g·per_group … (g + 1)·per_group − 1 … of the interleaved layout:
-    # the maximum over axis 1 is an element-wise maximum of contiguous slices
-    group_max = values[:, : _GROUPS * per_group].reshape(rows, per_group, _GROUPS).max(axis=1)
-    level = np.partition(group_max, _GROUPS - k, axis=1)[:, _GROUPS - k] if k <= _GROUPS else np.zeros(rows)
-    level = np.maximum(level, np.nextafter(0.0, 1.0))  # only positive values are candidates
-    flat = np.flatnonzero(values >= level[:, None])  # row by row
-    r, c = np.divmod(flat, cols)
-    count = np.bincount(r, minlength=rows)
-    rank = np.arange(r.size) - (np.cumsum(count) - count)[r]
-    # each row's candidates side by side (−1 pads: below every value), sorted largest first
-    width = max(k, min(int(count.max(initial=0)), _MAX_CANDIDATES))
-    fits = rank < width
-    padded = np.full((rows, width), -1.0)
-    padded_col = np.zeros((rows, width), dtype=np.intp)
-    padded[r[fits], rank[fits]] = values.ravel()[flat[fits]]
-    padded_col[r[fits], rank[fits]] = c[fits]
-    order = np.argsort(-padded, axis=1)[:, :k]
-    top = np.maximum(np.take_along_axis(padded, order, axis=1), 0.0)  # the k largest (0 past a row's)
-    top_col = np.take_along_axis(padded_col, order, axis=1)
-    # unique and in order when the top m are strictly decreasing and above the (m + 1)-th (which is
-    # the row's true (m + 1)-th largest when the row has k candidates, and 0 or less otherwise)
-    distinct = np.all(top[:, : m] > top[:, 1:k], axis=1) & (count <= width)
-    out = top_col[:, :m]
+    out, distinct = _top_columns(np.ascontiguousarray(values, dtype=np.float64), m)
     ties = np.flatnonzero(~distinct)
     if ties.size:
         out[ties] = np.argsort(-values[ties], axis=1)[:, :m]
     return out
+
+
+@njit(cache=True)
+def _top_columns(values, m):
+    """Each row's m largest positive values' columns, largest first, and whether the row's m + 1
+    largest values (0 where it has fewer positive ones) are strictly decreasing."""
+    rows, cols = values.shape
+    k = m + 1
+    out = np.empty((rows, m), dtype=np.intp)
+    distinct = np.empty(rows, dtype=np.bool_)
+    top = np.empty(k)
+    top_col = np.empty(k, dtype=np.intp)
+    for r in range(rows):
+        top[:] = 0.0
+        top_col[:] = 0
+        for c in range(cols):
+            v = values[r, c]
+            if v > top[m]:
+                j = m
+                while j > 0 and v > top[j - 1]:
+                    top[j] = top[j - 1]
+                    top_col[j] = top_col[j - 1]
+                    j -= 1
+                top[j] = v
+                top_col[j] = c
+        ok = True
+        for j in range(m):
+            ok = ok and top[j] > top[j + 1]
+            out[r, j] = top_col[j]
+        distinct[r] = ok
+    return out, distinct
