@@ -20,12 +20,11 @@ from numba import njit
 
 
 @njit(cache=True)
-def _reachable_queues(queues, hop, can_send, src, dst):
-    """(S·N,) bool: queues that start non-empty, each session's source and destination, and the
-    queues their links lead to, transitively."""
+def _reachable_queues(queues, hop, can_send, src, dst, member, stack):
+    """Marks in ``member`` (S·N,) the queues that start non-empty, each session's source and
+    destination, and the queues their links lead to, transitively."""
     s_count, n = queues.shape
-    member = np.zeros(s_count * n, dtype=np.bool_)
-    stack = np.empty(s_count * n, dtype=np.int64)
+    member[:s_count * n] = False
     top = 0
     for s in range(s_count):
         for i in range(n):
@@ -44,25 +43,21 @@ def _reachable_queues(queues, hop, can_send, src, dst):
                 member[t] = True
                 stack[top] = t
                 top += 1
-    return member
 
 
 @njit(cache=True)
-def _water_fill(need, w, node, capacity, n, s_count):
-    """min(need, θ_node·w) per listed queue, θ_node the largest level that fits the node's capacity
-    (a weighted water-fill); ``w`` is already scaled to each node's largest weight."""
-    size = need.size
-    share = np.zeros(size)
-    open_ = np.empty(size, dtype=np.bool_)
-    any_open = False
+def _water_fill(need, w, node, capacity, n, s_count, size, share, open_, remaining, wsum, used):
+    """min(need, θ_node·w) per listed queue (the first ``size`` entries), θ_node the largest level
+    that fits the node's capacity (a weighted water-fill); ``w`` is already scaled to each node's
+    largest weight. Writes ``share``; the other arrays are scratch."""
     for j in range(size):
+        share[j] = 0.0
         open_[j] = w[j] > 0 and need[j] > 0
-        any_open = any_open or open_[j]
-    remaining = capacity.copy()
-    wsum = np.zeros(n)
-    used = np.zeros(n)
+    for k in range(n):
+        remaining[k] = capacity[k]
+        used[k] = 0.0
     for _ in range(s_count + 1):
-        wsum[:] = 0.0
+        wsum[:n] = 0.0
         for j in range(size):
             wsum[node[j]] += w[j] if open_[j] else 0.0
         fitted = False
@@ -78,90 +73,96 @@ def _water_fill(need, w, node, capacity, n, s_count):
         for j in range(size):
             any_open = any_open or open_[j]
         if not any_open:  # all served in full
-            return share
+            return
         for k in range(n):
             remaining[k] = max(remaining[k] - used[k], 0.0)
             used[k] = 0.0
-    wsum[:] = 0.0
+    wsum[:n] = 0.0
     for j in range(size):
         wsum[node[j]] += w[j] if open_[j] else 0.0
     for j in range(size):
         if open_[j]:
             fraction = w[j] / wsum[node[j]] if wsum[node[j]] > 0 else 0.0
             share[j] = remaining[node[j]] * fraction
-    return share
 
 
 @njit(cache=True)
-def _max_min_share(need, scaled, node, cap, n, s_count):
+def _max_min_share(need, scaled, node, cap, n, s_count, size, share, extra, residual, wants, open_, node_a,
+                   node_b, node_c, node_d):
     """The weighted water-fill, then the airtime left at each radio shared equally by the queues that
-    still need some (`swarm_env.network.flow.weighted_max_min_share` on the listed queues)."""
-    share = _water_fill(need, scaled, node, cap, n, s_count)
-    size = need.size
-    residual = need - share
-    wants = np.zeros(size)
+    still need some (`swarm_env.network.flow.weighted_max_min_share` on the listed queues). Writes
+    ``share``; the other arrays are scratch."""
+    _water_fill(need, scaled, node, cap, n, s_count, size, share, open_, node_a, node_b, node_c)
     any_wants = False
     for j in range(size):
-        if residual[j] > 0:
-            wants[j] = 1.0
-            any_wants = True
+        residual[j] = need[j] - share[j]
+        wants[j] = 1.0 if residual[j] > 0 else 0.0
+        any_wants = any_wants or residual[j] > 0
     if not any_wants:
-        return share
-    given = np.zeros(n)
+        return
+    leftover = node_d
+    leftover[:n] = 0.0
     for j in range(size):
-        given[node[j]] += share[j]
-    leftover = np.empty(n)
+        leftover[node[j]] += share[j]
     for k in range(n):
-        leftover[k] = max(cap[k] - given[k], 0.0)
+        leftover[k] = max(cap[k] - leftover[k], 0.0)
     room = False
     for j in range(size):
         room = room or (wants[j] > 0 and leftover[node[j]] > 0)
     if not room:
-        return share
-    return share + _water_fill(residual, wants, node, leftover, n, s_count)
+        return
+    _water_fill(residual, wants, node, leftover, n, s_count, size, extra, open_, node_a, node_b, node_c)
+    for j in range(size):
+        share[j] = share[j] + extra[j]
 
 
 @njit(cache=True)
-def flow_substeps(queues, hop, can_send, rate, tau_s, weight, injected_bits, src, dst, buffer, cap, n_substeps,
-                  attempts_dead):
-    """One world's sub-step loop on its (S, N) arrays.
-
-    Returns the queues, transmitted, dropped and airtime-sum (S, N) arrays and the offered and
-    delivered (S,) bits of the period.
-    """
+def _world_substeps(queues, hop, can_send, rate, tau_s, weight, injected_bits, src, dst, buffer, cap, n_substeps,
+                    attempts_dead, q_out, sent, dropped, airtime, offered_bits, delivered, work_f, work_i, work_b):
+    """One world's sub-step loop on its (S, N) arrays, written into the (S, N) outputs ``q_out``,
+    ``sent``, ``dropped``, ``airtime`` (the sum over sub-steps) and the (S,) ``offered_bits`` and
+    ``delivered``. ``work_f`` (20, W) float, ``work_i`` (4, W) int and ``work_b`` (3, W) bool, with
+    W = S·N + S + 1 + N, are scratch, so that a batch allocates them once."""
     s_count, n = queues.shape
-    member = _reachable_queues(queues, hop, can_send, src, dst)
-    members = np.flatnonzero(member)  # (session, node) order
-    size = members.size
-    position = np.full(s_count * n, size, dtype=np.int64)
+    member = work_b[0]
+    _reachable_queues(queues, hop, can_send, src, dst, member, work_i[2])
+    members = work_i[0]
+    size = 0
+    for j in range(s_count * n):
+        if member[j]:
+            members[size] = j
+            size += 1
+    position = work_i[1]
     for u in range(size):
         position[members[u]] = u
-    node = members % n
-    session = members // n
-    w_max = np.zeros(n)
+    node, target = work_i[2], work_i[3]
+    w_max = work_f[0]
     for k in range(n):
+        w_max[k] = 0.0
         if s_count:
             w_max[k] = weight[0, k]
             for s in range(1, s_count):
                 w_max[k] = max(w_max[k], weight[s, k])
-    can = np.empty(size, dtype=np.bool_)
-    cap_bits = np.empty(size)
-    safe_cap_bits = np.empty(size)
-    buffer_u = np.empty(size)
-    scaled = np.zeros(size)
-    dead = np.empty(size, dtype=np.bool_)
-    q = np.empty(size)
-    target = np.empty(size, dtype=np.int64)
+    cap_bits, safe_cap_bits, buffer_u, scaled, q = work_f[1], work_f[2], work_f[3], work_f[4], work_f[5]
+    sent_u, dropped_u, airtime_u, need, send = work_f[6], work_f[7], work_f[8], work_f[9], work_f[10]
+    arrivals, share, extra = work_f[11], work_f[12], work_f[13]
+    residual, wants = work_f[14], work_f[15]
+    node_a, node_b, node_c, node_d = work_f[16], work_f[17], work_f[18], work_f[19]
+    can, dead, open_ = work_b[1], work_b[2], work_b[0]
     for u in range(size):
-        s, i = session[u], node[u]
+        j = members[u]
+        s, i = j // n, j % n
+        node[u] = i
         can[u] = can_send[s, i]
         cap_bits[u] = rate[s, i] * tau_s
         safe_cap_bits[u] = cap_bits[u] if can[u] else 1.0
         buffer_u[u] = buffer[s, i]
-        if w_max[i] > 0:
-            scaled[u] = weight[s, i] / w_max[i]
+        scaled[u] = weight[s, i] / w_max[i] if w_max[i] > 0 else 0.0
         dead[u] = attempts_dead[s, i]
         q[u] = queues[s, i]
+        sent_u[u] = 0.0
+        dropped_u[u] = 0.0
+        airtime_u[u] = 0.0
         # where sent bits go: a queue, a sink per session at its destination, or nowhere
         if not can[u]:
             target[u] = size
@@ -169,27 +170,20 @@ def flow_substeps(queues, hop, can_send, rate, tau_s, weight, injected_bits, src
             target[u] = size + 1 + s
         else:
             target[u] = position[s * n + hop[s, i]]
-    src_pos = np.empty(s_count, dtype=np.int64)
     for s in range(s_count):
-        src_pos[s] = position[s * n + src[s]]
-    offered_bits = np.zeros(s_count)
-    delivered = np.zeros(s_count)
-    sent_u = np.zeros(size)
-    dropped_u = np.zeros(size)
-    airtime_u = np.zeros(size)
-    need = np.empty(size)
-    send = np.empty(size)
-    arrivals = np.empty(size + 1 + s_count)
+        offered_bits[s] = 0.0
+        delivered[s] = 0.0
     for _ in range(n_substeps):
         for s in range(s_count):
-            q[src_pos[s]] += injected_bits[s]
+            q[position[s * n + src[s]]] += injected_bits[s]
             offered_bits[s] += injected_bits[s]
         for u in range(size):
             need[u] = q[u] / safe_cap_bits[u] if can[u] else 0.0
             if dead[u] and q[u] > 0:  # a dead link never empties its backlog: it wants the whole period
                 need[u] = 1.0
-        share = _max_min_share(need, scaled, node, cap, n, s_count)
-        arrivals[:] = 0.0
+        _max_min_share(need, scaled, node, cap, n, s_count, size, share, extra, residual, wants, open_, node_a,
+                       node_b, node_c, node_d)
+        arrivals[:size + 1 + s_count] = 0.0
         for u in range(size):
             # a queue granted its whole need empties exactly; a dead link's attempts move nothing
             send[u] = q[u] if (can[u] and share[u] > 0 and share[u] >= need[u]) else share[u] * cap_bits[u]
@@ -204,23 +198,32 @@ def flow_substeps(queues, hop, can_send, rate, tau_s, weight, injected_bits, src
             dropped_u[u] += excess
             sent_u[u] += send[u]
             airtime_u[u] += share[u]
-    q_out = queues.copy()
-    sent = np.zeros((s_count, n))
-    dropped = np.zeros((s_count, n))
-    airtime = np.zeros((s_count, n))
+    for s in range(s_count):
+        for i in range(n):
+            q_out[s, i] = queues[s, i]
+            sent[s, i] = 0.0
+            dropped[s, i] = 0.0
+            airtime[s, i] = 0.0
     for u in range(size):
-        s, i = session[u], node[u]
+        j = members[u]
+        s, i = j // n, j % n
         q_out[s, i] = q[u]
         sent[s, i] = sent_u[u]
         dropped[s, i] = dropped_u[u]
         airtime[s, i] = airtime_u[u]
-    return q_out, sent, dropped, airtime, offered_bits, delivered
+
+
+_WORK_FLOATS, _WORK_INTS, _WORK_BOOLS = 20, 4, 3
 
 
 @njit(cache=True)
 def flow_substeps_batch(queues, hop, can_send, rate, tau_s, weight, injected_bits, src, dst, buffer, cap,
                         n_substeps, attempts_dead):
-    """`flow_substeps` for each of B worlds: (B, S, N) arrays, (B, S) injections, (B, N) caps."""
+    """The sub-step loop of each of B worlds: (B, S, N) arrays, (B, S) injections, (B, N) caps.
+
+    Returns the queues, transmitted, dropped and airtime-sum (B, S, N) arrays and the offered and
+    delivered (B, S) bits of the period.
+    """
     b_count, s_count, n = queues.shape
     q_out = np.empty((b_count, s_count, n))
     sent = np.empty((b_count, s_count, n))
@@ -228,16 +231,14 @@ def flow_substeps_batch(queues, hop, can_send, rate, tau_s, weight, injected_bit
     airtime = np.empty((b_count, s_count, n))
     offered = np.empty((b_count, s_count))
     delivered = np.empty((b_count, s_count))
+    width = s_count * n + s_count + 1 + n
+    work_f = np.empty((_WORK_FLOATS, width))
+    work_i = np.empty((_WORK_INTS, width), dtype=np.int64)
+    work_b = np.empty((_WORK_BOOLS, width), dtype=np.bool_)
     for b in range(b_count):
-        q_b, sent_b, dropped_b, airtime_b, offered_b, delivered_b = flow_substeps(
-            queues[b], hop[b], can_send[b], rate[b], tau_s, weight[b], injected_bits[b], src, dst, buffer[b], cap[b],
-            n_substeps, attempts_dead[b])
-        q_out[b] = q_b
-        sent[b] = sent_b
-        dropped[b] = dropped_b
-        airtime[b] = airtime_b
-        offered[b] = offered_b
-        delivered[b] = delivered_b
+        _world_substeps(queues[b], hop[b], can_send[b], rate[b], tau_s, weight[b], injected_bits[b], src, dst,
+                        buffer[b], cap[b], n_substeps, attempts_dead[b], q_out[b], sent[b], dropped[b], airtime[b],
+                        offered[b], delivered[b], work_f, work_i, work_b)
     return q_out, sent, dropped, airtime, offered, delivered
 
 
@@ -246,8 +247,12 @@ def run_substeps(queues: np.ndarray, hop: np.ndarray, can_send: np.ndarray, rate
                  cap: np.ndarray, n_substeps: int, attempts_dead: np.ndarray) -> tuple[np.ndarray, ...]:
     """The sub-step loop on one world's (S, N) arrays or a batch's (B, S, N) arrays: the inputs made
     contiguous and typed (one compiled signature each), the buffer broadcast to the queues' shape."""
-    kernel = flow_substeps if queues.ndim == 2 else flow_substeps_batch
-    return kernel(
+    if queues.ndim == 2:  # one world: a batch of one
+        out = run_substeps(queues[None], hop[None], can_send[None], rate[None], tau_s, weight[None],
+                           injected_bits[None], src, dst, np.broadcast_to(buffer, queues.shape)[None], cap[None],
+                           n_substeps, attempts_dead[None])
+        return tuple(arr[0] for arr in out)
+    return flow_substeps_batch(
         np.ascontiguousarray(queues, dtype=np.float64), np.ascontiguousarray(hop, dtype=np.int64),
         np.ascontiguousarray(can_send, dtype=np.bool_), np.ascontiguousarray(rate, dtype=np.float64), float(tau_s),
         np.ascontiguousarray(weight, dtype=np.float64), np.ascontiguousarray(injected_bits, dtype=np.float64),

@@ -136,13 +136,23 @@ def expected_goodput_rows(terms: np.ndarray, signal_w: np.ndarray, activity_rows
 
 def _state_probabilities(top_act: np.ndarray, on: np.ndarray) -> np.ndarray:
     """(L, 2^m) probability of each on/off state of the m enumerated interferers: the product over
-    them, left to right as ``np.prod`` over that axis takes it, of a_j (on) or 1 − a_j (off)."""
+    them, left to right, of a_j (on) or 1 − a_j (off)."""
     if top_act.shape[1] == 0:
         return np.ones((top_act.shape[0], 1))
-    off = 1.0 - top_act
-    prob = np.where(on[None, :, 0], top_act[:, None, 0], off[:, None, 0])
-    for b in range(1, top_act.shape[1]):
-        prob *= np.where(on[None, :, b], top_act[:, None, b], off[:, None, b])
+    return _state_products(np.ascontiguousarray(top_act, dtype=np.float64), np.ascontiguousarray(on))
+
+
+@njit(cache=True)
+def _state_products(top_act, on):
+    rows, m = top_act.shape
+    states = on.shape[0]
+    prob = np.empty((rows, states))
+    for r in range(rows):
+        for t in range(states):
+            p = top_act[r, 0] if on[t, 0] else 1.0 - top_act[r, 0]
+            for b in range(1, m):
+                p *= top_act[r, b] if on[t, b] else 1.0 - top_act[r, b]
+            prob[r, t] = p
     return prob
 
 
