@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from swarm_env.environment.spaces import DB_FLOOR, MAX_SPEED_OBS_MPS, SINR_DB_RANGE, Layout
 from swarm_env.messages import CompactInbox, Inbox
@@ -51,6 +52,11 @@ def _db(x: np.ndarray, floor: float = DB_FLOOR) -> np.ndarray:
         return np.maximum(10.0 * np.log10(np.maximum(x, 0.0)), floor)
 
 
+# from this many nodes on, the K strongest senders are kept in one compiled pass (`_strongest_senders`,
+# equal to argpartition's choice): 3x faster at 1 000 nodes, slower on small worlds
+_COMPILED_SLOTS_FROM = 64
+
+
 def neighbor_slots(gain: np.ndarray, num_slots: int) -> np.ndarray:
     """(..., N, K) node indices of each node's neighbor slots, in index order.
 
@@ -63,11 +69,52 @@ def neighbor_slots(gain: np.ndarray, num_slots: int) -> np.ndarray:
         others = np.arange(n - 1, dtype=np.int64)[None, :]
         fixed = others + (others >= np.arange(n)[:, None])
         return np.broadcast_to(fixed, (*gain.shape[:-2], n, n - 1))
-    received = np.swapaxes(gain, -1, -2).copy()  # [i, j]: gain from j to i
-    nodes = np.arange(n)
-    received[..., nodes, nodes] = -np.inf
-    strongest = np.argpartition(-received, num_slots - 1, axis=-1)[..., :num_slots]
-    return np.sort(strongest, axis=-1)
+    if n < _COMPILED_SLOTS_FROM:
+        received = np.swapaxes(gain, -1, -2).copy()  # [i, j]: gain from j to i
+        received[..., np.arange(n), np.arange(n)] = -np.inf
+        return np.sort(np.argpartition(-received, num_slots - 1, axis=-1)[..., :num_slots], axis=-1)
+    lead = gain.shape[:-2]
+    flat_gain = np.ascontiguousarray(gain).reshape(-1, n, n)
+    strongest, unique = _strongest_senders(flat_gain, num_slots)
+    ties = np.argwhere(~unique)  # (world, node) rows whose K-th and (K+1)-th strongest tie
+    if ties.size:
+        received = flat_gain[ties[:, 0], :, ties[:, 1]].copy()  # (T, N): row [t, j] is the gain from j
+        received[np.arange(ties.shape[0]), ties[:, 1]] = -np.inf
+        strongest[ties[:, 0], ties[:, 1]] = np.argpartition(-received, num_slots - 1, axis=-1)[:, :num_slots]
+    return np.sort(strongest, axis=-1).reshape(*lead, n, num_slots)
+
+
+@njit(cache=True)
+def _strongest_senders(gain, k):
+    """(W, N, K) each receiver's K strongest senders (gain [w, j, i] from j to i, itself excluded),
+    in no particular order, and (W, N) whether that set is unique (its K-th largest gain above the
+    (K+1)-th). One pass over the senders' rows keeps every receiver's K + 1 largest, sorted."""
+    worlds, n, _ = gain.shape
+    out = np.empty((worlds, n, k), dtype=np.int64)
+    unique = np.empty((worlds, n), dtype=np.bool_)
+    top = np.empty((n, k + 1))
+    top_col = np.empty((n, k + 1), dtype=np.int64)
+    for w in range(worlds):
+        top[:] = -np.inf
+        top_col[:] = -1
+        for j in range(n):
+            for i in range(n):
+                if i == j:
+                    continue
+                v = np.float64(gain[w, j, i])
+                if v > top[i, k] or top_col[i, k] < 0:
+                    p = k
+                    while p > 0 and (v > top[i, p - 1] or top_col[i, p - 1] < 0):
+                        top[i, p] = top[i, p - 1]
+                        top_col[i, p] = top_col[i, p - 1]
+                        p -= 1
+                    top[i, p] = v
+                    top_col[i, p] = j
+        for i in range(n):
+            unique[w, i] = top[i, k - 1] > top[i, k] or top_col[i, k] < 0
+            for p in range(k):
+                out[w, i, p] = top_col[i, p]
+    return out, unique
 
 
 # the view's fields, (group, key), in the order of the observation dict
@@ -197,5 +244,8 @@ def view_arrays(v: ViewInputs, lay: Layout, bounds_low: np.ndarray, bounds_high:
 def build_views(v: ViewInputs, lay: Layout, bounds_low: np.ndarray, bounds_high: np.ndarray) -> list[dict]:
     """One observation dict per node (float32 arrays, inside the observation spaces)."""
     arrays = view_arrays(v, lay, bounds_low, bounds_high)
-    return [{group: {key: arrays[group, key][i] for key in keys} for group, keys in VIEW_FIELDS}
+    # each field split into its per-node rows at once (``list`` of an array: the views ``arr[i]``)
+    rows = [[(key, list(arrays[group, key])) for key in keys] for group, keys in VIEW_FIELDS]
+    groups = [group for group, _ in VIEW_FIELDS]
+    return [{group: {key: per_node[i] for key, per_node in fields} for group, fields in zip(groups, rows, strict=True)}
             for i in range(lay.num_nodes)]
