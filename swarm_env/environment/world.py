@@ -395,11 +395,15 @@ class SwarmWorld(ScenarioFacts):
     def _served_links(self) -> np.ndarray:
         """(L, 2) sorted: the routes' links and, under random access, the links of queues held off the
         working paths by a route change (a radio attempts every queue it can forward)."""
-        served = {(int(path[h]), int(path[h + 1])) for path in self.paths() if path for h in range(len(path) - 1)}
+        n = self.n
+        codes = [np.asarray(path[:-1], dtype=np.int64) * n + np.asarray(path[1:], dtype=np.int64)
+                 for path in self.paths() if path]
         if not self.fdm:
             held = routable_mask(self.next_hop, self.destinations) & (self.queues_bits > 0) & (self.next_hop >= 0)
-            served |= {(int(i), int(self.next_hop[s, i])) for s, i in zip(*np.nonzero(held), strict=True)}
-        return np.array(sorted(served), dtype=np.int64).reshape(-1, 2)
+            sessions, nodes = np.nonzero(held)
+            codes.append(nodes * n + self.next_hop[sessions, nodes])
+        unique = np.unique(np.concatenate(codes)) if codes else np.zeros(0, dtype=np.int64)  # sorted (tx, rx)
+        return np.stack([unique // n, unique % n], axis=1).astype(np.int64)
 
     def _goodput_plan(self) -> _GoodputPlan:
         rs = self.radio_state

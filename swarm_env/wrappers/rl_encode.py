@@ -13,6 +13,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from swarm_env.environment.observations import ROLE_ORDER
 from swarm_env.scenario import Scenario
@@ -198,39 +199,23 @@ def encode_observations(st: RLStatics, arrays: Mapping[tuple[str, str], np.ndarr
         chosen = _take_rows(chosen, np.lexsort((chosen, -chosen_gain), axis=1))
     kc = chosen.shape[1]
 
-    gather = (np.arange(A)[:, None] * kd + chosen).ravel()  # row-major (agent, slot) into (A·Kd, ...)
-
-    def pick(arr: np.ndarray) -> np.ndarray:  # (A, Kd, ...) -> (A, kc, ...)
-        return arr.reshape(A * kd, *arr.shape[2:])[gather].reshape(A, kc, *arr.shape[2:])
-
     # the vector is written block by block into one float32 array (a float64 value cast once, as a
     # concatenation cast at the end would), then clipped in place: clipping commutes with the cast
     vec = np.zeros((A, lay.observation_size), dtype=np.float32)
     own_end = lay.own_size
     nb_end = own_end + K * lay.neighbor_size
-    nb_block = vec[:, own_end:nb_end].reshape(A, K, lay.neighbor_size)[:, :kc]
     sess_block = vec[:, nb_end:].reshape(A, S, lay.session_size)
 
-    nodes = pick(nb_id).astype(np.int64)
     own_pos = g("L0_motion", "position_m").astype(float)
-    in_range_obs = pick(g("L3_network", "neighbor_in_range")).astype(float)
-    rel = pick(g("L3_network", "neighbor_position_m")).astype(float) - own_pos[:, None, :]
-    rel /= st.position_scale_m
-    rel = np.where(in_range_obs[..., None] > 0, rel, 0.0)
-    dist = pick(g("L3_network", "neighbor_distance_m")).astype(float) / st.position_scale_m
-    snr = (pick(gain_db) + st.p_max_dbm[idx][:, None] - noise_dbm[:, None]) / SNR_DB_SCALE
-    valid = pick(g("messages", "valid")).astype(float)
-    age = np.where(valid > 0, np.log1p(np.maximum(pick(g("messages", "age_steps")).astype(float), 0.0)), 0.0)
-    next_of = (nodes[:, :, None] == slot_hop[:, None, :]) & present_s[:, None, :]
-    parts = [1.0, in_range_obs, rel, dist, snr,
-             pick(g("L1_physical", "sinr_in_db")).astype(float) / SNR_DB_SCALE,
-             pick(g("L1_physical", "sinr_out_db")).astype(float) / SNR_DB_SCALE,
-             valid, age, next_of, pick(g("messages", "values"))]
-    column = 0
-    for part, (_, width) in zip(parts, lay.neighbor_features, strict=True):
-        value = part if np.ndim(part) == 0 else np.reshape(part, (A, kc, width))
-        nb_block[:, :, column:column + width] = value
-        column += width
+    nodes = _neighbor_block(
+        vec, own_end, lay.neighbor_size, np.ascontiguousarray(chosen, dtype=np.int64), nb_id.astype(np.int64),
+        _f64(g("L3_network", "neighbor_in_range")), _f64(g("L3_network", "neighbor_position_m")), own_pos,
+        _f64(g("L3_network", "neighbor_distance_m")), gain_db, st.p_max_dbm[idx].astype(float), noise_dbm,
+        _f64(g("L1_physical", "sinr_in_db")), _f64(g("L1_physical", "sinr_out_db")), _f64(g("messages", "valid")),
+        np.log1p(np.maximum(_f64(g("messages", "age_steps")), 0.0)),
+        np.ascontiguousarray(g("messages", "values"), dtype=np.float32),
+        slot_hop.astype(np.int64), present_s, float(st.position_scale_m), SNR_DB_SCALE)
+    in_range_obs = _take_rows(g("L3_network", "neighbor_in_range"), chosen).astype(float)
 
     # session slots' features
     def per_session(arr: np.ndarray) -> np.ndarray:  # (A, S_env) -> (A, S), 0 in empty slots
@@ -301,3 +286,43 @@ def encode_observations(st: RLStatics, arrays: Mapping[tuple[str, str], np.ndarr
     mask = np.ones((A, S, K + 1), dtype=np.int8)
     mask[:, :, :K] = reason == ALLOWED
     return EncodedObservations(vector=vec, mask=mask, reason=reason, slot_nodes=slot_nodes, slot_sessions=sess)
+
+
+def _f64(arr: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(arr, dtype=np.float64)
+
+
+@njit(cache=True)
+def _neighbor_block(vec, start, width, chosen, nb_id, in_range, nb_pos, own_pos, nb_dist, gain_db, p_max_dbm,
+                    noise_dbm, sinr_in, sinr_out, valid, log_age, values, slot_hop, present_s, position_scale,
+                    snr_scale):
+    """Write each agent's neighbour slots (the `rl_layout.neighbor_features`, in order) into ``vec``
+    from the Dict view's (A, Kd, ...) fields, slot c holding table entry ``chosen[a, c]``; returns
+    the (A, Kc) node of each slot. The arithmetic is in float64, cast to float32 once per value."""
+    agents, kc = chosen.shape
+    s_slots = slot_hop.shape[1]
+    m = values.shape[2]
+    nodes = np.empty((agents, kc), dtype=np.int64)
+    for a in range(agents):
+        for c in range(kc):
+            e = chosen[a, c]
+            node = nb_id[a, e]
+            nodes[a, c] = node
+            o = start + c * width
+            heard = in_range[a, e]
+            vec[a, o] = 1.0
+            vec[a, o + 1] = heard
+            for k in range(3):
+                rel = (nb_pos[a, e, k] - own_pos[a, k]) / position_scale
+                vec[a, o + 2 + k] = rel if heard > 0 else 0.0
+            vec[a, o + 5] = nb_dist[a, e] / position_scale
+            vec[a, o + 6] = (gain_db[a, e] + p_max_dbm[a] - noise_dbm[a]) / snr_scale
+            vec[a, o + 7] = sinr_in[a, e] / snr_scale
+            vec[a, o + 8] = sinr_out[a, e] / snr_scale
+            vec[a, o + 9] = valid[a, e]
+            vec[a, o + 10] = log_age[a, e] if valid[a, e] > 0 else 0.0
+            for j in range(s_slots):
+                vec[a, o + 11 + j] = 1.0 if (node == slot_hop[a, j] and present_s[a, j]) else 0.0
+            for j in range(m):
+                vec[a, o + 11 + s_slots + j] = values[a, e, j]
+    return nodes
