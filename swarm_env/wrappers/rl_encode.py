@@ -242,8 +242,7 @@ def encode_observations(st: RLStatics, arrays: Mapping[tuple[str, str], np.ndarr
           for key in ("source_rate_bps", "throughput_bps", "forwarded_bps", "dropped_bps")),
         np.log1p(np.maximum(queue, 0.0)), np.where(present_s, log_rate(st.min_rate_bps[safe_s], raw), 0.0),
     ]
-    for f, part in enumerate(sess_parts):
-        sess_block[:, :, f] = part
+    sess_block[:] = np.stack(np.broadcast_arrays(*sess_parts), axis=-1)  # one cast to float32 per value
 
     # own state
     own = _blocks(vec[:, :own_end], lay.own_features)
@@ -264,7 +263,6 @@ def encode_observations(st: RLStatics, arrays: Mapping[tuple[str, str], np.ndarr
     slot_nodes[:, :kc] = nodes
     present_n = slot_nodes >= 0
     safe_n = np.where(present_n, slot_nodes, 0)
-    reason = np.full((A, S, K), ALLOWED, dtype=np.int8)
     if st.next_hop_mask == "global":
         forwards = me_chain >= 0  # (A, S)
         # (A, K): the neighbour decodes me at my full power
@@ -272,19 +270,16 @@ def encode_observations(st: RLStatics, arrays: Mapping[tuple[str, str], np.ndarr
                            ).reshape(A, K)
         at_slot = ((world[:, None, None] * num_sessions + safe_s[:, :, None]) * n + safe_n[:, None, :]).ravel()
         cand_join = np.take(join.reshape(-1), at_slot).reshape(A, S, K)
-        reason[cand_join <= me_chain[:, :, None]] = LOOP
+        loops = cand_join <= me_chain[:, :, None]
     else:  # what the node's own observation tells it (controllers.rl_local.local_mask)
         hop_index = np.where(present_s, per_session(g("L3_network", "hop_index")), -1.0)
         is_dest = per_session(g("L3_network", "is_destination")) > 0
         forwards = present_s & (hop_index >= 0) & ~is_dest
         in_range = np.zeros((A, K), dtype=bool)
         in_range[:, :kc] = in_range_obs > 0
-    reason[~np.broadcast_to(in_range[:, None, :], reason.shape)] = OUT_OF_RANGE
-    reason[~np.broadcast_to(forwards[:, :, None], reason.shape)] = NOT_FORWARDING
-    reason[~np.broadcast_to(present_s[:, :, None], reason.shape)] = NO_SESSION
-    reason[~np.broadcast_to(present_n[:, None, :], reason.shape)] = EMPTY_SLOT
-    mask = np.ones((A, S, K + 1), dtype=np.int8)
-    mask[:, :, :K] = reason == ALLOWED
+        loops = np.zeros((A, S, K), dtype=bool)
+    reason, mask = _mask_reasons(present_n, present_s, np.ascontiguousarray(forwards), np.ascontiguousarray(in_range),
+                                 np.ascontiguousarray(loops))
     return EncodedObservations(vector=vec, mask=mask, reason=reason, slot_nodes=slot_nodes, slot_sessions=sess)
 
 
@@ -326,3 +321,32 @@ def _neighbor_block(vec, start, width, chosen, nb_id, in_range, nb_pos, own_pos,
             for j in range(m):
                 vec[a, o + 11 + s_slots + j] = values[a, e, j]
     return nodes
+
+
+@njit(cache=True)
+def _mask_reasons(present_n, present_s, forwards, in_range, loops):
+    """(A, S, K) why each next-hop choice is ruled out, the first that applies of: an empty slot, no
+    session in the slot, the node does not forward it, the neighbour is out of range, the hop would
+    loop; else ALLOWED. And the (A, S, K + 1) mask (the last choice, keep, always allowed)."""
+    agents, slots = present_n.shape
+    sessions = present_s.shape[1]
+    reason = np.empty((agents, sessions, slots), dtype=np.int8)
+    mask = np.ones((agents, sessions, slots + 1), dtype=np.int8)
+    for a in range(agents):
+        for s in range(sessions):
+            for k in range(slots):
+                if not present_n[a, k]:
+                    why = EMPTY_SLOT
+                elif not present_s[a, s]:
+                    why = NO_SESSION
+                elif not forwards[a, s]:
+                    why = NOT_FORWARDING
+                elif not in_range[a, k]:
+                    why = OUT_OF_RANGE
+                elif loops[a, s, k]:
+                    why = LOOP
+                else:
+                    why = ALLOWED
+                reason[a, s, k] = why
+                mask[a, s, k] = why == ALLOWED
+    return reason, mask
