@@ -50,10 +50,14 @@ class BatchedSubBands:
         if wish is not None and wish.shape != shape[::2]:
             raise field_error("sub_band.shape", wish.shape, f"{shape[::2]} = (worlds, nodes)", ActionError)
         hops = None if hop_index is None else np.asarray(hop_index, dtype=np.int64)
-        out = np.empty((self.num_worlds, n), dtype=np.int64)
-        for k in range(self.num_worlds):
-            out[k] = self._plan(table[k], None if wish is None else wish[k], None if hops is None else hops[k])
-        return out
+        # worlds that hold one (routes, requests) pair share one plan: look each distinct pair up once
+        rows = table.reshape(self.num_worlds, -1)
+        keys = rows if wish is None else np.concatenate([rows, wish], axis=1)
+        _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+        plans = np.stack([self._plan(table[k], None if wish is None else wish[k], None if hops is None else hops[k])
+                          for k in first.tolist()])
+        self.hits += self.num_worlds - first.size  # the worlds served by another world's lookup
+        return plans[inverse.reshape(-1)]
 
     def _plan(self, table: np.ndarray, wish: np.ndarray | None, hops: np.ndarray | None) -> np.ndarray:
         key = table.tobytes() + (b"" if wish is None else wish.tobytes())
