@@ -4,7 +4,8 @@ behind one cache keyed by a world's route table and band requests.
 Why a cache and not array code: the plan is a greedy pass in a fixed visiting order, where each
 transmitter's choice depends on the bands already placed, so it does not vectorize without changing
 its decisions. Routes change far less often than periods, and worlds of one scenario often hold the
-same table (every world starts on the min-hop routes), so most lookups hit. Each value is the
+same table (every world starts on the min-hop routes), so most lookups hit; a world whose table and
+requests are the last call's keeps its plan without a lookup. Each value is the
 single function's own result, so the batched world and the single env agree by construction.
 """
 
@@ -36,6 +37,7 @@ class BatchedSubBands:
         self._cache: OrderedDict[bytes, np.ndarray] = OrderedDict()
         self.hits = 0
         self.misses = 0
+        self._last: tuple[np.ndarray, np.ndarray] | None = None  # last call's keys and plans
 
     def __call__(self, next_hop: ArrayLike, requested: ArrayLike | None = None,
                  hop_index: ArrayLike | None = None) -> np.ndarray:
@@ -50,14 +52,22 @@ class BatchedSubBands:
         if wish is not None and wish.shape != shape[::2]:
             raise field_error("sub_band.shape", wish.shape, f"{shape[::2]} = (worlds, nodes)", ActionError)
         hops = None if hop_index is None else np.asarray(hop_index, dtype=np.int64)
-        # worlds that hold one (routes, requests) pair share one plan: look each distinct pair up once
-        rows = table.reshape(self.num_worlds, -1)
-        keys = rows if wish is None else np.concatenate([rows, wish], axis=1)
-        _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
-        plans = np.stack([self._plan(table[k], None if wish is None else wish[k], None if hops is None else hops[k])
-                          for k in first.tolist()])
-        self.hits += self.num_worlds - first.size  # the worlds served by another world's lookup
-        return plans[inverse.reshape(-1)]
+        # a world whose (routes, requests) are last call's keeps its plan; the others look theirs up
+        keys = table.reshape(self.num_worlds, -1)
+        if wish is not None:
+            keys = np.concatenate([keys, wish], axis=1)
+        last = self._last
+        if last is None or last[0].shape != keys.shape:
+            changed = np.arange(self.num_worlds)
+            out = np.empty((self.num_worlds, n), dtype=np.int64)
+        else:
+            changed = np.flatnonzero((keys != last[0]).any(axis=1))
+            out = last[1].copy()
+            self.hits += self.num_worlds - changed.size
+        for k in changed.tolist():
+            out[k] = self._plan(table[k], None if wish is None else wish[k], None if hops is None else hops[k])
+        self._last = (keys.copy(), out.copy())
+        return out
 
     def _plan(self, table: np.ndarray, wish: np.ndarray | None, hops: np.ndarray | None) -> np.ndarray:
         key = table.tobytes() + (b"" if wish is None else wish.tobytes())
