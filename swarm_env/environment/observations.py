@@ -162,6 +162,28 @@ class _SlotGather:
         return rows.reshape(*self.shape, rows.shape[-1])
 
 
+@njit(cache=True)
+def _neighbor_positions(positions, slots, in_range, lo, hi):
+    """(W, N, K, 3) each slot's neighbour position clipped to the bounds, and (W, N, K) its distance
+    (unclipped positions), both 0 for a neighbour out of radio range."""
+    worlds, n, k = slots.shape
+    nb_pos = np.zeros((worlds, n, k, 3))
+    nb_dist = np.zeros((worlds, n, k))
+    for w in range(worlds):
+        for i in range(n):
+            for c in range(k):
+                if not in_range[w, i, c]:
+                    continue
+                j = slots[w, i, c]
+                dx = positions[w, j, 0] - positions[w, i, 0]
+                dy = positions[w, j, 1] - positions[w, i, 1]
+                dz = positions[w, j, 2] - positions[w, i, 2]
+                nb_dist[w, i, c] = np.sqrt(dx * dx + dy * dy + dz * dz)
+                for a in range(3):
+                    nb_pos[w, i, c, a] = min(max(positions[w, j, a], lo[a]), hi[a])
+    return nb_pos, nb_dist
+
+
 def view_arrays(v: ViewInputs, lay: Layout, bounds_low: np.ndarray, bounds_high: np.ndarray
                 ) -> dict[tuple[str, str], np.ndarray]:
     """Every node's view as arrays (..., N, ...) keyed by (group, key): float32 or int arrays inside
@@ -177,13 +199,13 @@ def view_arrays(v: ViewInputs, lay: Layout, bounds_low: np.ndarray, bounds_high:
     sinr_out = pick.out(v.sinr)
     in_range = pick.incoming(v.in_range)
     positions = np.asarray(v.positions_m)
-    nb_pos = pick.rows(positions)  # (..., N, K, 3)
-    nb_dist = np.linalg.norm(nb_pos - positions[..., :, None, :], axis=-1)
     pos = np.clip(positions, bounds_low, bounds_high)
-    nb_pos = np.clip(nb_pos, bounds_low, bounds_high)
     # a neighbor's position is known only from its beacons: nodes out of radio range report zeros
-    nb_pos = np.where(in_range[..., None], nb_pos, 0.0)
-    nb_dist = np.where(in_range, nb_dist, 0.0)
+    nb_pos, nb_dist = _neighbor_positions(
+        np.ascontiguousarray(positions, dtype=np.float64).reshape(-1, n, 3), slots.reshape(-1, n, k).astype(np.int64),
+        np.ascontiguousarray(in_range, dtype=np.bool_).reshape(-1, n, k),
+        np.asarray(bounds_low, dtype=np.float64).reshape(3), np.asarray(bounds_high, dtype=np.float64).reshape(3))
+    nb_pos, nb_dist = nb_pos.reshape(*lead, n, k, 3), nb_dist.reshape(*lead, n, k)
     vel = np.clip(v.velocities_mps, -MAX_SPEED_OBS_MPS, MAX_SPEED_OBS_MPS)
     sinr_lo, sinr_hi = SINR_DB_RANGE
     msg_values = pick.messages(v.inbox)  # (..., N, K, M)
