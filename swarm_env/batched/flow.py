@@ -82,7 +82,7 @@ def advance_flow_batched(
     buffer_bits: ArrayLike,
     dt_s: float,
     *,
-    n_substeps: int = 10,
+    n_substeps: int | ArrayLike = 10,
     airtime_rule: str = "proportional",
     airtime_cap: ArrayLike | None = None,
     attempt_dead_links: bool = False,
@@ -90,7 +90,8 @@ def advance_flow_batched(
     """`advance_flow` for B worlds of one scenario (shared sources and destinations).
 
     Shapes: queues and next hops (B, S, N), link rates (B, N, N), offered rates and activity (B, S),
-    buffers broadcastable to (B, S, N), the airtime cap (B, N).
+    buffers broadcastable to (B, S, N), the airtime cap (B, N). ``n_substeps``: one count for every
+    world or one per world (B,).
     """
     queues_in = np.asarray(queues_bits, dtype=float)
     if queues_in.ndim != 3:
@@ -116,7 +117,8 @@ def advance_flow_batched(
         raise field_error("session_active", f"{active.dtype}{active.shape}",
                           f"a bool array of shape ({b_count}, {s_count})", SwarmEnvError)
     buffer = nonnegative_array(buffer_bits, (b_count, s_count, n), "buffer_bits", allow_inf=True, copy=False)
-    check_flow_options(dt_s, n_substeps, airtime_rule, attempt_dead_links)
+    substeps = _substep_counts(n_substeps, b_count)
+    check_flow_options(dt_s, 1, airtime_rule, attempt_dead_links)
     s_idx = np.arange(s_count)
     held = queues[:, s_idx, dst] > 0
     if held.any():
@@ -134,14 +136,26 @@ def advance_flow_batched(
     can_send = rate >= MIN_LINK_RATE_BPS
     attempts_dead = forwards & ~can_send if attempt_dead_links else np.zeros_like(can_send)
     rate = np.where(can_send, rate, 0.0)
-    tau_s = dt_s / n_substeps
-    injected_bits = np.where(active, offered, 0.0) * tau_s  # (B, S) per sub-step
+    tau_s = dt_s / substeps  # (B,)
+    injected_bits = np.where(active, offered, 0.0) * tau_s[:, None]  # (B, S) per sub-step
     if airtime_rule == "proportional":
         weight = np.where(can_send, np.where(active, offered, 0.0)[..., None] / np.where(can_send, rate, 1.0), 0.0)
     else:
         weight = can_send.astype(float)
     return _substeps(queues, hop, can_send, rate, tau_s, weight, injected_bits, src, dst, buffer, cap,
-                     n_substeps, attempts_dead, float(dt_s))
+                     substeps, attempts_dead, float(dt_s))
+
+
+def _substep_counts(n_substeps: int | ArrayLike, b_count: int) -> np.ndarray:
+    """(B,) int64 sub-step counts from one count or one per world, each a whole number >= 1."""
+    if isinstance(n_substeps, (int, np.integer)) and not isinstance(n_substeps, bool):
+        check_flow_options(1.0, n_substeps, "proportional", False)
+        return np.full(b_count, int(n_substeps), dtype=np.int64)
+    arr = np.asarray(n_substeps)
+    if arr.shape != (b_count,) or arr.dtype.kind not in "iu" or (arr < 1).any():
+        raise field_error("n_substeps", n_substeps, f"an integer >= 1 or ({b_count},) such integers, one per world",
+                          SwarmEnvError)
+    return arr.astype(np.int64)
 
 
 def _substeps(queues, hop, can_send, rate, tau_s, weight, injected_bits, src, dst, buffer, cap, n_substeps,
@@ -149,7 +163,7 @@ def _substeps(queues, hop, can_send, rate, tau_s, weight, injected_bits, src, ds
     b_count, _, n = queues.shape
     q, sent, dropped, airtime, offered_bits, delivered = run_substeps(
         queues, hop, can_send, rate, tau_s, weight, injected_bits, src, dst, buffer, cap, n_substeps, attempts_dead)
-    airtime_by_session = airtime / n_substeps
+    airtime_by_session = airtime / n_substeps[:, None, None]
     links = ((np.arange(b_count)[:, None, None] * n + np.arange(n)) * n + hop).ravel()
     link_carried = np.bincount(links, weights=sent.ravel(), minlength=b_count * n * n).reshape(b_count, n, n)
     return BatchedFlowResult(

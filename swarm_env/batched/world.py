@@ -369,23 +369,13 @@ class BatchedWorld(ScenarioFacts):
 
     def _flow(self, worlds: np.ndarray, offered: np.ndarray, goodput: np.ndarray,
               airtime_cap: np.ndarray | None) -> dict[str, np.ndarray]:
-        """The data plane of the listed worlds, grouped by sub-step count; rows in ``worlds`` order."""
-        substeps = self._substeps()[worlds]
-        out: dict[str, np.ndarray] = {}
-        for count in np.unique(substeps):
-            rows = np.flatnonzero(substeps == count)
-            w = worlds[rows]
-            part = advance_flow_batched(
-                self.queues_bits[w], self.next_hop[w], goodput[w], offered[w], self.sources, self.destinations,
-                self.session_active[w], self.scenario.network.buffer_bits, self.scenario.control_period_s,
-                n_substeps=int(count), airtime_cap=None if airtime_cap is None else airtime_cap[w],
-                attempt_dead_links=not self.fdm)
-            for name in _FLOW_FIELDS:
-                value = getattr(part, name)
-                if name not in out:
-                    out[name] = np.empty((worlds.size, *value.shape[1:]))
-                out[name][rows] = value
-        return out
+        """The data plane of the listed worlds (each with its own sub-step count); rows in ``worlds`` order."""
+        part = advance_flow_batched(
+            self.queues_bits[worlds], self.next_hop[worlds], goodput[worlds], offered[worlds], self.sources,
+            self.destinations, self.session_active[worlds], self.scenario.network.buffer_bits,
+            self.scenario.control_period_s, n_substeps=self._substeps()[worlds],
+            airtime_cap=None if airtime_cap is None else airtime_cap[worlds], attempt_dead_links=not self.fdm)
+        return {name: getattr(part, name) for name in _FLOW_FIELDS}
 
     def _result(self, fields: dict[str, np.ndarray]) -> BatchedFlowResult:
         return BatchedFlowResult(dt_s=float(self.scenario.control_period_s), **fields)

@@ -219,7 +219,8 @@ _WORK_FLOATS, _WORK_INTS, _WORK_BOOLS = 20, 4, 3
 @njit(cache=True)
 def flow_substeps_batch(queues, hop, can_send, rate, tau_s, weight, injected_bits, src, dst, buffer, cap,
                         n_substeps, attempts_dead):
-    """The sub-step loop of each of B worlds: (B, S, N) arrays, (B, S) injections, (B, N) caps.
+    """The sub-step loop of each of B worlds: (B, S, N) arrays, (B, S) injections, (B, N) caps, and
+    per world (B,) the sub-step length ``tau_s`` and count ``n_substeps``.
 
     Returns the queues, transmitted, dropped and airtime-sum (B, S, N) arrays and the offered and
     delivered (B, S) bits of the period.
@@ -236,27 +237,30 @@ def flow_substeps_batch(queues, hop, can_send, rate, tau_s, weight, injected_bit
     work_i = np.empty((_WORK_INTS, width), dtype=np.int64)
     work_b = np.empty((_WORK_BOOLS, width), dtype=np.bool_)
     for b in range(b_count):
-        _world_substeps(queues[b], hop[b], can_send[b], rate[b], tau_s, weight[b], injected_bits[b], src, dst,
-                        buffer[b], cap[b], n_substeps, attempts_dead[b], q_out[b], sent[b], dropped[b], airtime[b],
+        _world_substeps(queues[b], hop[b], can_send[b], rate[b], tau_s[b], weight[b], injected_bits[b], src, dst,
+                        buffer[b], cap[b], n_substeps[b], attempts_dead[b], q_out[b], sent[b], dropped[b], airtime[b],
                         offered[b], delivered[b], work_f, work_i, work_b)
     return q_out, sent, dropped, airtime, offered, delivered
 
 
-def run_substeps(queues: np.ndarray, hop: np.ndarray, can_send: np.ndarray, rate: np.ndarray, tau_s: float,
-                 weight: np.ndarray, injected_bits: np.ndarray, src: np.ndarray, dst: np.ndarray, buffer: np.ndarray,
-                 cap: np.ndarray, n_substeps: int, attempts_dead: np.ndarray) -> tuple[np.ndarray, ...]:
-    """The sub-step loop on one world's (S, N) arrays or a batch's (B, S, N) arrays: the inputs made
-    contiguous and typed (one compiled signature each), the buffer broadcast to the queues' shape."""
+def run_substeps(queues: np.ndarray, hop: np.ndarray, can_send: np.ndarray, rate: np.ndarray,
+                 tau_s: float | np.ndarray, weight: np.ndarray, injected_bits: np.ndarray, src: np.ndarray,
+                 dst: np.ndarray, buffer: np.ndarray, cap: np.ndarray, n_substeps: int | np.ndarray,
+                 attempts_dead: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The sub-step loop on one world's (S, N) arrays (scalar ``tau_s`` and ``n_substeps``) or a
+    batch's (B, S, N) arrays (both (B,)): the inputs made contiguous and typed (one compiled signature),
+    the buffer broadcast to the queues' shape."""
     if queues.ndim == 2:  # one world: a batch of one
-        out = run_substeps(queues[None], hop[None], can_send[None], rate[None], tau_s, weight[None],
+        out = run_substeps(queues[None], hop[None], can_send[None], rate[None], np.array([tau_s]), weight[None],
                            injected_bits[None], src, dst, np.broadcast_to(buffer, queues.shape)[None], cap[None],
-                           n_substeps, attempts_dead[None])
+                           np.array([n_substeps]), attempts_dead[None])
         return tuple(arr[0] for arr in out)
     return flow_substeps_batch(
         np.ascontiguousarray(queues, dtype=np.float64), np.ascontiguousarray(hop, dtype=np.int64),
-        np.ascontiguousarray(can_send, dtype=np.bool_), np.ascontiguousarray(rate, dtype=np.float64), float(tau_s),
+        np.ascontiguousarray(can_send, dtype=np.bool_), np.ascontiguousarray(rate, dtype=np.float64),
+        np.ascontiguousarray(tau_s, dtype=np.float64),
         np.ascontiguousarray(weight, dtype=np.float64), np.ascontiguousarray(injected_bits, dtype=np.float64),
         np.ascontiguousarray(src, dtype=np.int64), np.ascontiguousarray(dst, dtype=np.int64),
         np.ascontiguousarray(np.broadcast_to(buffer, queues.shape), dtype=np.float64),
-        np.ascontiguousarray(cap, dtype=np.float64), int(n_substeps),
+        np.ascontiguousarray(cap, dtype=np.float64), np.ascontiguousarray(n_substeps, dtype=np.int64),
         np.ascontiguousarray(attempts_dead, dtype=np.bool_))
