@@ -119,19 +119,119 @@ def expected_goodput_rows(terms: np.ndarray, signal_w: np.ndarray, activity_rows
     """(L,) the expected goodput of each link (row) with its own activity row (L, N) (already
     clipped) and ``m`` enumerated interferers: the core of `expected_goodput_from_terms`, which the
     batched world calls with each row's world's activities."""
-    act = activity_rows
     signal = signal_w
-    weighted = terms * act
-    order = strongest_columns(weighted, m)  # (L, m)
+    terms = np.ascontiguousarray(terms, dtype=np.float64)
+    act, act_row = _activity_table(activity_rows)
+    # one pass per row: the weighted terms a_j·I_j, their sum (numpy's pairwise order) and the m largest
+    order, distinct, total = _weighted_rows(terms, act, act_row, m)
+    ties = np.flatnonzero(~distinct)
+    if ties.size:  # rows whose m + 1 largest tie: np.argsort's own order, as strongest_columns keeps it
+        order[ties] = np.argsort(-(terms[ties] * act[act_row[ties]]), axis=1)[:, :m]
     rows = np.arange(terms.shape[0])[:, None]
     top_power = terms[rows, order]  # (L, m) power while on
-    top_act = act[rows, order]  # (L, m)
-    rest_mean = weighted.sum(axis=1) - weighted[rows, order].sum(axis=1)
+    top_act = act[act_row[:, None], order]  # (L, m)
+    rest_mean = total - (top_power * top_act).sum(axis=1)
     states = ((np.arange(2**m)[:, None] >> np.arange(m)[None, :]) & 1).astype(np.float64)  # (2^m, m)
     interference = noise_w + rest_mean[:, None] + top_power @ states.T  # (L, 2^m)
     prob = _state_probabilities(top_act, states > 0)
     goodput = gmsk_goodput_bps(signal[:, None] / interference, params)
     return np.sum(prob * goodput, axis=1)
+
+
+def _activity_table(activity_rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(R, N) distinct activity rows and (L,) the row each link reads: one row when every link sees the
+    same activities (a broadcast, as the single world passes them), else the rows themselves."""
+    rows = np.asarray(activity_rows, dtype=np.float64)
+    if rows.shape[0] and rows.strides[0] == 0:
+        return np.ascontiguousarray(rows[:1]), np.zeros(rows.shape[0], dtype=np.int64)
+    return np.ascontiguousarray(rows), np.arange(rows.shape[0], dtype=np.int64)
+
+
+@njit(cache=True)
+def _pairwise_leaf(a, lo, n):
+    """numpy's pairwise sum of a block of at most 128 values: sequential below 8, else eight running
+    sums combined as a tree, then the remainder."""
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res += a[lo + i]
+        return res
+    r = a[lo:lo + 8].copy()
+    i = 8
+    while i < n - (n % 8):
+        for k in range(8):
+            r[k] += a[lo + i + k]
+        i += 8
+    res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
+
+
+@njit(cache=True)
+def _pairwise_sum(a, lo, n):
+    """numpy's pairwise sum of ``a[lo:lo + n]`` (its reduction of a contiguous float64 row), operation
+    for operation, so the row sums here equal ``arr.sum(axis=1)`` bit for bit: blocks over 128 split at
+    half (rounded down to a multiple of 8), the two halves' sums added. The recursion runs on explicit
+    stacks (numba cannot cache a recursive function)."""
+    if n <= 128:
+        return _pairwise_leaf(a, lo, n)
+    frame_lo = np.empty(64, dtype=np.int64)
+    frame_n = np.empty(64, dtype=np.int64)
+    frame_state = np.empty(64, dtype=np.int64)  # 0: split next, 1: left half summed, 2: both summed
+    values = np.empty(64)
+    frames = 1
+    count = 0
+    frame_lo[0], frame_n[0], frame_state[0] = lo, n, 0
+    while frames:
+        f = frames - 1
+        start, size = frame_lo[f], frame_n[f]
+        if size <= 128:
+            values[count] = _pairwise_leaf(a, start, size)
+            count += 1
+            frames -= 1
+            continue
+        half = size // 2
+        half -= half % 8
+        if frame_state[f] == 0:
+            frame_state[f] = 1
+            frame_lo[frames], frame_n[frames], frame_state[frames] = start, half, 0
+            frames += 1
+        elif frame_state[f] == 1:
+            frame_state[f] = 2
+            frame_lo[frames], frame_n[frames], frame_state[frames] = start + half, size - half, 0
+            frames += 1
+        else:
+            values[count - 2] = values[count - 2] + values[count - 1]
+            count -= 1
+            frames -= 1
+    return values[0]
+
+
+@njit(cache=True)
+def _weighted_rows(terms, act, act_row, m):
+    """Per link row: the m columns of the largest weighted terms ``terms·act`` (largest first), whether
+    those m + 1 largest are distinct (`_top_columns`), and the row's sum of weighted terms."""
+    rows, cols = terms.shape
+    order = np.zeros((rows, m), dtype=np.intp)
+    distinct = np.ones(rows, dtype=np.bool_)
+    total = np.empty(rows)
+    buf = np.empty(cols)
+    top = np.empty(m + 1)
+    top_col = np.empty(m + 1, dtype=np.intp)
+    for r in range(rows):
+        a = act_row[r]
+        for c in range(cols):
+            buf[c] = terms[r, c] * act[a, c]
+        total[r] = _pairwise_sum(buf, 0, cols)
+        if m == 0:
+            continue
+        if m >= cols:
+            distinct[r] = False
+            continue
+        distinct[r] = _row_top(buf, m, top, top_col, order[r])
+    return order, distinct, total
 
 
 def _state_probabilities(top_act: np.ndarray, on: np.ndarray) -> np.ndarray:
@@ -177,31 +277,39 @@ def strongest_columns(values: np.ndarray, m: int) -> np.ndarray:
 
 
 @njit(cache=True)
+def _row_top(row, m, top, top_col, out):
+    """Write the columns of ``row``'s m largest positive values, largest first, into ``out``; return
+    whether its m + 1 largest values (0 where it has fewer positive ones) are strictly decreasing.
+    ``top`` and ``top_col`` (m + 1 entries) are scratch."""
+    top[:] = 0.0
+    top_col[:] = 0
+    for c in range(row.size):
+        v = row[c]
+        if v > top[m]:
+            j = m
+            while j > 0 and v > top[j - 1]:
+                top[j] = top[j - 1]
+                top_col[j] = top_col[j - 1]
+                j -= 1
+            top[j] = v
+            top_col[j] = c
+    ok = True
+    for j in range(m):
+        ok = ok and top[j] > top[j + 1]
+        out[j] = top_col[j]
+    return ok
+
+
+@njit(cache=True)
 def _top_columns(values, m):
     """Each row's m largest positive values' columns, largest first, and whether the row's m + 1
     largest values (0 where it has fewer positive ones) are strictly decreasing."""
-    rows, cols = values.shape
+    rows = values.shape[0]
     k = m + 1
     out = np.empty((rows, m), dtype=np.intp)
     distinct = np.empty(rows, dtype=np.bool_)
     top = np.empty(k)
     top_col = np.empty(k, dtype=np.intp)
     for r in range(rows):
-        top[:] = 0.0
-        top_col[:] = 0
-        for c in range(cols):
-            v = values[r, c]
-            if v > top[m]:
-                j = m
-                while j > 0 and v > top[j - 1]:
-                    top[j] = top[j - 1]
-                    top_col[j] = top_col[j - 1]
-                    j -= 1
-                top[j] = v
-                top_col[j] = c
-        ok = True
-        for j in range(m):
-            ok = ok and top[j] > top[j + 1]
-            out[r, j] = top_col[j]
-        distinct[r] = ok
+        distinct[r] = _row_top(values[r], m, top, top_col, out[r])
     return out, distinct

@@ -139,3 +139,16 @@ def test_expected_goodput_equals_the_plain_expectation_bit_for_bit(seed):
     got = expected_link_goodput_bps(gain, power, activity, channel, links, 1e-13, params)
     want = _reference_expected_goodput(gain, power, activity, channel, links, 1e-13, params)
     np.testing.assert_array_equal(got, want)
+
+
+@pytest.mark.parametrize("cols", [1, 7, 8, 9, 127, 128, 129, 500, 1000, 1031, 4096])
+def test_compiled_row_sums_equal_numpy_bit_for_bit(cols):
+    """The expected goodput's rest-of-interference sum runs compiled; it must be numpy's own row sum
+    (pairwise), or the random-access world would drift from its earlier trajectories."""
+    from swarm_env.radio.collisions import _weighted_rows
+
+    rng = np.random.default_rng(cols)
+    terms = rng.random((40, cols)) * 10.0 ** rng.uniform(-14, 2, (40, cols))
+    act = rng.random((40, cols))
+    _, _, total = _weighted_rows(terms, act, np.arange(40), 0)
+    np.testing.assert_array_equal(total, (terms * act).sum(axis=1))
