@@ -23,6 +23,7 @@ import resource
 import sys
 import time
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
@@ -228,6 +229,15 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--doc", help="with --batched: also write the output into this Markdown file's "
                                       "'batched-benchmark' generated block (docs/batched.md)")
     args = parser.parse_args(argv)
+    if args.doc:
+        if not args.batched:
+            parser.error("--doc goes with --batched (it writes the batched table into a Markdown file)")
+        from experiments.doc_blocks import check_block
+
+        try:
+            check_block(Path(args.doc), "batched-benchmark")  # before the minutes of timing
+        except ValueError as exc:
+            parser.error(str(exc))
     if args.batched:
         from swarm_env.batched.benchmark import batched_table, memory_lines
 
@@ -236,8 +246,6 @@ def main(argv: Sequence[str] | None = None) -> None:
             lines += memory_lines()
         print("\n".join(lines))
         if args.doc:
-            from pathlib import Path
-
             from experiments.doc_blocks import replace_block
 
             command = "python -m swarm_env.benchmark " + " ".join(argv if argv is not None else sys.argv[1:])

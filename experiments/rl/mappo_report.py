@@ -25,7 +25,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from experiments.doc_blocks import replace_block
+from experiments.doc_blocks import check_block, replace_block
 from experiments.rl.mappo_eval import BASELINE_SCHEMES, EnvOptions, ci95, scheme_geo_means
 from swarm_env.files import atomic_path, atomic_write_text
 
@@ -297,6 +297,12 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         a, _, c = item.partition(":")
         run_pairs.append((a, c))
+    if args.doc:
+        try:
+            check_block(Path(args.doc), "mappo")  # before the checkpoints are scored
+        except ValueError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
     records = results(root, pairs, args.seeds, select_best=args.best)
     text = table(records, args.seeds)
     if run_pairs:

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
+import pytest
+
 from swarm_env.batched.benchmark import batched_table, periods_for, time_batched_env, vmas_available
 
 
@@ -26,3 +30,23 @@ def test_the_table_has_a_row_per_world_and_batch():
 def test_big_batches_time_fewer_periods():
     assert periods_for(1, 8, 10) == 10
     assert periods_for(4096, 32, 10) == 2
+
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.mark.parametrize(("args", "named"), [
+    (["--batched", "--doc", str(ROOT / "missing.md")], "cannot read it"),
+    (["--batched", "--doc", str(ROOT / "README.md")], "no generated block 'batched-benchmark'"),
+    (["--doc", str(ROOT / "docs" / "batched.md")], "--doc goes with --batched"),
+])
+def test_a_bad_doc_is_refused_before_any_timing(args, named, capsys, monkeypatch):
+    """A wrong --doc is named at once, not after a minute of timing (the table is never computed)."""
+    import swarm_env.batched.benchmark as bench
+    from swarm_env.benchmark import main
+
+    monkeypatch.setattr(bench, "batched_table", lambda *a, **k: pytest.fail("timed before checking --doc"))
+    with pytest.raises(SystemExit) as exc:
+        main(args)
+    assert exc.value.code == 2
+    assert named in capsys.readouterr().err

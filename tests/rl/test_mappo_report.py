@@ -91,3 +91,10 @@ def test_the_best_checkpoint_is_the_best_validation_score_that_was_saved(tmp_pat
         (run / "checkpoints" / f"model_{t}.pt").write_bytes(b"")
     assert best_checkpoint(run) == ("checkpoints/model_200.pt", 200, 9.0)
     assert best_checkpoint(tmp_path / "missing") is None
+
+
+def test_a_missing_doc_file_is_named(tmp_path):
+    from experiments.doc_blocks import check_block
+
+    with pytest.raises(ValueError, match="cannot read it"):
+        check_block(tmp_path / "nope.md", "mappo")
