@@ -38,10 +38,10 @@ pybullet scene is built, so the pure formulas of this package load without it.
 from __future__ import annotations
 
 import contextlib
-import itertools
 import weakref
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike
 
 from swarm_env.errors import field_error
@@ -530,6 +530,15 @@ def _disconnect(client: int) -> None:
         p.disconnect(physicsClientId=client)
 
 
+@njit(cache=True)
+def _add_box_losses(loss, rows, cols, boxes, box_loss_db):
+    """``loss[i, j]`` and ``loss[j, i]`` += the loss of each crossed box, crossings listed by box."""
+    for c in range(rows.size):
+        value = box_loss_db[boxes[c]]
+        loss[rows[c], cols[c]] += value
+        loss[cols[c], rows[c]] += value
+
+
 class PairLossCache:
     """(N, N) NLOS loss in dB between node pairs, re-cast only for pairs whose endpoints moved.
 
@@ -579,13 +588,9 @@ class PairLossCache:
         else:
             loss[moved, :] = 0.0
             loss[:, moved] = 0.0
-        # boxes come sorted, and a pair crosses a box at most once: add box by box
-        edges = np.searchsorted(boxes, np.arange(self.box_loss_db.shape[0] + 1))
-        for m, (begin, end) in enumerate(itertools.pairwise(edges.tolist())):
-            if end > begin:
-                i, j = rows[begin:end], cols[begin:end]
-                loss[i, j] += self.box_loss_db[m]
-                loss[j, i] += self.box_loss_db[m]
+        # boxes come sorted, and a pair crosses a box at most once: each pair's losses add in box order
+        _add_box_losses(loss, np.asarray(rows, dtype=np.int64), np.asarray(cols, dtype=np.int64),
+                        np.asarray(boxes, dtype=np.int64), self.box_loss_db)
         return loss, every or not np.array_equal(before, loss[moved])
 
     def _update_by_segments(self, pos: np.ndarray, moved: np.ndarray) -> tuple[np.ndarray, bool]:
