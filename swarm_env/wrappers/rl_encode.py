@@ -106,43 +106,74 @@ def route_facts(next_hop: np.ndarray, sources: np.ndarray, destinations: np.ndar
       number when it never does), so the node's route passes through route node i iff
       ``join <= chain_pos[i]``;
     * ``hops``: hops from the node to the destination along its next hops (inf without a route).
+
+    A destination forwards nothing: its own entry in the table is not read (the worlds set it to −1).
     """
     table = np.asarray(next_hop, dtype=np.int64)
     shape = table.shape
     s_count, n = shape[-2:]
-    flat = table.reshape(-1, n)  # one row per (world, session)
-    r_count = flat.shape[0]
-    src = np.tile(np.asarray(sources, dtype=np.int64), r_count // max(s_count, 1))
-    dst = np.tile(np.asarray(destinations, dtype=np.int64), r_count // max(s_count, 1))
-    rows = np.arange(r_count)
-    chain_pos = np.full((r_count, n), -1, dtype=np.int64)
-    node = src.copy()
-    walking = node != dst
-    for pos in range(n):  # every row's walk, one hop at a time (a walk visits each node once at most)
-        live = np.flatnonzero(walking)
-        if not live.size:
-            break
-        chain_pos[live, node[live]] = pos
-        nxt = flat[live, node[live]]
-        safe = np.maximum(nxt, 0)
-        go = (nxt >= 0) & (nxt != dst[live]) & (chain_pos[live, safe] < 0)
-        walking[live] = go
-        node[live] = np.where(go, nxt, node[live])
-    on_chain = chain_pos >= 0
-    col_rows = rows[:, None]
-    has_next = flat >= 0
-    safe_next = np.where(has_next, flat, 0)
-    is_dest = np.zeros((r_count, n), dtype=bool)
-    is_dest[rows, dst] = True
-    join = np.where(on_chain, chain_pos, _FAR)
-    hops = np.where(is_dest, 0.0, np.inf)
-    for _ in range(n):
-        new_join = np.where(on_chain, chain_pos, np.where(has_next, join[col_rows, safe_next], _FAR))
-        new_hops = np.where(is_dest, 0.0, np.where(has_next, hops[col_rows, safe_next] + 1.0, np.inf))
-        if np.array_equal(new_join, join) and np.array_equal(new_hops, hops):
-            break
-        join, hops = new_join, new_hops
+    flat = np.ascontiguousarray(table.reshape(-1, n))  # one row per (world, session)
+    reps = flat.shape[0] // max(s_count, 1)
+    src = np.tile(np.asarray(sources, dtype=np.int64), reps)
+    dst = np.tile(np.asarray(destinations, dtype=np.int64), reps)
+    chain_pos, join, hops = _route_facts_rows(flat, src, dst, _FAR)
     return chain_pos.reshape(shape), join.reshape(shape), hops.reshape(shape)
+
+
+@njit(cache=True)
+def _route_facts_rows(flat, src, dst, far):
+    """`route_facts` row by row: walk the route from the source, then give every node the join position
+    and hop count of the node its next hop leads to (memoized along its own walk)."""
+    rows, n = flat.shape
+    chain_pos = np.full((rows, n), -1, dtype=np.int64)
+    join = np.full((rows, n), far, dtype=np.int64)
+    hops = np.full((rows, n), np.inf)
+    state = np.zeros(n, dtype=np.int8)  # 0 unknown, 1 on the current walk, 2 settled
+    walk = np.empty(n, dtype=np.int64)
+    for r in range(rows):
+        node, d = src[r], dst[r]
+        pos = 0
+        while node != d and chain_pos[r, node] < 0:  # the route from the source, until a repeat
+            chain_pos[r, node] = pos
+            pos += 1
+            nxt = flat[r, node]
+            if nxt < 0:
+                break
+            node = nxt
+        state[:] = 0
+        hops[r, d] = 0.0
+        join[r, d] = far
+        state[d] = 2
+        for start in range(n):
+            if state[start] == 2:
+                continue
+            # follow next hops until a settled node, a dead end or a cycle on this walk
+            length = 0
+            node = start
+            while True:
+                if state[node] == 2:
+                    base_join, base_hops = join[r, node], hops[r, node]
+                    break
+                if state[node] == 1:  # a cycle: no node on it reaches the destination
+                    base_join, base_hops = far, np.inf
+                    break
+                state[node] = 1
+                walk[length] = node
+                length += 1
+                nxt = flat[r, node]
+                if nxt < 0:
+                    base_join, base_hops = far, np.inf
+                    break
+                node = nxt
+            for k in range(length - 1, -1, -1):  # settle the walk backwards
+                v = walk[k]
+                if chain_pos[r, v] >= 0:
+                    base_join = chain_pos[r, v]
+                join[r, v] = base_join
+                base_hops = base_hops + 1.0
+                hops[r, v] = base_hops
+                state[v] = 2
+    return chain_pos, join, hops
 
 
 def log_rate(rate_bps: np.ndarray, raw_bps: float) -> np.ndarray:
