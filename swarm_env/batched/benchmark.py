@@ -31,10 +31,13 @@ from swarm_env.benchmarking import target_mark
 # the batch sizes at which the issue asks the batched world to match VMAS (agents -> worlds)
 VMAS_TARGETS = {8: 1024, 32: 256}
 SIZES = (("s3_fdm", 8), ("s3", 8), ("swarm32", 32))
+# untimed steps before the timed ones, for both simulators: the first steps of a fresh batch pay for
+# first-touch page faults and the allocator's growth, which a training run pays once
+WARMUP_STEPS = 3
 
 
 def time_batched_env(scenario: str, num_worlds: int, periods: int, seed: int = 0) -> dict[str, float]:
-    """Median wall time of one batched RL step over ``periods`` steps (after one warm-up step)."""
+    """Median wall time of one batched RL step over ``periods`` steps (after ``WARMUP_STEPS``)."""
     env = swarm_env.batched_env(scenario, num_worlds=num_worlds, max_cycles=10**6)
     env.reset(seed=seed)
     lay = env.layout
@@ -42,11 +45,11 @@ def time_batched_env(scenario: str, num_worlds: int, periods: int, seed: int = 0
     rng = np.random.default_rng(seed)
     keep = np.tile(np.array(lay.discrete_nvec) - 1, (num_worlds, n, 1))
     times = []
-    for period in range(periods + 1):
+    for period in range(WARMUP_STEPS + periods):
         cont = rng.uniform(-1.0, 1.0, (num_worlds, n, lay.continuous_size))
         start = time.perf_counter()
         env.step_arrays(cont, keep)
-        if period:
+        if period >= WARMUP_STEPS:
             times.append(time.perf_counter() - start)
     env.close()
     step_s = float(np.median(times))
@@ -78,13 +81,13 @@ def time_vmas(num_agents: int, num_worlds: int, periods: int, seed: int = 0, dev
         env.reset()
         gen = torch.Generator(device=device).manual_seed(seed)
         times = []
-        for period in range(periods + 1):
+        for period in range(WARMUP_STEPS + periods):
             actions = [torch.rand(num_worlds, 2, generator=gen, device=device) * 2 - 1 for _ in range(num_agents)]
             start = time.perf_counter()
             env.step(actions)
             if device != "cpu":
                 torch.cuda.synchronize()
-            if period:
+            if period >= WARMUP_STEPS:
                 times.append(time.perf_counter() - start)
     finally:
         torch.set_num_threads(threads)
