@@ -3,8 +3,8 @@
 `swarm_env.network.flow.advance_flow` and `swarm_env.batched.flow.advance_flow_batched` prepare
 each world's (S, N) queues, links, rates and weights with numpy and hand them here. The loop runs
 per sub-step and per radio, where numpy would launch some fifty small array operations per sub-step;
-at 1 000 nodes and 125 sessions the data plane took 13 ms a call in numpy and takes well under one
-here (``python -m swarm_env.benchmark --large``).
+at 1 000 nodes and 125 sessions the loop took about 13 ms a call in numpy and takes about 1.5 ms here
+(``python -m swarm_env.benchmark --large`` times the whole step).
 
 The arithmetic is the model of `swarm_env.network.flow`'s docstring, written so that every float is
 the one numpy's vectorized form gave: per-node sums run over the queues in (session, node) order,
