@@ -235,7 +235,6 @@ def encode_observations(st: RLStatics, arrays: Mapping[tuple[str, str], np.ndarr
     vec = np.zeros((A, lay.observation_size), dtype=np.float32)
     own_end = lay.own_size
     nb_end = own_end + K * lay.neighbor_size
-    sess_block = vec[:, nb_end:].reshape(A, S, lay.session_size)
 
     own_pos = g("L0_motion", "position_m").astype(float)
     nodes = _neighbor_block(
@@ -256,24 +255,17 @@ def encode_observations(st: RLStatics, arrays: Mapping[tuple[str, str], np.ndarr
     at_me = ((w_rows * num_sessions + safe_s) * n + idx[:, None]).ravel()  # [world, session, me] in (W, S, N)
     me_chain = np.where(present_s, np.take(chain_pos.reshape(-1), at_me).reshape(A, S), -1)
     me_hops = np.where(present_s, np.take(hops.reshape(-1), at_me).reshape(A, S), np.inf)
-    has_route = np.isfinite(me_hops)
-    hop_match = nb_id[:, None, :] == slot_hop[:, :, None]  # (A, S, Kd)
     sinr_out_all = g("L1_physical", "sinr_out_db").astype(float)
-    hop_sinr = np.where(hop_match.any(axis=2),
-                        _take_rows(sinr_out_all, hop_match.argmax(axis=2)), 0.0) / SNR_DB_SCALE
     raw = st.raw_bps
     queue = per_session(g("L4_transport", "queue_bits")) / st.packet_bits
-    sess_parts = [
-        present_s, per_session(g("L4_transport", "session_active")),
+    _session_block(
+        vec, nb_end, lay.session_size, present_s, per_session(g("L4_transport", "session_active")),
         per_session(g("L3_network", "is_source")), per_session(g("L3_network", "is_destination")),
-        me_chain >= 0, np.where(present_s, per_session(g("L3_network", "hop_index")) / HOP_SCALE, 0.0),
-        has_route, np.where(has_route, me_hops, 0.0) / HOP_SCALE, present_s & (slot_hop < st.num_nodes),
-        np.where(present_s, hop_sinr, 0.0),
-        *(np.where(present_s, log_rate(per_session(g("L4_transport", key)), raw), 0.0)
+        np.ascontiguousarray(me_chain), per_session(g("L3_network", "hop_index")), np.ascontiguousarray(me_hops),
+        slot_hop.astype(np.int64), st.num_nodes, nb_id.astype(np.int64), sinr_out_all,
+        *(log_rate(per_session(g("L4_transport", key)), raw)
           for key in ("source_rate_bps", "throughput_bps", "forwarded_bps", "dropped_bps")),
-        np.log1p(np.maximum(queue, 0.0)), np.where(present_s, log_rate(st.min_rate_bps[safe_s], raw), 0.0),
-    ]
-    sess_block[:] = np.stack(np.broadcast_arrays(*sess_parts), axis=-1)  # one cast to float32 per value
+        np.log1p(np.maximum(queue, 0.0)), log_rate(st.min_rate_bps[safe_s], raw), HOP_SCALE, SNR_DB_SCALE)
 
     # own state
     own = _blocks(vec[:, :own_end], lay.own_features)
@@ -381,3 +373,40 @@ def _mask_reasons(present_n, present_s, forwards, in_range, loops):
                 reason[a, s, k] = why
                 mask[a, s, k] = why == ALLOWED
     return reason, mask
+
+
+@njit(cache=True)
+def _session_block(vec, start, width, present, active, is_source, is_destination, me_chain, hop_index, me_hops,
+                   slot_hop, num_nodes, nb_id, sinr_out, log_source, log_throughput, log_forwarded, log_dropped,
+                   log_queue, log_min_rate, hop_scale, snr_scale):
+    """Write each agent's session slots (`rl_layout.SESSION_FEATURES`, in order) into ``vec`` from
+    the (A, S) per-slot values (0 in empty slots) and the logs already taken; the next hop's SINR is
+    its first entry in the neighbour table, 0 when it has none."""
+    agents, slots = present.shape
+    kd = nb_id.shape[1]
+    for a in range(agents):
+        for s in range(slots):
+            o = start + s * width
+            here = present[a, s]
+            route = np.isfinite(me_hops[a, s])
+            vec[a, o] = 1.0 if here else 0.0
+            vec[a, o + 1] = active[a, s]
+            vec[a, o + 2] = is_source[a, s]
+            vec[a, o + 3] = is_destination[a, s]
+            vec[a, o + 4] = 1.0 if me_chain[a, s] >= 0 else 0.0
+            vec[a, o + 5] = hop_index[a, s] / hop_scale if here else 0.0
+            vec[a, o + 6] = 1.0 if route else 0.0
+            vec[a, o + 7] = (me_hops[a, s] if route else 0.0) / hop_scale
+            vec[a, o + 8] = 1.0 if (here and slot_hop[a, s] < num_nodes) else 0.0
+            sinr = 0.0
+            for e in range(kd):
+                if nb_id[a, e] == slot_hop[a, s]:
+                    sinr = sinr_out[a, e] / snr_scale
+                    break
+            vec[a, o + 9] = sinr if here else 0.0
+            vec[a, o + 10] = log_source[a, s] if here else 0.0
+            vec[a, o + 11] = log_throughput[a, s] if here else 0.0
+            vec[a, o + 12] = log_forwarded[a, s] if here else 0.0
+            vec[a, o + 13] = log_dropped[a, s] if here else 0.0
+            vec[a, o + 14] = log_queue[a, s]
+            vec[a, o + 15] = log_min_rate[a, s] if here else 0.0
