@@ -27,6 +27,7 @@ from swarm_env.batched.worlds import check_num_worlds
 from swarm_env.errors import ActionError, field_error
 from swarm_env.flight.base import MODE_POSITION, FlightConfig, SubstepClock, row_dot
 from swarm_env.flight.guidance import BRAKING_FRACTION, DEFAULT_POSITION_GAIN_PER_S, PositionLoop
+from swarm_env.flight.kernels import trapezoid_step
 from swarm_env.flight.safety import DEFAULT_WALL_MARGIN_M, SafetyFilter
 
 
@@ -293,13 +294,9 @@ class BatchedKinematicFlight:
         p, v = self.positions_m, self.velocities_mps
         command = self.position_loop.velocity_command(p)
         self.safety.filter_velocity(p, command)
-        dv = command - v
-        norm = np.sqrt(row_dot(dv, dv))
-        np.maximum(norm, self._max_dv, out=norm)
-        np.divide(self._max_dv, norm, out=norm)
-        dv *= norm[..., None]
-        v_new = v + dv
-        v += v_new
-        v *= 0.5 * self.config.physics_dt_s
-        p += v
+        if not p.flags.c_contiguous:  # the step writes the positions through a (B·N, 3) view
+            p = self.positions_m = np.ascontiguousarray(p)
+        v_new = np.empty(v.shape)
+        trapezoid_step(p.reshape(-1, 3), v.reshape(-1, 3), np.ascontiguousarray(command).reshape(-1, 3),
+                       self._max_dv, 0.5 * self.config.physics_dt_s, v_new.reshape(-1, 3))
         self.velocities_mps = v_new

@@ -17,6 +17,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from swarm_env.flight.kernels import velocity_command
+
 if TYPE_CHECKING:
     from swarm_env.flight.base import FlightConfig, FlightSetpoints
     from swarm_env.flight.safety import SafetyFilter
@@ -51,16 +53,12 @@ class PositionLoop:
         # below this distance the P term is under the speed limit: max(d, d_sat) folds the
         # saturation into one division, v = e * v_max / max(d, v_max / K)
         self._saturation_distance = np.full(shape, self.max_speed_mps / self.gain_per_s)
-        self._sum_rows = np.ones((3, 3))  # (e * e) @ ones = |e|^2 in every column
         self.target = np.zeros(shape)  # position targets (rows of velocity nodes unused)
         self._velocity = np.zeros(shape)  # velocity setpoints (zero on position rows)
         self._speed_limit = np.zeros(shape)  # v_max on position rows, 0 on velocity rows
         self._any_velocity = False
         self._error = np.zeros(shape)
-        self._sq = np.zeros(shape)
-        self._scale = np.zeros(shape)
         self._braking_num = np.full(shape, 2.0 * self.braking_accel_mps2)
-        self._braking = np.zeros(shape)
         self.command = np.zeros(shape)
 
     def set_targets(self, is_position: np.ndarray, value: np.ndarray) -> None:
@@ -73,25 +71,13 @@ class PositionLoop:
 
     def velocity_command(self, positions_m: np.ndarray) -> np.ndarray:
         """The command buffer (N, 3), overwritten on each call; callers may edit it in place."""
-        err = np.subtract(self.target, positions_m, out=self._error)
-        scale = self._scale
-        np.multiply(err, err, out=self._sq)
-        np.dot(self._sq.reshape(-1, 3), self._sum_rows, out=scale.reshape(-1, 3))
-        np.sqrt(scale, out=scale)  # |e| in every column
-        if self._braking_binds:
-            # |v| <= sqrt(2 a_b d)  <=>  scale <= sqrt(2 a_b / d)
-            braking = np.divide(self._braking_num, np.maximum(scale, 1e-12), out=self._braking)
-            np.sqrt(braking, out=braking)
-            np.maximum(scale, self._saturation_distance, out=scale)
-            np.divide(self._speed_limit, scale, out=scale)  # = min(K, v_max / d), 0 on velocity rows
-            np.minimum(scale, braking, out=scale)
-        else:
-            np.maximum(scale, self._saturation_distance, out=scale)
-            np.divide(self._speed_limit, scale, out=scale)  # = min(K, v_max / d), 0 on velocity rows
-        command = np.multiply(err, scale, out=self.command)
-        if self._any_velocity:
-            command += self._velocity
-        return command
+        rows = (-1, 3)  # every buffer is C-contiguous: these reshapes are views
+        velocity_command(
+            self.target.reshape(rows), np.ascontiguousarray(positions_m, dtype=np.float64).reshape(rows),
+            self._speed_limit.reshape(rows), self._saturation_distance.reshape(rows), self._braking_num.reshape(rows),
+            self._velocity.reshape(rows), self._braking_binds, self._any_velocity, self._error.reshape(rows),
+            self.command.reshape(rows))
+        return self.command
 
 
 def position_to_velocity(

@@ -26,9 +26,9 @@ from swarm_env.flight.base import (
     FlightState,
     SubstepClock,
     make_state,
-    row_dot,
 )
 from swarm_env.flight.guidance import BRAKING_FRACTION, DEFAULT_POSITION_GAIN_PER_S, PositionLoop, pinned_targets
+from swarm_env.flight.kernels import trapezoid_step
 from swarm_env.flight.safety import DEFAULT_WALL_MARGIN_M, SafetyFilter
 
 
@@ -55,8 +55,6 @@ class KinematicBackend:
         # static (and hold) rows target their own initial position, so their command is exactly
         # zero and they never move; the safety filter leaves them alone as obstacles
         self._max_dv = config.max_accel_mps2 * config.physics_dt_s
-        self._dv = np.zeros((n, 3))
-        self._dv_norm = np.zeros(n)
         self._v_new = np.zeros((n, 3))
         self._ready = False
 
@@ -107,15 +105,7 @@ class KinematicBackend:
         v = self._velocities
         command = self.position_loop.velocity_command(p)
         self.safety.filter_velocity(p, command)
-        # |dv| <= max_accel dt: scale = min(1, dv_max / |dv|) = dv_max / max(|dv|, dv_max)
-        dv = np.subtract(command, v, out=self._dv)
-        norm = np.sqrt(row_dot(dv, dv, out=self._dv_norm), out=self._dv_norm)
-        np.maximum(norm, self._max_dv, out=norm)
-        np.divide(self._max_dv, norm, out=norm)
-        dv *= norm[:, None]
-        v_new = np.add(v, dv, out=self._v_new)
-        # trapezoid: exact for the constant acceleration of the step
-        v += v_new
-        v *= 0.5 * self.config.physics_dt_s
-        p += v
+        # |dv| <= max_accel dt, then the trapezoid (exact for the constant acceleration of the step)
+        trapezoid_step(p, v, command, self._max_dv, 0.5 * self.config.physics_dt_s, self._v_new)
+        v_new = self._v_new
         self._velocities, self._v_new = v_new, v
