@@ -202,8 +202,9 @@ def view_arrays(v: ViewInputs, lay: Layout, bounds_low: np.ndarray, bounds_high:
     pos = np.clip(positions, bounds_low, bounds_high)
     # a neighbor's position is known only from its beacons: nodes out of radio range report zeros
     nb_pos, nb_dist = _neighbor_positions(
-        np.ascontiguousarray(positions, dtype=np.float64).reshape(-1, n, 3), slots.reshape(-1, n, k).astype(np.int64),
-        np.ascontiguousarray(in_range, dtype=np.bool_).reshape(-1, n, k),
+        np.ascontiguousarray(positions, dtype=np.float64).reshape(-1, n, 3),
+        np.array(slots.reshape(-1, n, k), dtype=np.int64, order="C"),
+        np.require(in_range, np.bool_, ("C", "W")).reshape(-1, n, k),
         np.asarray(bounds_low, dtype=np.float64).reshape(3), np.asarray(bounds_high, dtype=np.float64).reshape(3))
     nb_pos, nb_dist = nb_pos.reshape(*lead, n, k, 3), nb_dist.reshape(*lead, n, k)
     vel = np.clip(v.velocities_mps, -MAX_SPEED_OBS_MPS, MAX_SPEED_OBS_MPS)

@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from swarm_env.compiled import warm_up
 from swarm_env.environment.actions import MOTION_HOVER, MOTION_POSITION, MOTION_VELOCITY, Commands
 from swarm_env.environment.config import FDM_CONTROL_RANGE_SNR_DB, EnvConfig
 from swarm_env.environment.observations import ViewInputs
@@ -139,6 +140,7 @@ class ScenarioFacts:
     batched world): sizes, session ends, power and rate limits, roles, which nodes may move."""
 
     def __init__(self, scenario: Scenario, config: EnvConfig) -> None:
+        warm_up()  # the compiled kernels loaded now, not in a period that has a deadline
         self.scenario = sc = scenario
         self.config = config
         self.n = sc.num_nodes

@@ -256,11 +256,12 @@ def run_substeps(queues: np.ndarray, hop: np.ndarray, can_send: np.ndarray, rate
                            np.array([n_substeps]), attempts_dead[None])
         return tuple(arr[0] for arr in out)
     return flow_substeps_batch(
-        np.ascontiguousarray(queues, dtype=np.float64), np.ascontiguousarray(hop, dtype=np.int64),
-        np.ascontiguousarray(can_send, dtype=np.bool_), np.ascontiguousarray(rate, dtype=np.float64),
-        np.ascontiguousarray(tau_s, dtype=np.float64),
-        np.ascontiguousarray(weight, dtype=np.float64), np.ascontiguousarray(injected_bits, dtype=np.float64),
-        np.ascontiguousarray(src, dtype=np.int64), np.ascontiguousarray(dst, dtype=np.int64),
-        np.ascontiguousarray(np.broadcast_to(buffer, queues.shape), dtype=np.float64),
-        np.ascontiguousarray(cap, dtype=np.float64), np.ascontiguousarray(n_substeps, dtype=np.int64),
-        np.ascontiguousarray(attempts_dead, dtype=np.bool_))
+        _arg(queues, np.float64), _arg(hop, np.int64), _arg(can_send, np.bool_), _arg(rate, np.float64),
+        _arg(tau_s, np.float64), _arg(weight, np.float64), _arg(injected_bits, np.float64), _arg(src, np.int64),
+        _arg(dst, np.int64), _arg(np.broadcast_to(buffer, queues.shape), np.float64), _arg(cap, np.float64),
+        _arg(n_substeps, np.int64), _arg(attempts_dead, np.bool_))
+
+
+def _arg(arr: object, dtype: type) -> np.ndarray:
+    """A C-contiguous, writable array of ``dtype`` (copied only when needed): one compiled signature."""
+    return np.require(np.asarray(arr, dtype=dtype), requirements=("C", "W"))

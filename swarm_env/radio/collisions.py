@@ -143,8 +143,8 @@ def _activity_table(activity_rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     same activities (a broadcast, as the single world passes them), else the rows themselves."""
     rows = np.asarray(activity_rows, dtype=np.float64)
     if rows.shape[0] and rows.strides[0] == 0:
-        return np.ascontiguousarray(rows[:1]), np.zeros(rows.shape[0], dtype=np.int64)
-    return np.ascontiguousarray(rows), np.arange(rows.shape[0], dtype=np.int64)
+        return np.array(rows[:1]), np.zeros(rows.shape[0], dtype=np.int64)  # a writable copy: one signature
+    return np.require(rows, requirements=("C", "W")), np.arange(rows.shape[0], dtype=np.int64)
 
 
 @njit(cache=True)
