@@ -18,7 +18,7 @@ from numpy.typing import ArrayLike
 
 from swarm_env.errors import ActionError, SwarmEnvError, field_error
 from swarm_env.network._checks import integral_array, node_indices, nonnegative_array
-from swarm_env.network.flow import MIN_LINK_RATE_BPS, FlowStepResult, check_flow_options
+from swarm_env.network.flow import MIN_LINK_RATE_BPS, FlowStepResult, check_flow_options, check_substep_count
 from swarm_env.network.flow_kernel import run_substeps
 from swarm_env.network.routing import NO_HOP, routable_mask
 
@@ -118,7 +118,7 @@ def advance_flow_batched(
                           f"a bool array of shape ({b_count}, {s_count})", SwarmEnvError)
     buffer = nonnegative_array(buffer_bits, (b_count, s_count, n), "buffer_bits", allow_inf=True, copy=False)
     substeps = _substep_counts(n_substeps, b_count)
-    check_flow_options(dt_s, 1, airtime_rule, attempt_dead_links)
+    check_flow_options(dt_s, int(substeps.min(initial=1)), airtime_rule, attempt_dead_links)
     s_idx = np.arange(s_count)
     held = queues[:, s_idx, dst] > 0
     if held.any():
@@ -149,8 +149,7 @@ def advance_flow_batched(
 def _substep_counts(n_substeps: int | ArrayLike, b_count: int) -> np.ndarray:
     """(B,) int64 sub-step counts from one count or one per world, each a whole number >= 1."""
     if isinstance(n_substeps, (int, np.integer)) and not isinstance(n_substeps, bool):
-        check_flow_options(1.0, n_substeps, "proportional", False)
-        return np.full(b_count, int(n_substeps), dtype=np.int64)
+        return np.full(b_count, check_substep_count(n_substeps), dtype=np.int64)
     arr = np.asarray(n_substeps)
     if arr.shape != (b_count,) or arr.dtype.kind not in "iu" or (arr < 1).any():
         raise field_error("n_substeps", n_substeps, f"an integer >= 1 or ({b_count},) such integers, one per world",

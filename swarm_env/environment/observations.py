@@ -72,7 +72,7 @@ def neighbor_slots(gain: np.ndarray, num_slots: int) -> np.ndarray:
     if n < _COMPILED_SLOTS_FROM:
         received = np.swapaxes(gain, -1, -2).copy()  # [i, j]: gain from j to i
         received[..., np.arange(n), np.arange(n)] = -np.inf
-        return np.sort(np.argpartition(-received, num_slots - 1, axis=-1)[..., :num_slots], axis=-1)
+        return np.sort(_strongest_by_argpartition(received, num_slots), axis=-1)
     lead = gain.shape[:-2]
     flat_gain = np.ascontiguousarray(gain).reshape(-1, n, n)
     strongest, unique = _strongest_senders(flat_gain, num_slots)
@@ -80,8 +80,14 @@ def neighbor_slots(gain: np.ndarray, num_slots: int) -> np.ndarray:
     if ties.size:
         received = flat_gain[ties[:, 0], :, ties[:, 1]].copy()  # (T, N): row [t, j] is the gain from j
         received[np.arange(ties.shape[0]), ties[:, 1]] = -np.inf
-        strongest[ties[:, 0], ties[:, 1]] = np.argpartition(-received, num_slots - 1, axis=-1)[:, :num_slots]
+        strongest[ties[:, 0], ties[:, 1]] = _strongest_by_argpartition(received, num_slots)
     return np.sort(strongest, axis=-1).reshape(*lead, n, num_slots)
+
+
+def _strongest_by_argpartition(received: np.ndarray, k: int) -> np.ndarray:
+    """(..., K) the columns of the K largest of each row of ``received`` (a receiver's gains, its own
+    entry −inf), in argpartition's order: the definition the compiled pass reproduces."""
+    return np.argpartition(-received, k - 1, axis=-1)[..., :k]
 
 
 @njit(cache=True)

@@ -106,14 +106,20 @@ class FlowStepResult:
         return self.link_carried_bits / self.dt_s
 
 
+def check_substep_count(n_substeps: object) -> int:
+    """``n_substeps`` as an int, or an error naming it: a whole number >= 1."""
+    if isinstance(n_substeps, bool) or not isinstance(n_substeps, (int, np.integer)) or n_substeps < 1:
+        raise field_error("n_substeps", n_substeps, "an integer >= 1", SwarmEnvError)
+    return int(n_substeps)
+
+
 def check_flow_options(dt_s: object, n_substeps: object, airtime_rule: object, attempt_dead_links: object) -> None:
     """The data plane's scalar options, each checked with an error naming it (single and batched)."""
     if isinstance(dt_s, bool) or not isinstance(dt_s, (int, float, np.integer, np.floating)) or not (
         np.isfinite(dt_s) and dt_s > 0
     ):
         raise field_error("dt_s", dt_s, "a finite number > 0", SwarmEnvError)
-    if isinstance(n_substeps, bool) or not isinstance(n_substeps, (int, np.integer)) or n_substeps < 1:
-        raise field_error("n_substeps", n_substeps, "an integer >= 1", SwarmEnvError)
+    check_substep_count(n_substeps)
     if not isinstance(attempt_dead_links, (bool, np.bool_)):
         raise field_error("attempt_dead_links", attempt_dead_links, "True or False", SwarmEnvError)
     if airtime_rule not in AIRTIME_RULES:

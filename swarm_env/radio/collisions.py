@@ -15,6 +15,8 @@ expectation under independent random access.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 from numba import njit
 
@@ -124,9 +126,7 @@ def expected_goodput_rows(terms: np.ndarray, signal_w: np.ndarray, activity_rows
     act, act_row = _activity_table(activity_rows)
     # one pass per row: the weighted terms a_j·I_j, their sum (numpy's pairwise order) and the m largest
     order, distinct, total = _weighted_rows(terms, act, act_row, m)
-    ties = np.flatnonzero(~distinct)
-    if ties.size:  # rows whose m + 1 largest tie: np.argsort's own order, as strongest_columns keeps it
-        order[ties] = np.argsort(-(terms[ties] * act[act_row[ties]]), axis=1)[:, :m]
+    order = _argsort_tie_rows(order, distinct, lambda tied: terms[tied] * act[act_row[tied]], m)
     rows = np.arange(terms.shape[0])[:, None]
     top_power = terms[rows, order]  # (L, m) power while on
     top_act = act[act_row[:, None], order]  # (L, m)
@@ -212,7 +212,7 @@ def _pairwise_sum(a, lo, n):
 @njit(cache=True)
 def _weighted_rows(terms, act, act_row, m):
     """Per link row: the m columns of the largest weighted terms ``terms·act`` (largest first), whether
-    those m + 1 largest are distinct (`_top_columns`), and the row's sum of weighted terms."""
+    those m + 1 largest are distinct (`_row_top`), and the row's sum of weighted terms."""
     rows, cols = terms.shape
     order = np.zeros((rows, m), dtype=np.intp)
     distinct = np.ones(rows, dtype=np.bool_)
@@ -261,19 +261,27 @@ def strongest_columns(values: np.ndarray, m: int) -> np.ndarray:
 
     Where a row's m + 1 largest values are distinct (or its m largest are, and the rest are 0),
     those m columns in descending order are what any sort returns; one compiled pass per row finds
-    them (`_top_columns`). Other rows (ties, fewer than m non-zero values) are sorted with
-    ``np.argsort`` itself, so that its tie order is kept.
+    them (`_weighted_rows` with unit weights, exact). Other rows (ties, fewer than m non-zero values)
+    are sorted with ``np.argsort`` itself, so that its tie order is kept.
     """
     rows, cols = values.shape
     if m == 0:
         return np.zeros((rows, 0), dtype=np.intp)
     if m >= cols or rows == 0:
         return np.argsort(-values, axis=1)[:, :m]
-    out, distinct = _top_columns(np.ascontiguousarray(values, dtype=np.float64), m)
+    values = np.ascontiguousarray(values, dtype=np.float64)
+    order, distinct, _ = _weighted_rows(values, np.ones((1, cols)), np.zeros(rows, dtype=np.int64), m)
+    return _argsort_tie_rows(order, distinct, lambda tied: values[tied], m)
+
+
+def _argsort_tie_rows(order: np.ndarray, distinct: np.ndarray, rows_of: Callable[[np.ndarray], np.ndarray],
+                      m: int) -> np.ndarray:
+    """``order`` with the rows that are not ``distinct`` replaced by ``np.argsort``'s first m columns
+    of ``rows_of(those rows)`` (its tie order, which the compiled pass does not reproduce)."""
     ties = np.flatnonzero(~distinct)
     if ties.size:
-        out[ties] = np.argsort(-values[ties], axis=1)[:, :m]
-    return out
+        order[ties] = np.argsort(-rows_of(ties), axis=1)[:, :m]
+    return order
 
 
 @njit(cache=True)
@@ -298,18 +306,3 @@ def _row_top(row, m, top, top_col, out):
         ok = ok and top[j] > top[j + 1]
         out[j] = top_col[j]
     return ok
-
-
-@njit(cache=True)
-def _top_columns(values, m):
-    """Each row's m largest positive values' columns, largest first, and whether the row's m + 1
-    largest values (0 where it has fewer positive ones) are strictly decreasing."""
-    rows = values.shape[0]
-    k = m + 1
-    out = np.empty((rows, m), dtype=np.intp)
-    distinct = np.empty(rows, dtype=np.bool_)
-    top = np.empty(k)
-    top_col = np.empty(k, dtype=np.intp)
-    for r in range(rows):
-        distinct[r] = _row_top(values[r], m, top, top_col, out[r])
-    return out, distinct
