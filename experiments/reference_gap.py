@@ -20,17 +20,10 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
+from swarm_env.environment.rewards import RATE_FLOOR_BPS  # noqa: F401  (the floor the docstring names)
+from swarm_env.environment.rewards import floored_log_utility as floored_log_rate
 
-RATE_FLOOR_BPS = 1.0  # a starved session scores ln(1 bit/s / 1 kbit/s)
-RATE_UNIT_BPS = 1_000.0
 CACHE_NAME = "references.json"
-
-
-def floored_log_rate(rates_bps: Sequence[float]) -> float:
-    """Σ ln(max(r, floor) / 1 kbit/s)."""
-    r = np.maximum(np.asarray(rates_bps, dtype=float), RATE_FLOOR_BPS)
-    return float(np.sum(np.log(r / RATE_UNIT_BPS)))
 
 
 def shortfall(reference_utility: float, utility: float, sessions: int) -> float:

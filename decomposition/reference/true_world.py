@@ -114,7 +114,7 @@ def true_world_reference(
     cal = calibrate(scenario, seed, max_routes=max_routes)
     if not cal.combos:
         raise NoCandidateRouteError(f"scenario {scenario.name!r}, seed {seed}: some session has no candidate route")
-    search = _Search(scenario, cal.gain, cal.noise_w, objective, tuple(power_steps_db), passes)
+    search = ConfigurationSearch(scenario, cal.gain, cal.noise_w, objective, tuple(power_steps_db), passes)
     found = [search.best_for(combo.paths) for combo in cal.combos]
     evaluations = search.evaluations
     if motion and any(nd.movable for nd in scenario.nodes):
@@ -125,7 +125,7 @@ def true_world_reference(
             moved = calibrate(scenario, seed, positions_m=pos, max_routes=MOTION_ROUTES)
             if not moved.combos:
                 continue
-            at = _Search(scenario, moved.gain, moved.noise_w, objective, tuple(power_steps_db), 1)
+            at = ConfigurationSearch(scenario, moved.gain, moved.noise_w, objective, tuple(power_steps_db), 1)
             placed = tuple(tuple(float(x) for x in row) for row in pos)
             for combo in moved.combos:
                 config, value = at.best_for(combo.paths)
@@ -192,7 +192,7 @@ def step_configuration(scenario: Scenario, config: Configuration, seed: int, *, 
         world.close()
 
 
-class _Search:
+class ConfigurationSearch:
     """Bands, powers and exact rates for one route combination (see the module docstring)."""
 
     def __init__(self, sc: Scenario, gain: np.ndarray, noise_w: float, objective: str,
@@ -209,15 +209,20 @@ class _Search:
         self.hi = np.array([x.max_rate_bps for x in sc.sessions])
         self.evaluations = 0
 
-    def best_for(self, paths: tuple[tuple[int, ...], ...]) -> tuple[Configuration, float]:
+    def best_for(self, paths: tuple[tuple[int, ...], ...], *, band: Sequence[int] | None = None,
+                 power_dbm: Sequence[float] | None = None, search_bands: bool = True,
+                 search_powers: bool = True) -> tuple[Configuration, float]:
+        """The best bands, powers and exact rates for ``paths``, searched from ``band`` (default: the
+        channel plan's) and ``power_dbm`` (default: p_max); ``search_bands``/``search_powers`` False keep
+        that variable at its start (`decomposition.reference.gap_split` fixes a scheme's own)."""
         table = paths_next_hop(paths, self.sc.num_nodes)
         transmitters = sorted({i for p in paths for i in p[:-1]})
-        band = scenario_sub_bands(self.sc, table)
-        power = self.p_max_dbm.copy()
+        band = scenario_sub_bands(self.sc, table) if band is None else np.array(band, dtype=np.int64)
+        power = self.p_max_dbm.copy() if power_dbm is None else np.array(power_dbm, dtype=float)
         value, rates = self._value(paths, transmitters, band, power)
-        for _ in range(self.passes):
+        for _ in range(self.passes if search_bands or search_powers else 0):
             improved = False
-            for i in transmitters:  # sub-bands: every conflict-free alternative, one node at a time
+            for i in transmitters if search_bands else ():  # sub-bands: every conflict-free alternative
                 for c in range(self.sc.channel.num_channels):
                     if c == band[i]:
                         continue
@@ -228,7 +233,7 @@ class _Search:
                     v, r = self._value(paths, transmitters, trial, power)
                     if _better(v, value):
                         band, value, rates, improved = trial, v, r, True
-            for i in transmitters:  # powers: a dB grid below p_max, one node at a time
+            for i in transmitters if search_powers else ():  # powers: a dB grid below p_max, one at a time
                 for step in self.power_steps_db:
                     level = max(self.p_max_dbm[i] - step, self.p_min_dbm[i])
                     if level == power[i]:
@@ -243,6 +248,13 @@ class _Search:
         config = Configuration(paths=paths, sub_band=tuple(int(b) for b in band),
                                tx_power_dbm=tuple(float(p) for p in power), rate_bps=tuple(float(r) for r in rates))
         return config, value[0]
+
+    def predicted(self, config: Configuration) -> float:
+        """The objective the exact rate solve predicts for ``config``'s routes, bands and powers."""
+        transmitters = sorted({i for p in config.paths for i in p[:-1]})
+        (value, _), _ = self._value(config.paths, transmitters, np.array(config.sub_band, dtype=np.int64),
+                                    np.array(config.tx_power_dbm, dtype=float))
+        return value
 
     def goodput(self, paths: tuple[tuple[int, ...], ...], transmitters: list[int], band: np.ndarray,
                 power_dbm: np.ndarray) -> dict[tuple[int, int], float]:

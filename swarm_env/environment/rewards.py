@@ -24,6 +24,13 @@ RATE_REFERENCE_BPS = 1_000.0
 RATE_FLOOR_BPS = 1.0
 
 
+def floored_log_utility(throughput_bps: Sequence[float]) -> float:
+    """Σ_s ln(max(r_s, 1 bit/s) / 1 kbit/s): the ``max_log_rate`` value of per-session rates, finite for a
+    starved session (the report's and the references' Σ ln r)."""
+    r = np.maximum(np.asarray(throughput_bps, dtype=float), RATE_FLOOR_BPS)
+    return float(np.sum(np.log(r / RATE_REFERENCE_BPS)))
+
+
 def session_terms(objective: str, throughput_bps: np.ndarray, active: np.ndarray,
                   min_rate_bps: np.ndarray, power_penalty_weight: float) -> np.ndarray:
     """Each session's contribution to U (0 for inactive sessions)."""
