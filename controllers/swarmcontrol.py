@@ -55,12 +55,22 @@ period it
    SNR ≥ min(12.5 dB — 0.1 % packet loss —, its current value), so a relay never flies out of
    its own links;
 
+6. the cross-layer plan (``planning``, `PLANNING_MODES`; "auto" turns it on in the FDM world up to
+   `PLAN_MAX_NODES` nodes for a ``max_log_rate`` directive over the mac, physical, network and
+   transport layers): every node floods the gains it measures (`controllers.link_state`) and, on
+   the epochs' schedule, searches routes, sub-bands, powers and exact rates jointly on that table
+   (`controllers.cross_layer_plan`, with relay layouts where the directive has motion). The plan in
+   force replaces steps 3–5's next hops, power, band and source rates, and the relays' motion; the
+   node program still runs (its prices and messages stay current for the neighbours). Before the
+   first planning round the free relays hold; with no plan after it they fly as step 5 says.
+
 Messages (one vector per node per period; `decomposition.solvers.base.MessageLayout` then the
 route trailer of `controllers.observation_inputs`): position, power, sub-channel, the path price
 q_i^s and out price per session, the received power per sub-channel, one slot per incoming link
 (tx, c_l, λ_l, ψ_l, m_l, T_l, w_l), then the next hop, the carried rate and the route distance D_i^s per
 session, and its hop count to each destination: 5 + 2·S + K + 7·S + 4·S floats (34 on Scenario
-3). The env's ``message_size`` must hold all of it; `reset` raises with the size to pass to ``parallel_env``.
+3), then, with the plan, the link-state table (N·(N + 4) floats: 96 on Scenario 3). The env's
+``message_size`` must hold all of it; `reset` raises with the size to pass to ``parallel_env``.
 
 Static configuration. Compiling needs the scenario (the node table, the sessions, the initial
 radio map that defines next-hop candidates and which nodes transmit), which `PolicySpec` does not
@@ -81,6 +91,7 @@ from typing import Any
 import numpy as np
 
 from controllers.base import Action, Observation, PolicySpec, hover_action
+from controllers.cross_layer_plan import PLAN_MAX_NODES, CrossLayerPlanner
 from controllers.observation_inputs import ObservationCodec, w_to_dbm
 from controllers.sub_bands import BAND_HOLD_STEPS, DECODE_PER, band_values, choose_band
 from decomposition.compile import compile_directive
@@ -122,6 +133,12 @@ DISCRETE_SCHEDULES = ("phases", "turns")
 # next-hop candidates: "hops", neighbors one hop closer; "distance", also any neighbor whose advertised
 # route distance is below this node's own (DUAL's feasibility condition), so longer routes qualify
 LOOP_RULES = ("hops", "distance")
+# "off": routes, bands and powers by the per-node steps above; "link_state": by the joint plan of
+# `controllers.cross_layer_plan` on the flooded gain table once one exists (the FDM world, ≤ 16 nodes);
+# "auto": "link_state" where it applies, else "off"
+PLANNING_MODES = ("auto", "off", "link_state")
+PLAN_LAYERS = ("mac", "physical", "network", "transport")  # what the plan sets
+PLANNED_RELAYS_FLY = False
 TURN_STEPS = 2
 MOTION_GAIN_M2 = 5.0  # step length = gain × |∇L|/Σψ (1/m), capped at v_max·Δt
 MOTION_MARGIN_M = 1.0  # free nodes stay in the room box shrunk by 1 m
@@ -136,7 +153,10 @@ class SwarmControlPolicy:
 
     def __init__(self, directive: Directive | None = None, scenario: Scenario | str | None = None,
                  compile_seed: int = 0, discrete_schedule: str | None = None, loop_rule: str = "hops",
-                 **solver_options: Any) -> None:
+                 planning: str = "auto", **solver_options: Any) -> None:
+        if planning not in PLANNING_MODES:
+            raise ValueError(f"planning: got {planning!r}; allowed: {', '.join(PLANNING_MODES)}")
+        self.planning = planning
         if loop_rule not in LOOP_RULES:
             raise ValueError(f"loop_rule: got {loop_rule!r}; allowed: {', '.join(LOOP_RULES)}")
         self.loop_rule = loop_rule
@@ -171,6 +191,32 @@ class SwarmControlPolicy:
         self._schedule = self.discrete_schedule or ("turns" if spec.channel.mac == "fdm" else "phases")
         self._band: int | None = None  # the sub-band asked for once the MAC step has switched
         self._decode_sinr = float(sinr_for_packet_error_rate(DECODE_PER, spec.channel))
+        self._planner = self._make_planner(spec)
+
+    def _make_planner(self, spec: PolicySpec) -> CrossLayerPlanner | None:
+        """The cross-layer planner (``planning="link_state"``), its table after the message trailer."""
+        mode = self.planning
+        fits = self._plan_fits(spec)
+        if mode == "auto":
+            mode = "link_state" if fits is None else "off"
+        if mode == "off":
+            return None
+        if fits is not None:
+            raise ValueError(f"planning: got {self.planning!r} {fits}; allowed: 'off', or 'link_state' in the FDM "
+                             f"world (the plan's goodput model) with at most {PLAN_MAX_NODES} nodes (the table "
+                             f"floods N·(N + 4) floats), for a max_log_rate directive over the "
+                             f"{', '.join(PLAN_LAYERS)} layers with no constraints, held nodes or fixed next hops "
+                             "(the plan sets all of them, nothing else)")
+        scenario = swarm_env_scenarios.get(self.scenario) if isinstance(self.scenario, str) else self.scenario
+        # every node must plan the same way: motion is the directive's, not this node's role
+        motion = self.directive.optimizes("motion")
+        planner = CrossLayerPlanner(scenario, spec.num_nodes, spec.index, self.codec.required_message_size,
+                                    motion=motion)
+        if spec.message_size < planner.message_end:
+            raise ValueError(f"message_size: got {spec.message_size}; allowed: >= {planner.message_end} for "
+                             f"{self.scheme} with planning {self.planning!r} ({self.codec.required_message_size} "
+                             f"of the program's message and trailer + {planner.size} of the link-state table)")
+        return planner
 
     def _program_for(self, directive: Directive) -> None:
         """Compile ``directive``, instantiate this node's program and solver, check the message size."""
@@ -207,6 +253,7 @@ class SwarmControlPolicy:
         """
         old = getattr(self, "solver", None)
         self._program_for(directive)
+        self._planner = self._make_planner(self.spec)
         for name in ("lam", "path_price"):
             if old is not None and isinstance(getattr(old, name, None), dict) and hasattr(self.solver, name):
                 setattr(self.solver, name, dict(getattr(old, name)))
@@ -223,6 +270,8 @@ class SwarmControlPolicy:
         action = None
         try:
             inputs = self.codec.build(observation, inbox, self._step)
+            if self._planner is not None:
+                self._observe_plan(observation, inputs)
             solution, message = self.solver.step(inputs)
             failure = solution.status if solution.failed else None
             if not (solution.failed and self._last is not None):
@@ -243,6 +292,52 @@ class SwarmControlPolicy:
                             "clipped_message_values": self.codec.clipped}
         self._last = {k: (np.copy(v) if isinstance(v, np.ndarray) else v) for k, v in action.items()}
         return action
+
+    def _plan_fits(self, spec: PolicySpec) -> str | None:
+        """None where the plan applies to this directive and world, else why not (for the error)."""
+        d = self.directive
+        if spec.channel.mac != "fdm" or spec.num_nodes > PLAN_MAX_NODES:
+            return f"on channel.mac {spec.channel.mac!r} with {spec.num_nodes} nodes"
+        if d.objective != "max_log_rate":
+            return f"with objective {d.objective!r}"
+        missing = [layer for layer in PLAN_LAYERS if not d.optimizes(layer)]
+        if missing:
+            return f"with layers {tuple(d.layers)} (missing {', '.join(missing)})"
+        if d.constraints or d.hold or d.fixed_next_hop:
+            return "with constraints, held nodes or fixed next hops in the directive"
+        return None
+
+    def _observe_plan(self, observation: Observation, inputs: NodeInputs) -> None:
+        msgs = observation["messages"]
+        valid = np.asarray(msgs["valid"], dtype=bool)
+        raw = [np.asarray(v, dtype=float) for v, ok in zip(msgs["values"], valid, strict=True) if ok]
+        active = tuple(bool(a) for a in np.asarray(observation["L4_transport"]["session_active"], dtype=bool))
+        self._planner.observe(self._step, inputs.neighbor_gain, inputs.position_m, raw, inputs.noise_w, active)
+
+    def _apply_plan(self, action: Action) -> bool:
+        """Replace the next hops, power, rates and band by the plan in force; False when there is none."""
+        plan = self._planner.plan if self._planner is not None else None
+        if plan is None:
+            return False
+        me, space = self.spec.index, self.spec.action_space
+        planned_hops = plan.next_hop(me)
+        for s in plan.sessions:
+            # off the planned path: no next hop, so bits left queued here from an earlier route do not
+            # take airtime (and interference) the plan does not count
+            action["next_hop"][s] = planned_hops.get(s, self.spec.num_nodes)
+        if plan.transmits(me):
+            action["tx_power_dbm"] = np.clip(np.array([plan.tx_power_dbm[me]], dtype=np.float32),
+                                             space["tx_power_dbm"].low, space["tx_power_dbm"].high)
+        own = set(self.spec.sources_of())
+        for s in plan.sessions:
+            if s in own:
+                action["set_rate"][s] = 1
+                action["source_rate_bps"][s] = np.float32(plan.rate(s))
+        if plan.positions_m is not None and self.role.optimizes_location and not self.spec.hold:
+            action["motion_mode"] = MOTION_POSITION
+            action["position_m"] = np.clip(np.asarray(plan.positions_m[me], dtype=np.float32),
+                                           space["position_m"].low, space["position_m"].high)
+        return True
 
     def _keep_last(self, observation: Observation) -> Action:
         """The last good action, with a hover instead of a stale motion setpoint."""
@@ -283,7 +378,13 @@ class SwarmControlPolicy:
         hops, distance, hop_count = self._route(observation, self._next_hops(observation, solution), inputs, inbox,
                                                 message)
         action["next_hop"] = hops
-        if self.role.optimizes_location and not spec.hold:
+        planned = self._apply_plan(action)
+        # with planning on, the free relays wait where they are for the first planning round (flying first
+        # moves them out of the geometry the plan measures); with no plan after it they fly as without
+        waiting = self._planner is not None and (
+            (planned and not (PLANNED_RELAYS_FLY and self._planner.plan.positions_m is None))
+            or not self._planner.planned_epochs)
+        if self.role.optimizes_location and not spec.hold and not waiting:
             target = solution.position_setpoint_m
             if target is None or not np.all(np.isfinite(target)):
                 target = self._motion(observation, inputs, inbox, message)
@@ -296,10 +397,14 @@ class SwarmControlPolicy:
                      if s in inputs.next_hop and 0 <= nh < n and nh != spec.index}
         if "sub_band" in space.spaces:
             action["sub_band"] = self._sub_band(observation, inputs, inbox, sorted(set(forwarded.values())))
+            if planned and self._planner.plan.transmits(spec.index):
+                action["sub_band"] = int(self._planner.plan.sub_band[spec.index])
         carried = self.codec.carried_rates(observation, self.codec.upstream(observation, inbox),
                                            {s: float(action["source_rate_bps"][s]) if set_rate[s] else r
                                             for s, r in inputs.source_rate_bps.items()})
         action["message"] = self.codec.encode(message, forwarded, carried, distance, hop_count)
+        if self._planner is not None:
+            action["message"][self._planner.offset:self._planner.message_end] = self._planner.block()
         return action
 
     def _sub_band(self, observation: Observation, inputs: NodeInputs, inbox: dict[int, np.ndarray],

@@ -100,6 +100,18 @@ def required_message_size(spec: RunSpec, env: Any) -> int:
     return int(env.layout.message_size)
 
 
+def settled_message_size(spec: RunSpec, scenario: Scenario) -> int:
+    """`required_message_size` asked again at the size it named, until the first agent's reset accepts
+    it (a policy may check its parts in turn: the program's message, then what it appends)."""
+    size = DEFAULT_MESSAGE_SIZE
+    for _ in range(RESIZE_ATTEMPTS):
+        needed = required_message_size(spec, make_env(spec, scenario, size))
+        if needed == size:
+            break
+        size = needed
+    return size
+
+
 def make_env(spec: RunSpec, scenario: Scenario, message_size: int) -> Any:
     return swarm_env.parallel_env(scenario, physics=spec.physics, max_periods=spec.periods,
                                   message_size=message_size, objective=spec.objective)

@@ -40,17 +40,18 @@ def end_state_of(snapshot: Any, scenario: Any) -> Any:
                     positions_m=tuple(tuple(float(x) for x in row) for row in snapshot.positions_m) if flies else None)
 
 
-def run_one(job: tuple[str, str, int, int, int]) -> dict[str, Any]:
-    """One run of ``scheme`` and its end state: (scenario, scheme, seed, periods, window) -> record."""
+def run_one(job: tuple[str, str, int, int, int, str]) -> dict[str, Any]:
+    """One run of ``scheme`` and its end state: (scenario, scheme, seed, periods, window, options JSON) -> record."""
     import controllers
     from decomposition.reference.gap_split import floored_log_utility
-    from experiments.episode import build_scenario, make_env, policy_options, required_message_size
+    from experiments.episode import build_scenario, make_env, policy_options, settled_message_size
     from experiments.spec import RunSpec
 
-    name, scheme, seed, periods, window = job
-    spec = RunSpec(study="gap_split", scenario=name, controller=scheme, seed=seed, periods=periods, window=window)
+    name, scheme, seed, periods, window, options = job
+    spec = RunSpec(study="gap_split", scenario=name, controller=scheme, seed=seed, periods=periods, window=window,
+                   extra=tuple(sorted(json.loads(options).items())))
     scenario = build_scenario(spec)
-    size = required_message_size(spec, make_env(spec, scenario, 8))
+    size = settled_message_size(spec, scenario)
     env = make_env(spec, scenario, size)
     try:
         trace = controllers.run_episode(env, controllers.make_policies(scheme, env, **policy_options(spec, env)),
@@ -111,6 +112,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--first-seed", type=int, default=0)
     parser.add_argument("--periods", type=int, default=60)
     parser.add_argument("--window", type=int, default=None, help="final periods averaged (default: a third)")
+    parser.add_argument("--options", default="{}", help="the scheme's options as a JSON object")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", type=Path, default=None)
     parser.add_argument("--no-progress", action="store_true")
@@ -127,7 +129,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
     out = args.out or Path("results/gap_split")
     out.mkdir(parents=True, exist_ok=True)
-    jobs = [(name, args.scheme, seed, args.periods, window) for name in args.scenarios for seed in seeds]
+    jobs = [(name, args.scheme, seed, args.periods, window, args.options) for name in args.scenarios for seed in seeds]
     with ProcessPoolExecutor(max_workers=max(1, args.workers)) as pool:
         records = list(tqdm(pool.map(run_one, jobs), total=len(jobs), desc="runs", disable=args.no_progress))
         refs = references(args.scenarios, seeds, motion=True, out_dir=out)
@@ -152,6 +154,11 @@ def _check(args: argparse.Namespace) -> str | None:
 
     if args.seeds < 1 or args.periods < 1:
         return f"--seeds/--periods: got {args.seeds}/{args.periods}; allowed: >= 1"
+    try:
+        if not isinstance(json.loads(args.options), dict):
+            raise ValueError
+    except ValueError:
+        return f"--options: got {args.options!r}; allowed: a JSON object of the scheme's options"
     if args.scheme not in policy_names():
         return f"--scheme: got {args.scheme!r}; allowed: {', '.join(policy_names())}"
     for name in args.scenarios:

@@ -186,7 +186,7 @@ def calibrate(
     useless = _db(float(sinr_for_packet_error_rate(0.5, sc.channel)))
     src, dst = sc.session_endpoints()
     routes = tuple(
-        _candidate_routes(candidate, gain, int(src[s]), int(dst[s]), max_hops, max_routes)
+        candidate_routes(candidate, gain, int(src[s]), int(dst[s]), max_hops, max_routes)
         for s in range(len(sc.sessions))
     )
     combos = [
@@ -225,7 +225,7 @@ def _gains(sc: Scenario, seed: int | None, pos: np.ndarray) -> tuple[np.ndarray,
     return gain, nlos
 
 
-def _candidate_routes(
+def candidate_routes(
     candidate: np.ndarray, gain: np.ndarray, src: int, dst: int, max_hops: int, max_routes: int
 ) -> tuple[tuple[int, ...], ...]:
     """Loop-free paths over candidate links with at most ``max_hops`` hops, fewest hops first, then
@@ -477,10 +477,10 @@ MOTION_LAYOUTS = 200  # random relay layouts tried by the motion criterion (plus
 MOTION_GAIN_DB = 3.0  # motion must be able to raise the routes' best common SINR by at least this
 
 
-def spread_layout(sc: Scenario, paths: Sequence[tuple[int, ...]]) -> np.ndarray:
+def spread_layout(sc: Scenario, paths: Sequence[tuple[int, ...]], positions_m: np.ndarray | None = None) -> np.ndarray:
     """Free relays moved to even spacing on their session's source→destination segment (paths give
-    which relays each session uses), other nodes where they start."""
-    pos = sc.initial_positions_m()
+    which relays each session uses), other nodes where they start (or at ``positions_m``)."""
+    pos = sc.initial_positions_m() if positions_m is None else np.array(positions_m, dtype=float)
     movable = np.array([nd.movable for nd in sc.nodes])
     for p in paths:
         a, b = pos[p[0]], pos[p[-1]]
@@ -491,9 +491,11 @@ def spread_layout(sc: Scenario, paths: Sequence[tuple[int, ...]]) -> np.ndarray:
     return pos
 
 
-def random_layouts(sc: Scenario, count: int, seed: int | None) -> list[np.ndarray]:
+def random_layouts(sc: Scenario, count: int, seed: int | None, positions_m: np.ndarray | None = None
+                   ) -> list[np.ndarray]:
     """``count`` layouts with the free relays drawn uniformly in the room (1 m from the walls, 1–6 m
-    up) and at least the separation apart from every node; the other nodes where they start."""
+    up) and at least the separation apart from every node; the other nodes where they start (or at
+    ``positions_m``)."""
     rng = np.random.default_rng([0 if seed is None else seed, 7919])
     lo = np.asarray(sc.bounds.min_m, dtype=float) + 1.0
     hi = np.asarray(sc.bounds.max_m, dtype=float) - 1.0
@@ -501,7 +503,7 @@ def random_layouts(sc: Scenario, count: int, seed: int | None) -> list[np.ndarra
     movable = [i for i, nd in enumerate(sc.nodes) if nd.movable]
     layouts = []
     while len(layouts) < count:
-        pos = sc.initial_positions_m()
+        pos = sc.initial_positions_m() if positions_m is None else np.array(positions_m, dtype=float)
         for i in movable:
             for _ in range(100):
                 pos[i] = rng.uniform(lo, hi)

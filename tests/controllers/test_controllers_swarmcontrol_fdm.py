@@ -14,6 +14,9 @@ from controllers.swarmcontrol import TURN_STEPS, SwarmControlPolicy
 
 
 def _run(name: str, periods: int, **options):
+    # the per-node discrete steps, not the joint plan that replaces them by default (its own tests:
+    # test_controllers_cross_layer_plan.py)
+    options.setdefault("planning", "off")
     sc = swarm_env.scenarios.get(name)
     env = swarm_env.parallel_env(sc, physics="kinematic", max_periods=periods, message_size=64)
     policies = controllers.make_policies("swarmcontrol", env, scenario=sc, **options)
