@@ -197,4 +197,5 @@ def test_assignment_layouts_put_each_sessions_relays_evenly_on_its_segment_and_f
         travel = float(np.sum(np.linalg.norm(layout - pos, axis=1)))
         slots = [layout[r] for r in inner]
         for perm in it.permutations(relays, len(inner)):  # no other relay-to-slot match flies less
-            assert travel <= float(np.sum([np.linalg.norm(pos[r] - q) for r, q in zip(perm, slots, strict=True)])) + 1e-9
+            other = sum(float(np.linalg.norm(pos[r] - q)) for r, q in zip(perm, slots, strict=True))
+            assert travel <= other + 1e-9
