@@ -38,6 +38,7 @@ from swarm_env.scenarios.calibration import candidate_routes
 from swarm_env.units import dbm_to_w
 
 PLAN_MAX_HOPS = 5
+CLEAN_GOODPUT_FRACTION = 0.95
 PLAN_MAX_ROUTES = 8  # per session, as the true-world reference's default
 PLAN_PASSES = 2
 _CACHE_SIZE = 64
@@ -101,6 +102,18 @@ def predicted_utility(scenario: Scenario, gain: np.ndarray, noise_w: float, plan
     config = Configuration(paths=plan.paths, sub_band=plan.sub_band, tx_power_dbm=plan.tx_power_dbm,
                            rate_bps=plan.rate_bps)
     return float(search.predicted(config))
+
+
+def links_clean(scenario: Scenario, gain: np.ndarray, noise_w: float, plan: Plan) -> bool:
+    """Does every link of ``plan`` carry at least ``CLEAN_GOODPUT_FRACTION`` of the raw bit rate on
+    ``gain``? (Then no relay position can raise what the plan delivers.)"""
+    sub = _planned_scenario(scenario, plan.sessions)
+    search = ConfigurationSearch(sub, np.asarray(gain, dtype=float), float(noise_w), "log_rate", (), 0)
+    transmitters = sorted({i for p in plan.paths for i in p[:-1]})
+    goodput = search.goodput(plan.paths, transmitters, np.array(plan.sub_band, dtype=np.int64),
+                             np.array(plan.tx_power_dbm, dtype=float))
+    floor = CLEAN_GOODPUT_FRACTION * scenario.channel.raw_bit_rate_bps
+    return bool(goodput) and min(goodput.values()) >= floor
 
 
 def _planned_scenario(scenario: Scenario, sessions: tuple[int, ...]) -> Scenario:
@@ -301,6 +314,8 @@ class CrossLayerPlanner:
         self.planned_epochs: list[int] = []
         self._flight_epoch: int | None = None  # the epoch a flying plan was adopted in
         self._planned_on: np.ndarray | None = None  # the gain table of the last search
+        # every link of the holding plan in force carries the raw bit rate: moving cannot add anything
+        self.links_clean = False
 
     @property
     def message_end(self) -> int:
@@ -372,6 +387,7 @@ class CrossLayerPlanner:
             self._flight_epoch = epoch if new.positions_m is not None else None
         else:
             self.plan = current
+        self.links_clean = self.plan.positions_m is None and links_clean(self.scenario, gain, noise_w, self.plan)
 
 
 __all__ = ["PLAN_MAX_HOPS", "PLAN_MAX_ROUTES", "CrossLayerPlanner", "Plan", "plan_configuration", "plan_motion",

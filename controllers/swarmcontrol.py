@@ -138,7 +138,6 @@ LOOP_RULES = ("hops", "distance")
 # "auto": "link_state" where it applies, else "off"
 PLANNING_MODES = ("auto", "off", "link_state")
 PLAN_LAYERS = ("mac", "physical", "network", "transport")  # what the plan sets
-PLANNED_RELAYS_FLY = False
 TURN_STEPS = 2
 MOTION_GAIN_M2 = 5.0  # step length = gain × |∇L|/Σψ (1/m), capped at v_max·Δt
 MOTION_MARGIN_M = 1.0  # free nodes stay in the room box shrunk by 1 m
@@ -380,10 +379,11 @@ class SwarmControlPolicy:
         action["next_hop"] = hops
         planned = self._apply_plan(action)
         # with planning on, the free relays wait where they are for the first planning round (flying first
-        # moves them out of the geometry the plan measures); with no plan after it they fly as without
+        # moves them out of the geometry the plan measures); after it they fly as without, except to a
+        # flying plan's target, or while every link of the holding plan in force is clean
         waiting = self._planner is not None and (
-            (planned and not (PLANNED_RELAYS_FLY and self._planner.plan.positions_m is None))
-            or not self._planner.planned_epochs)
+            not self._planner.planned_epochs
+            or (planned and (self._planner.plan.positions_m is not None or self._planner.links_clean)))
         if self.role.optimizes_location and not spec.hold and not waiting:
             target = solution.position_setpoint_m
             if target is None or not np.all(np.isfinite(target)):
