@@ -91,8 +91,8 @@ from typing import Any
 import numpy as np
 
 from controllers.base import Action, Observation, PolicySpec, hover_action
-from controllers.cross_layer_plan import PLAN_MAX_NODES, CrossLayerPlanner
 from controllers.observation_inputs import ObservationCodec, w_to_dbm
+from controllers.plan_schedule import PLAN_MAX_NODES, CrossLayerPlanner
 from controllers.sub_bands import BAND_HOLD_STEPS, DECODE_PER, band_values, choose_band
 from decomposition.compile import compile_directive
 from decomposition.directive import Directive

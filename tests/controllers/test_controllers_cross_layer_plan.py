@@ -10,9 +10,10 @@ import pytest
 
 import controllers
 import swarm_env
-from controllers.cross_layer_plan import PLAN_EPOCH_STEPS, PLAN_FIRST_CLOSE_STEP, PLAN_LAG_STEPS, plan_configuration
+from controllers.cross_layer_plan import plan_configuration
 from controllers.gain_model import fit_log_distance, predict_gain
 from controllers.link_state import LinkStateTable, block_size
+from controllers.plan_schedule import PLAN_EPOCH_STEPS, PLAN_FIRST_CLOSE_STEP, PLAN_LAG_STEPS
 from controllers.swarmcontrol import SwarmControlPolicy
 from swarm_env.environment.rewards import floored_log_utility
 from swarm_env.scenarios.calibration import calibrate
@@ -161,7 +162,7 @@ def test_bad_planning_options_are_named():
 
 
 def test_unheard_pairs_get_the_fitted_mean_capped_at_the_weakest_heard_gain():
-    from controllers.cross_layer_plan import fill_unheard
+    from controllers.plan_schedule import fill_unheard
 
     x = np.array([0.0, 5.0, 15.0, 30.0])
     pos = np.stack([x, np.zeros(4), np.zeros(4)], axis=1)
@@ -179,7 +180,7 @@ def test_unheard_pairs_get_the_fitted_mean_capped_at_the_weakest_heard_gain():
 def test_assignment_layouts_put_each_sessions_relays_evenly_on_its_segment_and_fly_least():
     import itertools as it
 
-    from controllers.cross_layer_plan import assignment_layouts
+    from controllers.relay_layouts import assignment_layouts
 
     sc = swarm_env.scenarios.get("s6_fdm")
     pos = sc.initial_positions_m()
