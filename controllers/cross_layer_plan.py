@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import hashlib
 import itertools
+import math
 from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -32,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from decomposition.reference.true_world import DEFAULT_POWER_STEPS_DB, Configuration, ConfigurationSearch
+from swarm_env.environment.rewards import RATE_FLOOR_BPS, RATE_REFERENCE_BPS
 from swarm_env.radio.range import in_radio_range
 from swarm_env.scenario import Scenario
 from swarm_env.scenarios.calibration import candidate_routes
@@ -54,9 +56,11 @@ class Plan:
     sub_band: tuple[int, ...]  # per node
     tx_power_dbm: tuple[float, ...]  # per node
     rate_bps: tuple[float, ...]  # per planned session
-    predicted_utility: float  # Σ ln(r / 1 kbit/s) the model predicts
+    # Σ ln(r / 1 kbit/s) the model predicts, an active session left out counted starved (ln of 1 bit/s)
+    predicted_utility: float
     # where the free relays fly to (None: everyone holds); gains there are the fitted model's
     positions_m: tuple[tuple[float, float, float], ...] | None = None
+    active: tuple[int, ...] = ()  # the sessions active when it was planned (a superset of ``sessions``)
 
     def next_hop(self, node: int) -> dict[int, int]:
         """session -> the planned next hop of ``node`` (sessions whose planned path runs through it)."""
@@ -107,7 +111,12 @@ def predicted_utility(scenario: Scenario, gain: np.ndarray, noise_w: float, plan
                                  tuple(DEFAULT_POWER_STEPS_DB), PLAN_PASSES)
     config = Configuration(paths=plan.paths, sub_band=plan.sub_band, tx_power_dbm=plan.tx_power_dbm,
                            rate_bps=plan.rate_bps)
-    return float(search.predicted(config))
+    return float(search.predicted(config)) + starved_terms(len(plan.active) - len(plan.sessions))
+
+
+def starved_terms(count: int) -> float:
+    """What ``count`` starved sessions add to the floored Σ ln r (each at the 1 bit/s floor)."""
+    return count * math.log(RATE_FLOOR_BPS / RATE_REFERENCE_BPS)
 
 
 def links_clean(scenario: Scenario, gain: np.ndarray, noise_w: float, plan: Plan) -> bool:
@@ -145,21 +154,36 @@ def ranked_configurations(sub: Scenario, gain: np.ndarray, noise_w: float, max_r
 
 
 def to_plan(sessions: tuple[int, ...], config: Configuration, value: float,
-             positions_m: np.ndarray | None = None) -> Plan:
+             positions_m: np.ndarray | None = None, active: tuple[int, ...] | None = None) -> Plan:
+    """The plan of ``config`` for ``sessions`` (``value``: the search's Σ ln r over them); the ``active``
+    sessions it leaves out count starved."""
     placed = None if positions_m is None else tuple(tuple(float(x) for x in row) for row in positions_m)
+    active = sessions if active is None else active
     return Plan(sessions=sessions, paths=config.paths, sub_band=config.sub_band, tx_power_dbm=config.tx_power_dbm,
-                rate_bps=config.rate_bps, predicted_utility=float(value), positions_m=placed)
+                rate_bps=config.rate_bps, predicted_utility=float(value) + starved_terms(len(active) - len(sessions)),
+                positions_m=placed, active=active)
+
+
+def routable_sessions(scenario: Scenario, gain: np.ndarray, noise_w: float, sessions: tuple[int, ...]
+                      ) -> tuple[int, ...]:
+    """The ``sessions`` with at least one candidate route on ``gain`` (the others cannot be served)."""
+    src, dst = scenario.session_endpoints()
+    reach = in_radio_range(gain, dbm_to_w(scenario.power_limits_dbm()[1]), noise_w)
+    return tuple(s for s in sessions
+                 if candidate_routes(reach, gain, int(src[s]), int(dst[s]), PLAN_MAX_HOPS, 1))
 
 
 def _search(scenario: Scenario, gain: np.ndarray, noise_w: float, active: tuple[bool, ...]) -> Plan | None:
-    sessions = tuple(s for s, on in enumerate(active) if on)
+    on = tuple(s for s, flag in enumerate(active) if flag)
+    sessions = routable_sessions(scenario, gain, noise_w, on)  # a session with no route is left out, starved
     if not sessions:
         return None
     found = ranked_configurations(planned_scenario(scenario, sessions), gain, noise_w, PLAN_MAX_ROUTES, PLAN_PASSES)
     if not found or not np.isfinite(found[0][1]):
         return None
-    return to_plan(sessions, *found[0])
+    return to_plan(sessions, *found[0], active=on)
 
 
 __all__ = ["CLEAN_GOODPUT_FRACTION", "PLAN_MAX_HOPS", "PLAN_MAX_ROUTES", "Plan", "links_clean", "plan_configuration",
-           "plan_key", "planned_scenario", "predicted_utility", "ranked_configurations", "remembered", "to_plan"]
+           "plan_key", "planned_scenario", "predicted_utility", "ranked_configurations", "remembered",
+           "routable_sessions", "starved_terms", "to_plan"]

@@ -134,9 +134,9 @@ class CrossLayerPlanner:
         self.planned_epochs.append(epoch)
         current = self.plan
         sessions = tuple(s for s, on in enumerate(active) if on)
-        if current is not None and current.sessions == sessions and self._flying(epoch, positions):
+        if current is not None and current.active == sessions and self._flying(epoch, positions):
             return
-        if (current is not None and current.sessions == sessions and current.positions_m is None
+        if (current is not None and current.active == sessions and current.positions_m is None
                 and self._planned_on is not None and _same_gains(self._planned_on, gain, noise_w)):
             return  # nothing the plan depends on has moved: the search would find the same plan
         self._planned_on = gain
@@ -148,7 +148,7 @@ class CrossLayerPlanner:
                 new = flown
         if new is None:
             return
-        held_now = current is not None and current.sessions == new.sessions
+        held_now = current is not None and current.active == new.active
         if held_now and current.positions_m is not None:  # the flight is over: the plan holds where it is
             current = replace(current, positions_m=None)
         if not held_now or new.predicted_utility > predicted_utility(self.scenario, gain, noise_w,
@@ -157,7 +157,9 @@ class CrossLayerPlanner:
             self._flight_epoch = epoch if new.positions_m is not None else None
         else:
             self.plan = current
-        self.links_clean = self.plan.positions_m is None and links_clean(self.scenario, gain, noise_w, self.plan)
+        # a plan that leaves a session starved leaves the relays' motion step to find it a route
+        self.links_clean = (self.plan.positions_m is None and self.plan.sessions == self.plan.active
+                            and links_clean(self.scenario, gain, noise_w, self.plan))
 
 
 __all__ = ["ARRIVED_M", "PLAN_EPOCH_STEPS", "PLAN_FIRST_CLOSE_STEP", "PLAN_LAG_STEPS", "PLAN_MAX_NODES",

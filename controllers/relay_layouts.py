@@ -106,13 +106,13 @@ def _search_layouts(scenario: Scenario, gain: np.ndarray, pos: np.ndarray, noise
             scored.append((value, len(scored), layout, config))
         scored.sort(key=lambda item: (-item[0], item[1]))
         if scored and np.isfinite(scored[0][0]):
-            best = to_plan(sessions, scored[0][3], scored[0][0], positions_m=scored[0][2])
+            best = to_plan(sessions, scored[0][3], scored[0][0], positions_m=scored[0][2], active=sessions)
         layouts = [item[2] for item in scored[:PLAN_REFINED_LAYOUTS]]
         layouts += random_layouts(sub, PLAN_RANDOM_LAYOUTS, seed, positions_m=pos)
         for layout in layouts:
             found = ranked_configurations(sub, predicted_at(layout), noise_w, PLAN_MOTION_ROUTES, 1)
             if found and np.isfinite(found[0][1]) and (best is None or found[0][1] > best.predicted_utility):
-                best = to_plan(sessions, *found[0], positions_m=layout)
+                best = to_plan(sessions, *found[0], positions_m=layout, active=sessions)
     return best
 
 

@@ -320,9 +320,9 @@ class SwarmControlPolicy:
             return False
         me, space = self.spec.index, self.spec.action_space
         planned_hops = plan.next_hop(me)
-        for s in plan.sessions:
-            # off the planned path: no next hop, so bits left queued here from an earlier route do not
-            # take airtime (and interference) the plan does not count
+        for s in plan.active:
+            # off the planned path, or a session the plan cannot route: no next hop, so bits left queued
+            # here from an earlier route do not take airtime (and interference) the plan does not count
             action["next_hop"][s] = planned_hops.get(s, self.spec.num_nodes)
         if plan.transmits(me):
             action["tx_power_dbm"] = np.clip(np.array([plan.tx_power_dbm[me]], dtype=np.float32),
