@@ -84,7 +84,7 @@ class CrossLayerPlanner:
         self.planned_epochs: list[int] = []
         self._flight_epoch: int | None = None  # the epoch a flying plan was adopted in
         self._planned_on: np.ndarray | None = None  # the gain table of the last search
-        # every link of the holding plan in force carries the raw bit rate: moving cannot add anything
+        # the holding plan in force serves every session on links at CLEAN_GOODPUT_FRACTION of the raw rate
         self.links_clean = False
 
     @property

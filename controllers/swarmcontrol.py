@@ -61,8 +61,11 @@ period it
    the epochs' schedule, searches routes, sub-bands, powers and exact rates jointly on that table
    (`controllers.cross_layer_plan`, with relay layouts where the directive has motion). The plan in
    force replaces steps 3–5's next hops, power, band and source rates, and the relays' motion; the
-   node program still runs (its prices and messages stay current for the neighbours). Before the
-   first planning round the free relays hold; with no plan after it they fly as step 5 says.
+   node program still runs (its prices and messages stay current for the neighbours). A session
+   with no candidate route is left out of the plan (starved: no node gives it a next hop). Before
+   the first planning round the free relays hold; after it they fly as step 5 says, except to a
+   flying plan's target, or while the holding plan in force serves every session on links that
+   already carry 95 % of the raw rate.
 
 Messages (one vector per node per period; `decomposition.solvers.base.MessageLayout` then the
 route trailer of `controllers.observation_inputs`): position, power, sub-channel, the path price
