@@ -97,8 +97,8 @@ def remembered(key: tuple, compute: Callable[[], Plan | None]) -> Plan | None:
 
 def plan_configuration(scenario: Scenario, gain: np.ndarray, noise_w: float,
                        active: tuple[bool, ...]) -> Plan | None:
-    """The best joint configuration of the ``active`` sessions on ``gain`` (module docstring); None when
-    some active session has no candidate route or no session is active."""
+    """The best joint configuration of the ``active`` sessions on ``gain`` (module docstring). A session
+    with no candidate route is left out (counted starved); None when no active session has one."""
     flags = tuple(bool(a) for a in active)
     return remembered(plan_key(scenario, gain, noise_w, flags),
                       lambda: _search(scenario, np.asarray(gain, dtype=float), float(noise_w), flags))
@@ -137,8 +137,8 @@ def planned_scenario(scenario: Scenario, sessions: tuple[int, ...]) -> Scenario:
     return scenario.with_changes(sessions=tuple(scenario.sessions[s] for s in sessions))
 
 
-def ranked_configurations(sub: Scenario, gain: np.ndarray, noise_w: float, max_routes: int, passes: int
-            ) -> list[tuple[Configuration, float]]:
+def ranked_configurations(sub: Scenario, gain: np.ndarray, noise_w: float, max_routes: int,
+                          passes: int) -> list[tuple[Configuration, float]]:
     """Every candidate route combination's best configuration on ``gain``, best first."""
     src, dst = sub.session_endpoints()
     p_max = dbm_to_w(sub.power_limits_dbm()[1])

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import itertools
+import math
 
 import numpy as np
 
@@ -29,10 +30,25 @@ PLAN_CHAIN_RELAYS = (1, 2)  # relays per session in the assignment layouts
 PLAN_REFINED_LAYOUTS = 4  # the best assignment layouts get the full route search
 PLAN_RANDOM_LAYOUTS = 8  # and so do this many random layouts
 PLAN_MOTION_ROUTES = 4  # candidate routes per session in the full search at a layout
+EXACT_MATCHES = 50_000  # relay-to-slot matches tried one by one; beyond, nearest relay first
 
 
 def _segment_slots(a: np.ndarray, b: np.ndarray, count: int) -> np.ndarray:
     return np.array([a + (b - a) * j / (count + 1) for j in range(1, count + 1)])
+
+
+def _least_travel(pos: np.ndarray, relays: list[int], slots: np.ndarray) -> tuple[int, ...]:
+    """The relays that fill ``slots`` (in slot order) with the least total flight: every match where
+    there are at most ``EXACT_MATCHES`` of them, else each slot in turn takes the nearest free relay."""
+    if math.perm(len(relays), len(slots)) <= EXACT_MATCHES:
+        return min(itertools.permutations(relays, len(slots)),
+                   key=lambda perm: float(np.sum(np.linalg.norm(pos[list(perm)] - slots, axis=1))))
+    free, chosen = list(relays), []
+    for slot in slots:
+        nearest = min(free, key=lambda r: float(np.linalg.norm(pos[r] - slot)))
+        chosen.append(nearest)
+        free.remove(nearest)
+    return tuple(chosen)
 
 
 def assignment_layouts(sub: Scenario, positions_m: np.ndarray, movable: np.ndarray
@@ -51,8 +67,7 @@ def assignment_layouts(sub: Scenario, positions_m: np.ndarray, movable: np.ndarr
             continue
         slots = [_segment_slots(pos[src[k]], pos[dst[k]], c) for k, c in enumerate(counts)]
         flat = np.concatenate(slots)
-        best = min(itertools.permutations(relays, len(flat)),
-                   key=lambda perm: float(np.sum(np.linalg.norm(pos[list(perm)] - flat, axis=1))))
+        best = _least_travel(pos, relays, flat)
         layout = pos.copy()
         layout[list(best)] = flat
         paths, at = [], 0
