@@ -146,6 +146,11 @@ class CrossLayerPlanner:
             hold_value = new.predicted_utility if new is not None else -math.inf
             if flown is not None and flown.predicted_utility > hold_value + PLAN_MOVE_NATS:
                 new = flown
+        if new is not None and self.motion and new.positions_m is None and new.sessions != new.active:
+            # with motion, a holding plan that starves a session is not taken: the per-node steps and the
+            # relays' motion step look for its route (taking it made s6_fdm's end state hang on 2 cm of
+            # start position)
+            new = None
         if new is None:
             return
         held_now = current is not None and current.active == new.active
