@@ -107,8 +107,7 @@ def plan_configuration(scenario: Scenario, gain: np.ndarray, noise_w: float,
 def predicted_utility(scenario: Scenario, gain: np.ndarray, noise_w: float, plan: Plan) -> float:
     """What the model predicts for ``plan``'s routes, bands and powers on ``gain`` (exact rates)."""
     sub = planned_scenario(scenario, plan.sessions)
-    search = ConfigurationSearch(sub, np.asarray(gain, dtype=float), float(noise_w), "log_rate",
-                                 tuple(DEFAULT_POWER_STEPS_DB), PLAN_PASSES)
+    search = ConfigurationSearch(sub, np.asarray(gain, dtype=float), float(noise_w), "log_rate", (), 0)
     config = Configuration(paths=plan.paths, sub_band=plan.sub_band, tx_power_dbm=plan.tx_power_dbm,
                            rate_bps=plan.rate_bps)
     return float(search.predicted(config)) + starved_terms(len(plan.active) - len(plan.sessions))
@@ -140,11 +139,21 @@ def planned_scenario(scenario: Scenario, sessions: tuple[int, ...]) -> Scenario:
 def ranked_configurations(sub: Scenario, gain: np.ndarray, noise_w: float, max_routes: int,
                           passes: int) -> list[tuple[Configuration, float]]:
     """Every candidate route combination's best configuration on ``gain``, best first."""
+    return configurations_for(sub, gain, noise_w, session_routes(sub, gain, noise_w, max_routes), passes)
+
+
+def session_routes(sub: Scenario, gain: np.ndarray, noise_w: float, max_routes: int
+                   ) -> list[tuple[tuple[int, ...], ...]]:
+    """Per session of ``sub``, its candidate routes on ``gain`` (empty: the session has none)."""
     src, dst = sub.session_endpoints()
-    p_max = dbm_to_w(sub.power_limits_dbm()[1])
-    reach = in_radio_range(gain, p_max, noise_w)
-    routes = [candidate_routes(reach, gain, int(src[k]), int(dst[k]), PLAN_MAX_HOPS, max_routes)
-              for k in range(len(sub.sessions))]
+    reach = in_radio_range(gain, dbm_to_w(sub.power_limits_dbm()[1]), noise_w)
+    return [candidate_routes(reach, gain, int(src[k]), int(dst[k]), PLAN_MAX_HOPS, max_routes)
+            for k in range(len(sub.sessions))]
+
+
+def configurations_for(sub: Scenario, gain: np.ndarray, noise_w: float,
+                       routes: list[tuple[tuple[int, ...], ...]], passes: int) -> list[tuple[Configuration, float]]:
+    """The best configuration of every combination of ``routes`` (one set per session), best first."""
     if any(not r for r in routes):
         return []
     search = ConfigurationSearch(sub, gain, noise_w, "log_rate", tuple(DEFAULT_POWER_STEPS_DB), passes)
@@ -164,26 +173,20 @@ def to_plan(sessions: tuple[int, ...], config: Configuration, value: float,
                 positions_m=placed, active=active)
 
 
-def routable_sessions(scenario: Scenario, gain: np.ndarray, noise_w: float, sessions: tuple[int, ...]
-                      ) -> tuple[int, ...]:
-    """The ``sessions`` with at least one candidate route on ``gain`` (the others cannot be served)."""
-    src, dst = scenario.session_endpoints()
-    reach = in_radio_range(gain, dbm_to_w(scenario.power_limits_dbm()[1]), noise_w)
-    return tuple(s for s in sessions
-                 if candidate_routes(reach, gain, int(src[s]), int(dst[s]), PLAN_MAX_HOPS, 1))
-
-
 def _search(scenario: Scenario, gain: np.ndarray, noise_w: float, active: tuple[bool, ...]) -> Plan | None:
     on = tuple(s for s, flag in enumerate(active) if flag)
-    sessions = routable_sessions(scenario, gain, noise_w, on)  # a session with no route is left out, starved
+    routes = session_routes(planned_scenario(scenario, on), gain, noise_w, PLAN_MAX_ROUTES) if on else []
+    # a session with no candidate route is left out (counted starved)
+    sessions = tuple(s for s, found in zip(on, routes, strict=True) if found)
     if not sessions:
         return None
-    found = ranked_configurations(planned_scenario(scenario, sessions), gain, noise_w, PLAN_MAX_ROUTES, PLAN_PASSES)
+    sub = planned_scenario(scenario, sessions)
+    found = configurations_for(sub, gain, noise_w, [r for r in routes if r], PLAN_PASSES)
     if not found or not np.isfinite(found[0][1]):
         return None
     return to_plan(sessions, *found[0], active=on)
 
 
-__all__ = ["CLEAN_GOODPUT_FRACTION", "PLAN_MAX_HOPS", "PLAN_MAX_ROUTES", "Plan", "links_clean", "plan_configuration",
-           "plan_key", "planned_scenario", "predicted_utility", "ranked_configurations", "remembered",
-           "routable_sessions", "starved_terms", "to_plan"]
+__all__ = ["CLEAN_GOODPUT_FRACTION", "PLAN_MAX_HOPS", "PLAN_MAX_ROUTES", "Plan", "configurations_for", "links_clean",
+           "plan_configuration", "plan_key", "planned_scenario", "predicted_utility", "ranked_configurations",
+           "remembered", "session_routes", "starved_terms", "to_plan"]

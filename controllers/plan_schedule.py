@@ -13,6 +13,8 @@ from dataclasses import replace
 import numpy as np
 
 from controllers.cross_layer_plan import Plan, links_clean, plan_configuration, predicted_utility
+from controllers.gain_model import fit_log_distance
+from controllers.link_state import LinkStateTable, block_size
 from controllers.relay_layouts import plan_motion
 from swarm_env.scenario import Scenario
 from swarm_env.units import dbm_to_w
@@ -33,8 +35,6 @@ def fill_unheard(gain: np.ndarray, positions_m: np.ndarray, known: np.ndarray, n
     """The pairs of known nodes that neither end hears, filled with the log-distance fit's mean capped
     at the weakest gain a node hears (0 dB SNR at p_max): unheard is not silent, and an interferer
     below the noise still adds to it."""
-    from controllers.gain_model import fit_log_distance
-
     out = np.array(gain, dtype=float)
     both = known[:, None] & known[None, :]
     np.fill_diagonal(both, False)
@@ -73,13 +73,12 @@ class CrossLayerPlanner:
     """
 
     def __init__(self, scenario: Scenario, num_nodes: int, me: int, offset: int, *, motion: bool = False) -> None:
-        from controllers.link_state import LinkStateTable, block_size
-
         self.scenario = scenario
         self.table = LinkStateTable(num_nodes, me)
         self.offset = int(offset)  # where the block starts in the message
         self.size = block_size(num_nodes)
-        self.motion = bool(motion) and any(nd.movable for nd in scenario.nodes)
+        self.movable = np.array([nd.movable for nd in scenario.nodes])
+        self.motion = bool(motion) and bool(self.movable.any())
         self.plan: Plan | None = None
         self.planned_epochs: list[int] = []
         self._flight_epoch: int | None = None  # the epoch a flying plan was adopted in
@@ -113,8 +112,7 @@ class CrossLayerPlanner:
             return False
         if epoch - self._flight_epoch >= PLAN_TRAVEL_EPOCHS:
             return False
-        movable = np.array([nd.movable for nd in self.scenario.nodes])
-        gap = np.linalg.norm(np.asarray(plan.positions_m)[movable] - positions[movable], axis=1)
+        gap = np.linalg.norm(np.asarray(plan.positions_m)[self.movable] - positions[self.movable], axis=1)
         return not bool(np.all(gap <= ARRIVED_M))
 
     def _replan(self, epoch: int, noise_w: float, active: tuple[bool, ...]) -> None:
@@ -123,7 +121,7 @@ class CrossLayerPlanner:
             return
         positions = self.table.positions(epoch)
         configured = self.scenario.initial_positions_m()
-        fixed = np.array([not nd.movable for nd in self.scenario.nodes])
+        fixed = ~self.movable
         # a node that holds still is where the mission put it, even if its row did not arrive
         positions[~known & fixed] = configured[~known & fixed]
         gain = fill_unheard(self.table.gain(epoch), positions, known, noise_w,

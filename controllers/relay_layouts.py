@@ -23,8 +23,10 @@ from controllers.cross_layer_plan import (
     remembered,
     to_plan,
 )
+from controllers.gain_model import fit_log_distance, predict_gain
 from decomposition.reference.true_world import DEFAULT_POWER_STEPS_DB, ConfigurationSearch
 from swarm_env.scenario import Scenario
+from swarm_env.scenarios.calibration import random_layouts
 
 PLAN_CHAIN_RELAYS = (1, 2)  # relays per session in the assignment layouts
 PLAN_REFINED_LAYOUTS = 4  # the best assignment layouts get the full route search
@@ -102,9 +104,6 @@ def plan_motion(scenario: Scenario, gain: np.ndarray, positions_m: np.ndarray, n
 
 def _search_layouts(scenario: Scenario, gain: np.ndarray, pos: np.ndarray, noise_w: float, sessions: tuple[int, ...],
                     seed: int, measured: np.ndarray, movable: np.ndarray) -> Plan | None:
-    from controllers.gain_model import fit_log_distance, predict_gain
-    from swarm_env.scenarios.calibration import random_layouts
-
     sub = planned_scenario(scenario, sessions)
     fit = fit_log_distance(gain, pos, scenario.channel.reference_distance_m)
     best: Plan | None = None

@@ -149,8 +149,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _check(args: argparse.Namespace) -> str | None:
-    from controllers.registry import policy_names
-    from swarm_env import scenarios
+    from experiments.spec import UsageError, check_choice, check_scenarios, controller_names, resolve_scenario
 
     if args.seeds < 1 or args.periods < 1:
         return f"--seeds/--periods: got {args.seeds}/{args.periods}; allowed: >= 1"
@@ -159,14 +158,13 @@ def _check(args: argparse.Namespace) -> str | None:
             raise ValueError
     except ValueError:
         return f"--options: got {args.options!r}; allowed: a JSON object of the scheme's options"
-    if args.scheme not in policy_names():
-        return f"--scheme: got {args.scheme!r}; allowed: {', '.join(policy_names())}"
+    try:
+        check_choice("--scheme", [args.scheme], controller_names())
+        check_scenarios(args.scenarios)
+    except UsageError as exc:
+        return str(exc)
     for name in args.scenarios:
-        try:
-            sc = scenarios.get(name)
-        except Exception:
-            return f"--scenarios: got {name!r}; allowed: {', '.join(scenarios.names())}"
-        if sc.channel.mac != "fdm":
+        if resolve_scenario(name).channel.mac != "fdm":
             return f"--scenarios: {name!r} is not in the FDM world (the reference needs channel.mac 'fdm')"
     return None
 

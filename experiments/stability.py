@@ -75,8 +75,7 @@ def summarize(records: Sequence[dict[str, Any]], tolerance: float) -> dict[str, 
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from controllers.registry import policy_names
-    from swarm_env import scenarios
+    from experiments.spec import UsageError, check_choice, check_scenarios, controller_names, resolve_scenario
     from swarm_env.files import atomic_write_text
 
     parser = argparse.ArgumentParser(prog="python -m experiments.stability", description=__doc__.split("\n")[0])
@@ -98,15 +97,16 @@ def main(argv: Sequence[str] | None = None) -> int:
                    "periods >= 1, 1 <= window <= periods")
     elif args.offset_m <= 0 or args.tolerance <= 0:
         problem = f"--offset-m/--tolerance: got {args.offset_m}/{args.tolerance}; allowed: > 0"
-    elif args.scheme not in policy_names():
-        problem = f"--scheme: got {args.scheme!r}; allowed: {', '.join(policy_names())}"
     else:
-        unknown = [n for n in args.scenarios if n not in scenarios.names()]
-        if unknown:
-            problem = f"--scenarios: got {unknown}; allowed: {', '.join(scenarios.names())}"
-        elif not all(any(nd.movable for nd in scenarios.get(n).nodes) for n in args.scenarios):
-            fixed = [n for n in args.scenarios if not any(nd.movable for nd in scenarios.get(n).nodes)]
-            problem = f"--scenarios: got {fixed} with no free relay; allowed: scenarios where some node may fly"
+        try:
+            check_choice("--scheme", [args.scheme], controller_names())
+            check_scenarios(args.scenarios)
+        except UsageError as exc:
+            problem = str(exc)
+        else:
+            fixed = [n for n in args.scenarios if not any(nd.movable for nd in resolve_scenario(n).nodes)]
+            if fixed:
+                problem = f"--scenarios: got {fixed} with no free relay; allowed: scenarios where some node may fly"
     if problem:
         print(problem, file=sys.stderr)
         return 2
